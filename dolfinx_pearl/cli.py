@@ -1,0 +1,86 @@
+"""python -m dolfinx_pearl [run SCENE|FILE.toml] [--set K=V ...] [--out DIR] [--overwrite] [PETSc options]
+
+Bad input ends in one line on stderr and exit status 2, before anything is written.
+Arguments with a single leading dash that this CLI does not know (-snes_monitor,
+-ksp_type gmres, ...) are handed to PETSc.
+"""
+import argparse
+import pathlib
+import sys
+
+DEFAULT_SCENE = "tip-pearling"
+
+
+class ArgumentError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, no usage dump
+        raise ArgumentError(message)
+
+
+def _parser():
+    p = _Parser(prog="python -m dolfinx_pearl",
+                description="Phase-field simulation of curvature-driven pearling of membrane tubes.")
+    sub = p.add_subparsers(dest="command")
+    r = sub.add_parser("run", help="run a scene")
+    r.add_argument("scene", nargs="?", default=DEFAULT_SCENE, help="scene name or TOML file")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a parameter, e.g. --set model.eps=0.5 (TOML value syntax)")
+    r.add_argument("--out", default=None, help="output folder (default results/runs/<scene>)")
+    r.add_argument("--overwrite", action="store_true", help="replace the run in a non-empty --out")
+    sub.add_parser("list", help="the shipped scenes")
+    s = sub.add_parser("show", help="print the resolved parameters of a scene as TOML")
+    s.add_argument("scene")
+    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    return p
+
+
+def _split_petsc(argv):
+    """(CLI args, PETSc args): unknown single-dash options and their values go to PETSc."""
+    known_flags = {"--set", "--out", "--overwrite", "-h", "--help"}
+    cli, petsc, i = [], [], 0
+    while i < len(argv):
+        a = argv[i]
+        if a.startswith("-") and not a.startswith("--") and a not in known_flags and len(a) > 2:
+            petsc.append(a)
+            if i + 1 < len(argv) and not argv[i + 1].startswith("-"):
+                petsc.append(argv[i + 1])
+                i += 1
+        else:
+            cli.append(a)
+        i += 1
+    return cli, petsc
+
+
+def main(argv=None):
+    argv = list(sys.argv[1:] if argv is None else argv)
+    cli_args, petsc_args = _split_petsc(argv)
+    if not cli_args or cli_args[0] not in ("run", "list", "show", "-h", "--help"):
+        cli_args = ["run"] + cli_args
+    import petsc4py
+    petsc4py.init([sys.argv[0]] + petsc_args)  # before dolfinx imports PETSc
+    from mpi4py import MPI
+    comm = MPI.COMM_WORLD
+    from . import output, scenes
+    try:
+        args = _parser().parse_args(cli_args)
+        if args.command == "list":
+            if comm.rank == 0:
+                for name, desc in scenes.available().items():
+                    print(f"{name:16s} {desc}")
+            return 0
+        params = scenes.load(args.scene, args.set)
+        if args.command == "show":
+            if comm.rank == 0:
+                print(scenes.to_toml(params), end="")
+            return 0
+        out = pathlib.Path(args.out) if args.out else pathlib.Path("results/runs") / params["scene"]["name"]
+        from . import run
+        summary = run.run(params, out, overwrite=args.overwrite, comm=comm)
+    except (ArgumentError, scenes.SceneError, output.OutputError) as e:
+        if comm.rank == 0:
+            print(f"dolfinx_pearl: error: {e}", file=sys.stderr, flush=True)
+        return 2
+    return 0 if summary["status"] == "completed" else 1

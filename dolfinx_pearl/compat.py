@@ -1,0 +1,66 @@
+"""Every call whose spelling differs between dolfinx 0.5 (Debian 12) and 0.9 (Debian 13).
+
+The rest of the package imports dolfinx only through these names or through APIs that are
+the same in both releases (fem.Function, fem.Constant, fem.form, fem.petsc assembly,
+io.XDMFFile, ufl).
+"""
+import dolfinx
+import ufl
+
+DOLFINX_VERSION = tuple(int(p) for p in dolfinx.__version__.split(".")[:2])
+LEGACY = DOLFINX_VERSION < (0, 7)  # 0.5/0.6: ufl elements; 0.7+: basix.ufl elements
+
+
+def mixed_space(mesh, degree, n_fields):
+    """Function space of ``n_fields`` scalar Lagrange fields of one degree (a mixed space),
+    or a plain scalar space when ``n_fields == 1``."""
+    if LEGACY:
+        P = ufl.FiniteElement("Lagrange", mesh.ufl_cell(), degree)
+        element = P if n_fields == 1 else ufl.MixedElement([P] * n_fields)
+        return dolfinx.fem.FunctionSpace(mesh, element)
+    import basix.ufl
+    P = basix.ufl.element("Lagrange", mesh.basix_cell(), degree)
+    element = P if n_fields == 1 else basix.ufl.mixed_element([P] * n_fields)
+    return dolfinx.fem.functionspace(mesh, element)
+
+
+def scalar_space(mesh, degree):
+    return mixed_space(mesh, degree, 1)
+
+
+def cellwise_constant_space(mesh):
+    """DG0: one value per cell."""
+    if LEGACY:
+        return dolfinx.fem.FunctionSpace(mesh, ("DG", 0))
+    return dolfinx.fem.functionspace(mesh, ("DG", 0))
+
+
+def mesh_from_gmsh(model, comm, gdim):
+    """(mesh, cell_tags, facet_tags) from a gmsh model that lives on rank 0."""
+    from dolfinx.io import gmshio
+    out = gmshio.model_to_mesh(model, comm, 0, gdim=gdim)
+    if hasattr(out, "mesh"):  # 0.10+: a MeshData named tuple
+        return out.mesh, out.cell_tags, out.facet_tags
+    return out[0], out[1], out[2]
+
+
+def create_connectivity(mesh, d0, d1):
+    mesh.topology.create_connectivity(d0, d1)
+
+
+def owned_size(V):
+    """Number of dofs (blocks) this rank owns in V."""
+    return V.dofmap.index_map.size_local * V.dofmap.index_map_bs
+
+
+def global_size(V):
+    return V.dofmap.index_map.size_global * V.dofmap.index_map_bs
+
+
+def vector(u):
+    """The PETSc vector behind a fem.Function."""
+    return u.vector if LEGACY else u.x.petsc_vec
+
+
+def xdmf_file(comm, path, mode):
+    return dolfinx.io.XDMFFile(comm, str(path), mode)

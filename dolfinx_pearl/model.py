@@ -1,0 +1,249 @@
+r"""The phase-field membrane model of Campelo & Hernandez-Machado in UFL.
+
+Conventions (tested in tests/test_conventions.py):
+
+* phi = -1 inside the membrane (tube lumen), +1 outside; the membrane is phi = 0 and the
+  initial profile is phi = tanh(d / (sqrt(2) eps)) with d the signed distance, positive outside.
+* ``model.c0`` in a scene is the Helfrich spontaneous curvature C0_H (1/length). The paper's
+  C0 in Phi is C0_H / sqrt(2) (the paper: sqrt(2) C0 = C0_H). With phi = -1 inside, positive
+  C0_H favours tubes and spheres.
+* Axisymmetric: coordinates (z, r) = (x[0], x[1]); every integral carries 2*pi*r.
+
+The energy.  F[phi] = \int Phi^2 with Phi = (phi^2-1)(phi - eps C0) - eps^2 lap(phi).
+Lap(phi) is not defined for H^1 functions, so Phi is an unknown of its own and F is written
+as the saddle functional
+
+    E(phi, Phi) = \int 2 Phi f(phi) + 2 eps^2 grad(Phi).grad(phi) - Phi^2,   f = (phi^2-1)(phi-eps C0),
+
+whose maximum over Phi is attained at Phi = f - eps^2 lap(phi) (weakly, with d_n phi = 0) and
+equals F.  By the envelope theorem dF/dphi = dE/dphi at that Phi, so *both* the equation for
+Phi and the chemical potential mu = dF_eff/dphi are ufl.derivative's of one functional:
+
+    dE_eff/dPhi [w] = 0                (Phi equation)
+    (mu, v) = dE_eff/dphi [v]          (chemical potential; no hand-derived mu)
+    (phi - phi_n, q) + dt M (grad mu, grad q) = 0      (conserved dynamics, backward Euler)
+
+with E_eff = E + \int sigma a[phi], a[phi] = 3/(2 sqrt 2) eps |grad phi|^2.  The Jacobian is
+ufl.derivative of the residual.  (The paper prints +2 eps C0 phi in the derivative of f; the
+derivative of (phi^2-1)(phi-eps C0) is 3 phi^2 - 1 - 2 eps C0 phi: ufl.derivative is the truth.)
+
+Helfrich units.  Across a tanh interface Phi ~ (eps/sqrt 2)(1-phi^2)(C0_H - 2H), and
+\int (1-phi^2)^2 dn = (4/3) sqrt(2) eps, so F = (2 sqrt 2 / 3) eps^3 \int (2H - C0_H)^2 dS and
+the Canham-Helfrich energy (kappa = 1) is  H_CH = (kappa/2) \int (2H-C0_H)^2 dS
+= 3 / (4 sqrt 2 eps^3) * F.  The same profile gives \int a[phi] dn = 1, so \int a = area.
+
+Area multiplier (``model.area_constraint``):
+
+* ``none``   -- no multiplier unknown; conserves \int phi (enclosed volume) only.
+* ``global`` -- one scalar sigma and the equation A[phi] = A_0, solved together with the
+  fields in every Newton step (a bordered system; see stepper.BorderedProblem).  Holds the
+  total area to the Newton tolerance.
+* ``local``  -- a field sigma(x) with the first-order Lagrangian (multiplier-ascent) update
+  d sigma/dt = beta (a[phi] - a_target), a_target = a[phi_n] A_0 / A[phi_n].  A target density
+  a_0(x) fixed at t = 0 stops meaning anything once the membrane has moved (sigma then grows
+  without bound where the membrane has left, and the constraint cannot be met where it has
+  arrived); this target moves with the membrane (it is the previous step's density) and is
+  rescaled so that its total is A_0, so the constraint is always satisfiable: it resists
+  local stretching per step and drives the total area back to A_0.
+"""
+import math
+
+import numpy as np
+import ufl
+from dolfinx import fem
+from petsc4py import PETSc
+
+from . import compat
+from .domain import domains
+
+SQRT2 = math.sqrt(2.0)
+AREA_DENSITY = 3.0 / (2.0 * SQRT2)  # a[phi] = AREA_DENSITY eps |grad phi|^2
+
+
+def helfrich_scale(eps):
+    """Factor turning F = \\int Phi^2 into the Canham-Helfrich energy with kappa = 1."""
+    return 3.0 / (4.0 * SQRT2 * eps ** 3)
+
+
+class MembraneModel:
+    """Unknowns, energy, residual and Jacobian of one scene, built once per run.
+
+    Only what the scene asks for exists: the multiplier field only for ``local``, the scalar
+    multiplier only for ``global``, the density field only when C0 varies in space.
+    """
+
+    def __init__(self, mesh, facet_tags, p):
+        m, b = p["model"], p["boundary"]
+        self.mesh, self.p = mesh, p
+        self.eps = m["eps"]
+        self.constraint = m["area_constraint"]
+        self.field_names = ["phi", "Phi", "mu"] + (["sigma"] if self.constraint == "local" else [])
+        self.W = compat.mixed_space(mesh, m["degree"], len(self.field_names))
+        self.u = fem.Function(self.W)      # current iterate / state at t_{n+1}
+        self.u_n = fem.Function(self.W)    # state at t_n
+        fields = ufl.split(self.u)
+        phi, Phi, mu = fields[0], fields[1], fields[2]
+        phi_n = ufl.split(self.u_n)[0]
+        tests = ufl.TestFunctions(self.W)
+        q_phi, q_Phi, q_mu = tests[0], tests[1], tests[2]
+
+        # Constants a sweep or the stepper may change without recompiling.
+        c = lambda v: fem.Constant(mesh, PETSc.ScalarType(v))  # noqa: E731
+        self.dt = c(0.0)
+        self.mobility = c(m["mobility"])
+        eps = c(self.eps)
+
+        r = ufl.SpatialCoordinate(mesh)[1]
+        w = 2.0 * math.pi * r  # axisymmetric weight: dV = 2 pi r dz dr
+        dx = ufl.dx
+        # Terms without derivatives are integrated with the vertex rule (mass lumping) for P1:
+        # then Phi_i = f(phi_i) + eps^2 (K phi)_i / m_i, the finite-difference Laplacian on a
+        # structured mesh.  With a consistent mass matrix Phi = M^-1 K phi oscillates from node
+        # to node and its energy does not converge under refinement.
+        # The vertex rule would put zero weight on axis nodes (r = 0 there), so the lumped
+        # terms use the weight at each cell's centroid (a DG0 field): every lumped mass > 0.
+        if m["degree"] == 1:
+            r_cell = fem.Function(compat.cellwise_constant_space(mesh))
+            r_cell.interpolate(lambda x: x[1])
+            wL = 2.0 * math.pi * r_cell
+            dxL = ufl.dx(metadata={"quadrature_rule": "vertex", "quadrature_degree": 1})
+        else:
+            wL, dxL = w, ufl.dx
+
+        # Spontaneous curvature: a constant, or C0 = C0^(0) + C0^(1) rho(x) with a density field.
+        self.rho = None
+        if m["density"] == "uniform":
+            self.c0 = c(p["derived"]["c0"] + m["c0_polymer"] * m["density_value"])
+            C0_H = self.c0
+        else:
+            self.rho = fem.Function(compat.scalar_space(mesh, m["degree"]), name="rho")
+            self.c0 = c(p["derived"]["c0"])
+            self.c0_polymer = c(m["c0_polymer"])
+            C0_H = self.c0 + self.c0_polymer * self.rho
+        C0 = C0_H / SQRT2  # the paper's C0
+
+        f = (phi ** 2 - 1) * (phi - eps * C0)
+        E = ((2 * Phi * f - Phi ** 2) * wL * dxL
+             + 2 * eps ** 2 * ufl.inner(ufl.grad(Phi), ufl.grad(phi)) * w * dx)
+
+        def area_density(psi):
+            return AREA_DENSITY * eps * ufl.inner(ufl.grad(psi), ufl.grad(psi))
+
+        area = area_density(phi) * w * dx
+
+        # The multiplier term of F_eff.
+        self.sigma = None            # global: the scalar, held by the stepper through this Constant
+        if self.constraint == "global":
+            self.sigma = c(0.0)
+            E_eff = E + self.sigma * area
+        elif self.constraint == "local":
+            sigma, sigma_n = fields[3], ufl.split(self.u_n)[3]
+            E_eff = E + sigma * area_density(phi) * w * dx
+        else:
+            E_eff = E
+
+        residual = (ufl.derivative(E_eff, Phi, q_Phi)
+                    + mu * q_phi * wL * dxL - ufl.derivative(E_eff, phi, q_phi)
+                    # dynamics, multiplied through by dt: dt = 0 gives phi = phi_n, which is how
+                    # the initial Phi and mu are computed from an initial phi.
+                    + (phi - phi_n) * q_mu * wL * dxL
+                    + self.dt * self.mobility * ufl.inner(ufl.grad(mu), ufl.grad(q_mu)) * w * dx)
+        if self.constraint == "local":
+            self.local_rate = c(m["local_rate"])
+            self.area_ratio = c(1.0)  # A_0 / A[phi_n], set by the stepper each step
+            a_target = self.area_ratio * area_density(phi_n)
+            residual += ((sigma - sigma_n) * tests[3]
+                         - self.dt * self.local_rate * (area_density(phi) - a_target) * tests[3]) * wL * dxL
+
+        self.residual = fem.form(residual)
+        self.jacobian = fem.form(ufl.derivative(residual, self.u, ufl.TrialFunction(self.W)))
+        # Functionals reported every step.
+        self.energy_form = fem.form(Phi ** 2 * wL * dxL)  # = E at the solution (same rule)
+        self.area_form = fem.form(area)
+        # enclosed (phi < 0) volume, with the rule of the dynamics' mass term: exactly conserved
+        self.volume_form = fem.form(0.5 * (1 - phi) * wL * dxL)
+        # The global constraint needs dA/du as a vector (the border of the Newton matrix).
+        self.area_gradient_form = (fem.form(ufl.derivative(area, self.u, ufl.TestFunction(self.W)))
+                                   if self.constraint == "global" else None)
+
+        self.bcs = self._boundary_conditions(facet_tags, b)
+        self.sub_maps = [self.W.sub(i).collapse() for i in range(len(self.field_names))]
+
+    # -- boundary conditions -------------------------------------------------------------
+    def _boundary_conditions(self, facet_tags, b):
+        """No flux everywhere is natural.  A reservoir end holds the tube profile and mu = 0."""
+        self.reservoir_profile = None
+        if b["base"] != "reservoir":
+            return []
+        fdim = self.mesh.topology.dim - 1
+        facets = facet_tags.indices[facet_tags.values == domains.BASE]
+        bcs = []
+        for i, name in ((0, "phi"), (2, "mu")):
+            Vi, _ = self.W.sub(i).collapse()
+            g = fem.Function(Vi)
+            dofs = fem.locate_dofs_topological((self.W.sub(i), Vi), fdim, facets)
+            bcs.append(fem.dirichletbc(g, dofs, self.W.sub(i)))
+            if name == "phi":
+                self.reservoir_profile = g  # filled by set_initial with the initial profile
+        return bcs
+
+    # -- states ---------------------------------------------------------------------------
+    def set_initial(self, phi0, rho=None):
+        """phi0, rho: callables x -> values (x has shape (3, n)).
+
+        Phi and mu are left at zero: they follow from phi by one solve with dt = 0."""
+        V0, dofs0 = self.sub_maps[0]
+        tmp = fem.Function(V0)
+        tmp.interpolate(phi0)
+        self.u.x.array[:] = 0.0
+        self.u.x.array[dofs0] = tmp.x.array
+        if self.reservoir_profile is not None:
+            self.reservoir_profile.interpolate(phi0)
+        if self.rho is not None:
+            self.rho.interpolate(rho)
+        self.u.x.scatter_forward()
+        self.u_n.x.array[:] = self.u.x.array
+
+    def field(self, name):
+        """View of one field's dof values in the mixed vector (local, with ghosts)."""
+        return self.u.x.array[self.sub_maps[self.field_names.index(name)][1]]
+
+    def unknowns_per_field(self):
+        n = {name: compat.global_size(self.sub_maps[i][0]) for i, name in enumerate(self.field_names)}
+        if self.constraint == "global":
+            n["sigma"] = 1
+        if self.rho is not None:
+            n["rho (data, not an unknown)"] = compat.global_size(self.rho.function_space)
+        return n
+
+    def helfrich_energy(self):
+        return helfrich_scale(self.eps) * self.assemble(self.energy_form)
+
+    def assemble(self, form):
+        return self.mesh.comm.allreduce(fem.assemble_scalar(form), op=_SUM)
+
+
+from mpi4py import MPI  # noqa: E402
+
+_SUM = MPI.SUM
+
+
+def capsule_distance(radius, tip, cap=True):
+    """Signed distance (positive outside) to a tube of ``radius`` along the axis ending at z=tip
+    with a hemispherical cap (or, with ``cap=False``, an open tube along the whole axis)."""
+    zc = tip - radius
+
+    def d(x):
+        z, r = x[0], x[1]
+        if not cap:
+            return r - radius
+        return np.where(z <= zc, r - radius, np.sqrt((z - zc) ** 2 + r ** 2) - radius)
+    return d
+
+
+def sphere_distance(radius):
+    return lambda x: np.sqrt(x[0] ** 2 + x[1] ** 2) - radius
+
+
+def tanh_profile(distance, eps):
+    return lambda x: np.tanh(distance(x) / (SQRT2 * eps))

@@ -1,0 +1,219 @@
+"""One run: build what the scene needs, step, write, report.
+
+Data flow: scene (dict) -> domain (gmsh -> dolfinx mesh) -> model (UFL forms) -> stepper
+(SNES) -> outputs.  Everything is collective; printing and small files are rank 0's.
+"""
+import math
+import resource
+import signal
+import sys
+import time
+
+import numpy as np
+from mpi4py import MPI
+
+from . import output, scenes
+
+
+def log(comm, msg):
+    if comm.rank == 0:
+        print(msg, flush=True)
+
+
+def initial_phi(p):
+    """phi_0 = tanh(d / (sqrt2 eps)) of the scene's shape, with an optional seeded radius
+    perturbation.  It is a function of the coordinates only, so it is the same on any number of
+    ranks."""
+    from . import model as M
+    g, ini, eps = p["geometry"], p["initial"], p["model"]["eps"]
+    if g["shape"] == "sphere":
+        return M.tanh_profile(M.sphere_distance(g["radius"]), eps)
+    amplitude = ini["perturbation"]
+    if amplitude == 0.0:
+        return M.tanh_profile(M.capsule_distance(g["radius"], g["length"], g["cap"]), eps)
+    rng = np.random.default_rng(ini["seed"])
+    k = np.arange(1, ini["modes"] + 1)
+    coeff = rng.standard_normal(ini["modes"]) / math.sqrt(ini["modes"])
+    phase = rng.uniform(0, 2 * math.pi, ini["modes"])
+    L = g["length"]
+
+    def radius(z):
+        wave = np.cos(np.pi * np.outer(z, k) / L + phase) @ coeff
+        return g["radius"] * (1.0 + amplitude * wave)
+
+    def phi(x):
+        z, r = x[0], x[1]
+        R = radius(z)
+        zc = g["length"] - g["radius"]
+        d = np.where(z <= zc, r - R, np.sqrt((z - zc) ** 2 + r ** 2) - radius(np.minimum(z, zc))) \
+            if g["cap"] else r - R
+        return np.tanh(d / (M.SQRT2 * eps))
+    return phi
+
+
+def density_function(p):
+    m, g = p["model"], p["geometry"]
+    return lambda x: m["density_value"] * np.exp(-np.abs(g["length"] - x[0]) / m["density_length"])
+
+
+def library_versions():
+    import dolfinx
+    import gmsh
+    import mpi4py
+    import petsc4py
+    import ufl
+    from petsc4py import PETSc
+    v = {"dolfinx": dolfinx.__version__, "ufl": ufl.__version__, "petsc4py": petsc4py.__version__,
+         "petsc": ".".join(map(str, PETSc.Sys.getVersion())), "mpi4py": mpi4py.__version__,
+         "gmsh": gmsh.__version__, "numpy": np.__version__, "python": sys.version.split()[0]}
+    try:
+        import basix
+        import ffcx
+        v.update(basix=basix.__version__, ffcx=ffcx.__version__)
+    except ImportError:
+        pass
+    return v
+
+
+class _StopFlag:
+    """SIGINT/SIGTERM ask the stepper to stop at the next step boundary."""
+
+    def __init__(self, stepper):
+        self.stepper = stepper
+        self.signal = None
+
+    def __enter__(self):
+        self.old = {s: signal.signal(s, self.handle) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def handle(self, signum, frame):
+        self.signal = signal.Signals(signum).name
+        self.stepper.stop_requested = True
+
+    def __exit__(self, *exc):
+        for s, h in self.old.items():
+            signal.signal(s, h)
+
+
+def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD):
+    """Run the scene ``p`` into ``out_dir``; returns the summary dict."""
+    if p["scene"]["kind"] == "energetics":
+        return run_energetics(p, out_dir, overwrite, comm)
+    import logging
+    logging.getLogger().setLevel(logging.WARNING)  # ffcx/cffi compile chatter
+    from . import domain, stepper as S
+    from .model import MembraneModel
+    wall0 = time.perf_counter()
+    out_dir = output.prepare_dir(comm, out_dir, overwrite)
+    name = p["scene"]["name"]
+    summary = {"status": "running", "scene": name, "ranks": comm.size,
+               "parameters": p, "versions": library_versions()}
+    if comm.rank == 0:
+        (out_dir / "scene.toml").write_text(scenes.to_toml(p))
+        output.write_json_atomic(out_dir / "summary.json", summary)
+
+    mesh, facet_tags = domain.build_mesh(comm, p)
+    model = MembraneModel(mesh, facet_tags, p)
+    model.set_initial(initial_phi(p), density_function(p) if model.rho is not None else None)
+    fem_problem = S.FEMProblem(model)
+    initial_solver = S.NewtonSolver(fem_problem, p["solver"])
+    dofs = model.unknowns_per_field()
+    summary["unknowns"] = dofs
+    summary["unknowns_total"] = sum(v for k, v in dofs.items() if "data" not in k)
+    log(comm, f"{name}: {summary['unknowns_total']} unknowns ({', '.join(f'{k} {v}' for k, v in dofs.items())}) "
+              f"on {comm.size} rank(s); C0 = {p['derived']['c0']:.6g} "
+              f"(C0 lambda = {p['derived']['c0_lambda']:.4g}), area constraint: {model.constraint}")
+
+    writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p["output"]["fields"])
+    history = output.History(comm, out_dir / "history.csv")
+    status, message = "completed", ""
+    stepper = None
+    try:
+        stepper = S.TimeStepper(model, None, initial_solver, p["time"], area_target=None)
+        stepper.initialise()
+        area0 = model.assemble(model.area_form)
+        volume0 = model.assemble(model.volume_form)
+        stepper.area_target = area0
+        if model.constraint == "global":
+            stepper.solver = S.NewtonSolver(S.BorderedProblem(fem_problem, area0), p["solver"])
+        else:
+            stepper.solver = initial_solver
+
+        def record(info):
+            e = model.helfrich_energy()
+            a = model.assemble(model.area_form)
+            v = model.assemble(model.volume_form)
+            row = dict(info, energy_helfrich=e, area=a, volume=v,
+                       area_drift=(a - area0) / area0, volume_drift=(v - volume0) / volume0,
+                       sigma=float(model.sigma.value) if model.sigma is not None else "",
+                       wall_s=time.perf_counter() - wall0,
+                       rejected_steps=info.get("rejected", 0))
+            history.append(row)
+            if info["step"] % p["output"]["every"] == 0 or info.get("final"):
+                writer.write(info["t"])
+            if p["output"]["progress"] and info["step"] > 0:
+                log(comm, f"step {info['step']:5d}  t={info['t']:.5g}  dt={info['dt']:.3g}  "
+                          f"newton={info['newton_its']}  E={e:.6g}  dA/A={row['area_drift']:+.2e}  "
+                          f"dV/V={row['volume_drift']:+.2e}")
+            return row
+
+        first = record(dict(step=0, t=0.0, dt=0.0, newton_its=0, linear_its=0, snes_fnorm=0.0))
+        summary.update(energy_helfrich_initial=first["energy_helfrich"], area_initial=area0,
+                       volume_initial=volume0)
+        with _StopFlag(stepper) as flag:
+            stepper.run(record, on_progress=lambda m: log(comm, m))
+        if flag.signal:
+            status, message = "interrupted", f"stopped by {flag.signal} at t={stepper.t:.6g}"
+        elif stepper.t < p["time"]["t_end"] * (1 - 1e-12) and p["time"]["t_end"] > 0:
+            status, message = "completed", f"stopped at time.max_steps={p['time']['max_steps']}"
+    except S.StepFailed as e:
+        status, message = "failed", str(e)
+    finally:
+        last = history.rows[-1] if history.rows else None
+        if last is not None and last["step"] % p["output"]["every"] != 0:
+            writer.write(last["t"])  # the last good state is always in the series
+        writer.close()
+        history.close()
+
+    mem = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.SUM)
+    rows = history.rows
+    last = rows[-1] if rows else {}
+    summary.update(
+        status=status, message=message, steps=last.get("step", 0), t=last.get("t", 0.0),
+        wall_s=time.perf_counter() - wall0, peak_memory_mb=mem,
+        energy_helfrich=last.get("energy_helfrich"), area=last.get("area"),
+        volume=last.get("volume"), area_drift=last.get("area_drift"),
+        volume_drift=last.get("volume_drift"),
+        rejected_steps=stepper.rejected if stepper else 0,
+        newton_its_total=int(sum(r.get("newton_its", 0) for r in rows)),
+        final_snes_residual=last.get("snes_fnorm"),
+        energy_monotone=bool(all(b["energy_helfrich"] <= a["energy_helfrich"] * (1 + 1e-9) + 1e-12
+                                 for a, b in zip(rows, rows[1:]))),
+    )
+    points, phi = output.gather_phi(model)
+    if comm.rank == 0:
+        title = f"{name}: t = {summary['t']:.4g}" + (
+            f", E = {summary['energy_helfrich']:.4g}" if rows else " (no state computed)")
+        output.plot_shape(out_dir / "shape.png", points, phi, title)
+        output.plot_energy(out_dir / "energy.png", rows, name)
+        output.write_json_atomic(out_dir / "summary.json", summary)
+    log(comm, f"{name}: {status}{' (' + message + ')' if message else ''}; {summary['steps']} steps, "
+              f"t={summary['t']:.6g}, wall {summary['wall_s']:.1f} s -> {out_dir}")
+    return summary
+
+
+def run_energetics(p, out_dir, overwrite, comm):
+    """The sharp-interface calculation of the paper's Fig. 4c: no mesh, no PDE."""
+    from . import energetics
+    wall0 = time.perf_counter()
+    out_dir = output.prepare_dir(comm, out_dir, overwrite)
+    summary = {"status": "running", "scene": p["scene"]["name"], "parameters": p}
+    if comm.rank == 0:
+        (out_dir / "scene.toml").write_text(scenes.to_toml(p))
+        output.write_json_atomic(out_dir / "summary.json", summary)
+        result = energetics.run_energetics(p["energetics"], out_dir)
+        summary.update(result)
+        summary.update(status="completed", wall_s=time.perf_counter() - wall0)
+        output.write_json_atomic(out_dir / "summary.json", summary)
+        log(comm, f"{p['scene']['name']}: completed in {summary['wall_s']:.1f} s -> {out_dir}")
+    return comm.bcast(summary, root=0)

@@ -1,0 +1,309 @@
+"""Scenes: TOML files -> validated, typed, fully resolved parameters (plain data).
+
+A scene file only states what differs from the defaults below.  Every key has a type and a
+range; ``--set section.key=value`` overrides take TOML syntax (``--set model.c0=0.1``,
+``--set model.area_constraint=global``, ``--set time.output_times=[1,2]``).
+
+``model.c0`` is the Helfrich spontaneous curvature in 1/length, or a string ``"x/lambda"``
+meaning x / lambda with lambda = V/A of the initial shape (r/2 for a tube, R/3 for a sphere):
+the paper's figure captions quote C0 in those units.
+
+This module knows nothing of dolfinx.
+"""
+import copy
+import math
+import pathlib
+import re
+import tomllib
+
+SCENE_DIR = pathlib.Path(__file__).resolve().parent / "scenes"
+
+
+class SceneError(ValueError):
+    """Bad scene input; the CLI prints it as one line and exits 2."""
+
+
+class Key:
+    def __init__(self, default, kind, check=None, doc="", choices=None):
+        self.default, self.kind, self.check, self.doc, self.choices = default, kind, check, doc, choices
+
+
+pos = (lambda v: v > 0, "must be > 0")
+nonneg = (lambda v: v >= 0, "must be >= 0")
+positive_int = (lambda v: v >= 1, "must be >= 1")
+
+# section -> key -> Key.  kind: float, int, bool, str, list, dict, "c0" (number or "x/lambda")
+PDE_SCHEMA = {
+    "scene": {
+        "name": Key("custom", str, doc="scene name (output folder)"),
+        "description": Key("", str),
+        "kind": Key("pde", str, choices=["pde", "energetics"]),
+    },
+    "geometry": {
+        "shape": Key("tube", str, choices=["tube", "sphere"]),
+        "radius": Key(15.0, float, pos, "tube radius r0 or sphere radius R"),
+        "length": Key(170.0, float, pos, "tube: z of the tip (base at z = 0)"),
+        "cap": Key(True, bool, doc="tube: hemispherical end cap (false: open segment along the whole domain)"),
+        "domain_length": Key(200.0, float, pos, "tube: domain extent in z; sphere: box length"),
+        "domain_radius": Key(40.0, float, pos, "domain extent in r"),
+        "fine_radius": Key(0.0, float, nonneg, "r extent of the fine mesh (0: 1.8 x radius)"),
+        "fine_margin": Key(0.0, float, nonneg, "fine mesh beyond the tip / sphere (0: 0.5 x radius)"),
+    },
+    "mesh": {
+        "h": Key(0.5, float, pos, "mesh size at the membrane"),
+        "h_far": Key(2.0, float, pos, "mesh size away from it"),
+        "structured": Key(False, bool, doc="uniform right-triangle mesh of size h everywhere"),
+    },
+    "model": {
+        "eps": Key(1.0, float, pos, "interface width epsilon"),
+        "c0": Key(0.0, "c0", doc="Helfrich spontaneous curvature C0^(0) (1/length, or 'x/lambda')"),
+        "c0_polymer": Key(0.0, float, doc="polymer-induced C0^(1) (1/length): C0 = C0^(0) + C0^(1) rho"),
+        "density": Key("uniform", str, choices=["uniform", "tip"],
+                       doc="polymer density rho: uniform (no field) or decaying from the tip (a field)"),
+        "density_value": Key(0.0, float, nonneg, "rho (uniform) or rho at the tip"),
+        "density_length": Key(20.0, float, pos, "tip density: decay length along z"),
+        "mobility": Key(1.0, float, pos, "M in d phi/dt = M lap(dF_eff/dphi)"),
+        "area_constraint": Key("none", str, choices=["none", "global", "local"]),
+        "local_rate": Key(1.0, float, pos, "local multiplier: ascent rate beta"),
+        "degree": Key(1, int, positive_int, "Lagrange degree of every field"),
+    },
+    "boundary": {
+        "base": Key("closed", str, choices=["closed", "reservoir"],
+                    doc="tube base z=0: closed (no flux) or a lipid reservoir (tube profile, mu=0)"),
+    },
+    "initial": {
+        "perturbation": Key(0.0, float, nonneg, "relative amplitude of a radius perturbation"),
+        "modes": Key(8, int, positive_int, "number of random axial modes in it"),
+        "seed": Key(1, int, nonneg, "seed of the perturbation (independent of MPI ranks)"),
+    },
+    "time": {
+        "t_end": Key(1.0, float, nonneg, "end time (0: report the initial state only)"),
+        "dt": Key(1.0, float, pos, "first time step"),
+        "dt_min": Key(1e-6, float, pos),
+        "dt_max": Key(1e6, float, pos),
+        "grow": Key(1.5, float, (lambda v: v >= 1, "must be >= 1")),
+        "shrink": Key(0.5, float, (lambda v: 0 < v < 1, "must be in (0, 1)")),
+        "grow_below_its": Key(4, int, nonneg, "grow dt when Newton needed at most this many its"),
+        "shrink_above_its": Key(8, int, positive_int, "shrink dt when Newton needed at least this many"),
+        "output_times": Key([], list, doc="times the stepper must hit exactly"),
+        "max_steps": Key(0, int, nonneg, "stop after this many steps (0: no limit)"),
+    },
+    "solver": {
+        "rtol": Key(1e-9, float, pos),
+        "atol": Key(1e-10, float, pos),
+        "max_it": Key(12, int, positive_int),
+        "petsc": Key({}, dict, doc="PETSc options without the leading '-'"),
+    },
+    "output": {
+        "fields": Key(["phi"], list, doc="fields written to XDMF: phi, Phi, mu, sigma, rho"),
+        "every": Key(1, int, positive_int, "write XDMF every N accepted steps"),
+        "progress": Key(True, bool, doc="one line per step on rank 0"),
+    },
+}
+
+ENERGETICS_SCHEMA = {
+    "scene": PDE_SCHEMA["scene"],
+    "energetics": {
+        "n_spheres": Key(8, int, positive_int, "spheres in the homogeneous chain"),
+        "dc0_max": Key(0.5, float, pos, "largest C0 - 2/3 (units 1/lambda)"),
+        "n_points": Key(201, int, positive_int),
+        "n_range": Key([2, 64], list, doc="range of N for C0c against N"),
+    },
+}
+
+OUTPUT_FIELDS = {"phi", "Phi", "mu", "sigma", "rho"}
+
+
+def available():
+    """{name: description} of the shipped scenes."""
+    out = {}
+    for f in sorted(SCENE_DIR.glob("*.toml")):
+        data = tomllib.loads(f.read_text())
+        out[f.stem] = data.get("scene", {}).get("description", "")
+    return out
+
+
+def load(name_or_path, overrides=()):
+    """Resolve a scene name or a TOML path plus ``KEY=VALUE`` overrides into a parameter dict."""
+    path = pathlib.Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise SceneError(f"scene file '{name_or_path}' not found")
+        source = str(path)
+    else:
+        path = SCENE_DIR / f"{name_or_path}.toml"
+        if not path.is_file():
+            raise SceneError(f"unknown scene '{name_or_path}' (known: {', '.join(available())})")
+        source = name_or_path
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise SceneError(f"cannot read scene file '{path}': {e.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"scene file '{path}' is not valid TOML: {e}") from None
+    data.setdefault("scene", {}).setdefault("name", path.stem)
+    for item in overrides:
+        _apply_override(data, item)
+    params = resolve(data)
+    params["scene"]["source"] = source
+    return params
+
+
+def _apply_override(data, item):
+    if "=" not in item:
+        raise SceneError(f"--set expects KEY=VALUE, got '{item}'")
+    key, raw = item.split("=", 1)
+    parts = key.strip().split(".")
+    if len(parts) != 2 or not all(parts):
+        raise SceneError(f"--set key '{key}' must look like section.key (e.g. model.eps)")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw  # a bare word: take it as a string (e.g. area_constraint=global)
+    data.setdefault(parts[0], {})
+    if not isinstance(data[parts[0]], dict):
+        raise SceneError(f"'{parts[0]}' is not a section")
+    data[parts[0]][parts[1]] = value
+
+
+def _typed(name, key, value):
+    kind = key.kind
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SceneError(f"{name} must be a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise SceneError(f"{name} must be finite, got {value!r}")
+    elif kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise SceneError(f"{name} must be an integer, got {value!r}")
+    elif kind is bool:
+        if not isinstance(value, bool):
+            raise SceneError(f"{name} must be true or false, got {value!r}")
+    elif kind is str:
+        if not isinstance(value, str):
+            raise SceneError(f"{name} must be a string, got {value!r}")
+    elif kind is list:
+        if not isinstance(value, list):
+            raise SceneError(f"{name} must be a list, got {value!r}")
+    elif kind is dict:
+        if not isinstance(value, dict):
+            raise SceneError(f"{name} must be a table, got {value!r}")
+    elif kind == "c0":
+        if isinstance(value, bool):
+            raise SceneError(f"{name} must be a number or 'x/lambda', got {value!r}")
+        if isinstance(value, (int, float)):
+            value = float(value)
+        elif not (isinstance(value, str) and re.fullmatch(r"\s*[-+]?[0-9.eE+-]+\s*/\s*lambda\s*", value)):
+            raise SceneError(f"{name} must be a number (1/length) or 'x/lambda', got {value!r}")
+    if key.choices and value not in key.choices:
+        raise SceneError(f"{name} must be one of {', '.join(key.choices)}; got {value!r}")
+    if key.check and not key.check[0](value):
+        raise SceneError(f"{name} {key.check[1]}, got {value!r}")
+    return value
+
+
+def resolve(data):
+    kind = data.get("scene", {}).get("kind", "pde")
+    schema = ENERGETICS_SCHEMA if kind == "energetics" else PDE_SCHEMA
+    params = {}
+    data = {k: v for k, v in data.items() if k != "derived"}
+    for section, values in data.items():
+        if section not in schema:
+            raise SceneError(f"unknown section '{section}' (known: {', '.join(schema)})")
+        if not isinstance(values, dict):
+            raise SceneError(f"'{section}' must be a table")
+        for k in values:
+            if k not in schema[section]:
+                raise SceneError(f"unknown key '{section}.{k}' (known in [{section}]: "
+                                 f"{', '.join(schema[section])})")
+    for section, keys in schema.items():
+        given = data.get(section, {})
+        params[section] = {k: _typed(f"{section}.{k}", key, given[k]) if k in given
+                           else copy.deepcopy(key.default) for k, key in keys.items()}
+    if kind == "pde":
+        _check_pde(params)
+    else:
+        e = params["energetics"]
+        if (len(e["n_range"]) != 2 or not all(isinstance(v, int) for v in e["n_range"])
+                or not 2 <= e["n_range"][0] < e["n_range"][1]):
+            raise SceneError("energetics.n_range must be [N_min, N_max] with 2 <= N_min < N_max")
+    return params
+
+
+def _check_pde(p):
+    g, m, t, h = p["geometry"], p["model"], p["time"], p["mesh"]
+    eps = m["eps"]
+    if g["fine_radius"] == 0.0:
+        g["fine_radius"] = 1.8 * g["radius"]
+    if g["fine_margin"] == 0.0:
+        g["fine_margin"] = 0.5 * g["radius"]
+    # the interface (a few eps wide) must fit inside the domain
+    room = 3.0 * eps
+    if g["shape"] == "tube":
+        if g["radius"] + room > g["domain_radius"]:
+            raise SceneError(f"geometry.radius={g['radius']:g} does not fit: radius + 3 eps must be "
+                             f"<= geometry.domain_radius={g['domain_radius']:g}")
+        if g["cap"] and not (g["radius"] < g["length"] <= g["domain_length"] - room):
+            raise SceneError(f"geometry.length={g['length']:g} must lie in (radius, domain_length - 3 eps]")
+        lam = g["radius"] / 2.0
+    else:
+        if g["radius"] + room > min(g["domain_radius"], g["domain_length"] / 2):
+            raise SceneError(f"geometry.radius={g['radius']:g} does not fit: radius + 3 eps must be "
+                             f"<= domain_radius and <= domain_length/2")
+        if p["boundary"]["base"] == "reservoir":
+            raise SceneError("boundary.base=reservoir needs geometry.shape=tube")
+        lam = g["radius"] / 3.0
+    if h["h"] > h["h_far"]:
+        raise SceneError(f"mesh.h={h['h']:g} must be <= mesh.h_far={h['h_far']:g}")
+    c0 = m["c0"]
+    c0_lambda = float(c0.split("/")[0]) if isinstance(c0, str) else c0 * lam
+    # derived values: recomputed on every load, ignored when read back from a file
+    p["derived"] = {"lambda": lam, "c0": c0_lambda / lam if isinstance(c0, str) else c0,
+                    "c0_lambda": c0_lambda}
+    if not t["dt_min"] <= t["dt"] <= t["dt_max"]:
+        raise SceneError(f"time.dt={t['dt']:g} must lie in [dt_min={t['dt_min']:g}, dt_max={t['dt_max']:g}]")
+    if t["grow_below_its"] >= t["shrink_above_its"]:
+        raise SceneError("time.grow_below_its must be < time.shrink_above_its")
+    for v in t["output_times"]:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0:
+            raise SceneError(f"time.output_times must be non-negative numbers, got {v!r}")
+    bad = set(p["output"]["fields"]) - OUTPUT_FIELDS
+    if bad:
+        raise SceneError(f"output.fields: unknown field(s) {', '.join(sorted(bad))} "
+                         f"(known: {', '.join(sorted(OUTPUT_FIELDS))})")
+    if "sigma" in p["output"]["fields"] and m["area_constraint"] != "local":
+        raise SceneError("output.fields: 'sigma' is a field only with model.area_constraint=local")
+    if "rho" in p["output"]["fields"] and m["density"] == "uniform":
+        raise SceneError("output.fields: 'rho' is a field only with model.density=tip")
+
+
+def to_toml(params):
+    """The resolved parameters as TOML (what ``show`` prints and what a run records)."""
+    lines = []
+    for section, values in params.items():
+        lines.append(f"[{section}]")
+        for k, v in values.items():
+            if isinstance(v, dict):
+                continue
+            lines.append(f"{k} = {_toml_value(v)}")
+        for k, v in values.items():
+            if isinstance(v, dict):
+                lines.append(f"[{section}.{k}]")
+                lines.extend(f"{kk} = {_toml_value(vv)}" for kk, vv in v.items())
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _toml_value(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return str(v)

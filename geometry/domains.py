@@ -1,0 +1,132 @@
+"""gmsh models of the computational domains (axisymmetric meridional half-plane).
+
+Coordinates: x = z (along the tube axis), y = r >= 0 (distance from the axis).
+Every domain is a rectangle [z0, z1] x [0, r_max] meshed with triangles that are
+fine (size ``h_fine``) in a box covering the places the membrane is and will go,
+and coarse (``h_far``) elsewhere, with a smooth ramp in between.
+
+Physical groups (the solver looks boundaries up by these names and tags):
+
+    surface 1 "domain"
+    curve   1 "axis"   r = 0        (symmetry axis; the 2*pi*r weight makes it natural)
+    curve   2 "wall"   r = r_max    (outer lateral wall, no flux)
+    curve   3 "base"   z = z0       (tube: the end that may be a lipid reservoir)
+    curve   4 "end"    z = z1       (beyond the tip)
+
+Runnable on its own, e.g.::
+
+    python geometry/domains.py tube --radius 15 --length 170 -o tube.msh
+    python geometry/domains.py sphere --radius 10 -o sphere.msh
+"""
+import argparse
+
+import gmsh
+
+AXIS, WALL, BASE, END = 1, 2, 3, 4
+BOUNDARY_NAMES = {AXIS: "axis", WALL: "wall", BASE: "base", END: "end"}
+
+
+def _rectangle(model, z0, z1, r_max, h_fine, h_far, fine_box, ramp, structured=False):
+    """Rectangle with named sides and a Box size field ``fine_box = (zmin, zmax, rmax)``.
+
+    ``structured``: a uniform right-triangle mesh of size ``h_fine`` everywhere instead (its
+    P1 Laplacian is the 5-point stencil, consistent to O(h^2), which the graded unstructured
+    mesh's is not pointwise)."""
+    occ = model.occ
+    surface = occ.addRectangle(z0, 0.0, 0.0, z1 - z0, r_max)
+    occ.synchronize()
+    # Identify the four sides by their centre of mass.
+    sides = {}
+    for dim, tag in model.getBoundary([(2, surface)], oriented=False):
+        zc, rc, _ = occ.getCenterOfMass(dim, tag)
+        if abs(rc) < 1e-9 * max(1.0, r_max):
+            sides[AXIS] = tag
+        elif abs(rc - r_max) < 1e-9 * max(1.0, r_max):
+            sides[WALL] = tag
+        elif abs(zc - z0) < 1e-9 * max(1.0, abs(z1 - z0)):
+            sides[BASE] = tag
+        else:
+            sides[END] = tag
+    model.addPhysicalGroup(2, [surface], 1)
+    model.setPhysicalName(2, 1, "domain")
+    for tag, curve in sides.items():
+        model.addPhysicalGroup(1, [curve], tag)
+        model.setPhysicalName(1, tag, BOUNDARY_NAMES[tag])
+
+    if structured:
+        for tag, curve in sides.items():
+            length = (z1 - z0) if tag in (AXIS, WALL) else r_max
+            model.mesh.setTransfiniteCurve(curve, max(2, int(round(length / h_fine)) + 1))
+        model.mesh.setTransfiniteSurface(surface, "Alternate")
+        model.mesh.generate(2)
+        return
+    zmin, zmax, rmax = fine_box
+    field = model.mesh.field
+    box = field.add("Box")
+    field.setNumber(box, "VIn", h_fine)
+    field.setNumber(box, "VOut", h_far)
+    field.setNumber(box, "XMin", zmin)
+    field.setNumber(box, "XMax", zmax)
+    field.setNumber(box, "YMin", -1.0)
+    field.setNumber(box, "YMax", rmax)
+    field.setNumber(box, "ZMin", -1.0)
+    field.setNumber(box, "ZMax", 1.0)
+    field.setNumber(box, "Thickness", ramp)
+    field.setAsBackgroundMesh(box)
+    gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
+    gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
+    gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
+    gmsh.option.setNumber("Mesh.Algorithm", 6)  # Frontal-Delaunay: well-shaped triangles
+    model.mesh.generate(2)
+
+
+def tube(model, radius, length, domain_length, domain_radius, h_fine, h_far,
+         fine_radius, fine_margin, structured=False):
+    """Tube of radius ``radius`` from z=0 to its tip at z=``length`` (cap included).
+
+    The fine box spans 0 <= r <= ``fine_radius`` (pearls swell beyond the tube radius,
+    necks close in on the axis) and 0 <= z <= length + ``fine_margin``.
+    """
+    zmax = min(domain_length, length + fine_margin)
+    _rectangle(model, 0.0, domain_length, domain_radius, h_fine, h_far,
+               (-1.0, zmax, min(fine_radius, domain_radius)), ramp=4.0 * h_far,
+               structured=structured)
+
+
+def sphere(model, radius, domain_half_length, domain_radius, h_fine, h_far, fine_margin,
+           structured=False):
+    """Closed sphere of radius ``radius`` centred on the axis at z=0 in a box."""
+    w = radius + fine_margin
+    _rectangle(model, -domain_half_length, domain_half_length, domain_radius, h_fine, h_far,
+               (-w, w, w), ramp=4.0 * h_far, structured=structured)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description="Write a domain mesh (.msh) with gmsh.")
+    p.add_argument("shape", choices=["tube", "sphere"])
+    p.add_argument("--radius", type=float, default=15.0)
+    p.add_argument("--length", type=float, default=170.0, help="tube tip position")
+    p.add_argument("--domain-length", type=float, default=200.0)
+    p.add_argument("--domain-radius", type=float, default=40.0)
+    p.add_argument("--h-fine", type=float, default=0.5)
+    p.add_argument("--h-far", type=float, default=2.0)
+    p.add_argument("-o", "--output", default=None)
+    a = p.parse_args(argv)
+    gmsh.initialize()
+    gmsh.option.setNumber("General.Terminal", 0)
+    gmsh.model.add(a.shape)
+    if a.shape == "tube":
+        tube(gmsh.model, a.radius, a.length, a.domain_length, a.domain_radius, a.h_fine,
+             a.h_far, fine_radius=1.8 * a.radius, fine_margin=0.5 * a.radius)
+    else:
+        sphere(gmsh.model, a.radius, a.domain_length / 2, a.domain_radius, a.h_fine, a.h_far,
+               fine_margin=0.3 * a.radius)
+    out = a.output or f"{a.shape}.msh"
+    gmsh.write(out)
+    n = len(gmsh.model.mesh.getNodes()[0])
+    gmsh.finalize()
+    print(f"wrote {out}: {n} nodes")
+
+
+if __name__ == "__main__":
+    main()
