@@ -147,7 +147,7 @@ def load(name_or_path, overrides=()):
     for item in overrides:
         _apply_override(data, item)
     params = resolve(data)
-    params["scene"]["source"] = source
+    params.setdefault("derived", {})["source"] = source
     return params
 
 

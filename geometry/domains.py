@@ -57,7 +57,7 @@ def _rectangle(model, z0, z1, r_max, h_fine, h_far, fine_box, ramp, structured=F
         for tag, curve in sides.items():
             length = (z1 - z0) if tag in (AXIS, WALL) else r_max
             model.mesh.setTransfiniteCurve(curve, max(2, int(round(length / h_fine)) + 1))
-        model.mesh.setTransfiniteSurface(surface, "Alternate")
+        model.mesh.setTransfiniteSurface(surface, "Left")
         model.mesh.generate(2)
         return
     zmin, zmax, rmax = fine_box

@@ -1,0 +1,64 @@
+"""Shared helpers: run the CLI in a subprocess (serial or under mpirun) and read its outputs."""
+import csv
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "mpi: run under mpirun -n 2 (./run.sh test does)")
+
+
+def cli(*args, ranks=1, check=True, timeout=600, cwd=None):
+    """python -m dolfinx_pearl ARGS, returning the CompletedProcess."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMPI_ALLOW_RUN_AS_ROOT="1",
+               OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", OMP_NUM_THREADS="1")
+    cmd = [sys.executable, "-m", "dolfinx_pearl", *map(str, args)]
+    if ranks > 1:
+        cmd = ["mpirun", "-n", str(ranks), "--oversubscribe"] + cmd
+    p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout, cwd=cwd or ROOT)
+    if check and p.returncode != 0:
+        raise AssertionError(f"exit {p.returncode}\nstdout:\n{p.stdout[-3000:]}\nstderr:\n{p.stderr[-3000:]}")
+    return p
+
+
+def summary(out):
+    return json.loads((pathlib.Path(out) / "summary.json").read_text())
+
+
+def history(out):
+    with open(pathlib.Path(out) / "history.csv") as f:
+        return list(csv.DictReader(f))
+
+
+SPHERE = """
+[scene]
+name = "small-sphere"
+[geometry]
+shape = "sphere"
+radius = 6.0
+domain_length = 20.0
+domain_radius = 10.0
+[mesh]
+h = 0.5
+h_far = 1.0
+[model]
+eps = 1.0
+c0 = 0.1
+[time]
+t_end = 20.0
+dt = 0.5
+"""
+
+
+@pytest.fixture
+def sphere_scene(tmp_path):
+    f = tmp_path / "sphere.toml"
+    f.write_text(SPHERE)
+    return f

@@ -1,0 +1,47 @@
+"""Serial and mpirun -n 2 runs of the same short scene agree in every history column."""
+import numpy as np
+import pytest
+
+from conftest import cli, history, summary
+
+COMPARED = ["step", "t", "dt", "newton_its", "energy_helfrich", "area", "volume", "sigma"]
+
+
+@pytest.mark.parametrize("constraint", ["none", "global"])
+def test_serial_and_two_ranks_agree(sphere_scene, tmp_path, constraint):
+    outs = {}
+    for ranks in (1, 2):
+        outs[ranks] = tmp_path / f"n{ranks}"
+        cli("run", sphere_scene, "--out", outs[ranks], "--set", f"model.area_constraint={constraint}",
+            ranks=ranks)
+    assert summary(outs[2])["ranks"] == 2
+    h1, h2 = history(outs[1]), history(outs[2])
+    assert len(h1) == len(h2)
+    for col in COMPARED:
+        a = np.array([float(r[col]) if r[col] != "" else 0.0 for r in h1])
+        b = np.array([float(r[col]) if r[col] != "" else 0.0 for r in h2])
+        scale = np.maximum(np.abs(a), 1e-300)
+        rel = np.max(np.abs(a - b) / scale) if col != "sigma" else np.max(np.abs(a - b)) / max(np.max(np.abs(a)), 1e-300)
+        assert rel < 1e-8, (col, rel)
+
+
+@pytest.mark.mpi
+def test_collective_run_in_process(tmp_path_factory):
+    """Under mpirun -n 2: the run is collective, conserves volume, and every rank agrees."""
+    from mpi4py import MPI
+    from dolfinx_pearl import run, scenes
+    from conftest import SPHERE
+    comm = MPI.COMM_WORLD
+    base = comm.bcast(str(tmp_path_factory.mktemp("mpi")) if comm.rank == 0 else None, root=0)
+    import pathlib
+    scene = pathlib.Path(base) / "sphere.toml"
+    if comm.rank == 0:
+        scene.write_text(SPHERE)
+    comm.barrier()
+    p = scenes.load(scene, ["time.t_end=5", "output.progress=false"])
+    s = run.run(p, pathlib.Path(base) / "out", comm=comm)
+    assert s["ranks"] == comm.size
+    assert s["status"] == "completed"
+    assert abs(s["volume_drift"]) < 1e-10
+    energies = comm.allgather(s["energy_helfrich"])
+    assert all(e == energies[0] for e in energies)

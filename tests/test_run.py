@@ -1,0 +1,132 @@
+"""End-to-end runs through the CLI: conservation, constraints, unknowns, failure, outputs."""
+import math
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import cli, history, summary
+
+
+def column(rows, name):
+    return np.array([float(r[name]) for r in rows])
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory, ):
+    """One short closed-sphere run per area constraint (shared by the tests below)."""
+    base = tmp_path_factory.mktemp("runs")
+    scene = base / "sphere.toml"
+    from conftest import SPHERE
+    scene.write_text(SPHERE)
+    out = {}
+    for kind in ("none", "global", "local"):
+        out[kind] = base / kind
+        cli("run", scene, "--out", out[kind], "--set", f"model.area_constraint={kind}",
+            "--set", "output.fields=['phi', 'mu']" if kind != "local" else "output.fields=['phi', 'sigma']")
+    return out
+
+
+def test_volume_conserved_to_1e10(runs):
+    for kind, out in runs.items():
+        rows = history(out)
+        assert len(rows) > 5
+        assert np.max(np.abs(column(rows, "volume_drift"))) < 1e-10, kind
+        assert summary(out)["status"] == "completed"
+
+
+def test_energy_non_increasing_without_constraint(runs):
+    e = column(history(runs["none"]), "energy_helfrich")
+    assert np.all(np.diff(e) <= 1e-9 * e[0]), np.diff(e)
+    assert e[-1] < e[0]
+    assert summary(runs["none"])["energy_monotone"]
+
+
+def test_global_constraint_holds_area(runs):
+    none, glob = history(runs["none"]), history(runs["global"])
+    drift_global = np.max(np.abs(column(glob, "area_drift")))
+    drift_none = np.max(np.abs(column(none, "area_drift")))
+    assert drift_global < 1e-4
+    assert drift_none > 10 * drift_global  # the constraint does something measurable
+    assert np.any(column(glob, "sigma") != 0.0)
+
+
+def test_local_constraint_reduces_area_drift(runs):
+    local = np.abs(column(history(runs["local"]), "area_drift"))
+    none = np.abs(column(history(runs["none"]), "area_drift"))
+    assert local[-1] < none[-1]
+
+
+def test_unknowns_are_only_what_the_scene_needs(runs, tmp_path):
+    n_none = summary(runs["none"])["unknowns"]
+    n_global = summary(runs["global"])["unknowns"]
+    n_local = summary(runs["local"])["unknowns"]
+    assert set(n_none) == {"phi", "Phi", "mu"}
+    assert set(n_global) == {"phi", "Phi", "mu", "sigma"} and n_global["sigma"] == 1
+    assert set(n_local) == {"phi", "Phi", "mu", "sigma"} and n_local["sigma"] == n_local["phi"]
+    # a density field exists only when C0 varies in space
+    out = tmp_path / "rho"
+    cli("run", runs["none"].parent / "sphere.toml", "--out", out, "--set", "model.density=tip",
+        "--set", "model.density_value=1.0", "--set", "model.c0_polymer=0.05", "--set", "time.t_end=0")
+    assert any(k.startswith("rho") for k in summary(out)["unknowns"])
+    assert summary(out)["unknowns_total"] == 3 * n_none["phi"]
+
+
+def test_xdmf_every_step_with_stable_names(runs):
+    rows = history(runs["none"])
+    with h5py.File(runs["none"] / "fields.h5", "r") as f:
+        assert set(f["Function"]) == {"phi", "mu"}
+        assert len(f["Function/phi"]) == len(rows)  # step 0 + every accepted step
+        phi = np.concatenate([f["Function/phi"][k][()].ravel() for k in f["Function/phi"]])
+        assert np.all(np.isfinite(phi))
+    with h5py.File(runs["local"] / "fields.h5", "r") as f:
+        assert set(f["Function"]) == {"phi", "sigma"}
+    for name in ("shape.png", "energy.png", "scene.toml"):
+        assert (runs["none"] / name).stat().st_size > 0
+
+
+def test_summary_keys(runs):
+    s = summary(runs["global"])
+    for key in ("status", "steps", "t", "wall_s", "ranks", "energy_helfrich_initial",
+                "energy_helfrich", "area_initial", "area", "volume_initial", "volume",
+                "peak_memory_mb", "unknowns", "parameters", "versions"):
+        assert key in s, key
+    assert s["t"] == pytest.approx(20.0) and s["ranks"] == 1
+
+
+def test_t_end_zero_reports_initial_state(sphere_scene, tmp_path):
+    cli("run", sphere_scene, "--out", tmp_path / "o", "--set", "time.t_end=0")
+    s = summary(tmp_path / "o")
+    assert s["steps"] == 0 and s["energy_helfrich"] == s["energy_helfrich_initial"]
+    assert len(history(tmp_path / "o")) == 1
+
+
+def test_snes_failure_at_dt_min_ends_failed_with_last_good_state(sphere_scene, tmp_path):
+    out = tmp_path / "fail"
+    p = cli("run", sphere_scene, "--out", out, "--set", "solver.max_it=1",
+            "--set", "time.dt=0.5", "--set", "time.dt_min=0.2", check=False)
+    assert p.returncode == 1
+    s = summary(out)
+    assert s["status"] == "failed" and "dt_min" in s["message"]
+    assert "Traceback" not in p.stderr
+    with h5py.File(out / "fields.h5", "r") as f:
+        assert len(f["Function/phi"]) == 1  # the initial (last good) state
+
+
+def test_reservoir_tube_runs_and_pearling_scene_defaults(tmp_path):
+    out = tmp_path / "tube"
+    cli("run", "tip-pearling", "--out", out, "--set", "geometry.radius=6", "--set", "geometry.length=30",
+        "--set", "geometry.domain_length=40", "--set", "geometry.domain_radius=14",
+        "--set", "mesh.h=1.0", "--set", "time.t_end=50")
+    rows = history(out)
+    assert summary(out)["status"] == "completed" and float(rows[-1]["t"]) == pytest.approx(50.0)
+    e = column(rows, "energy_helfrich")
+    assert e[-1] < e[0]
+
+
+def test_refuses_non_empty_output(sphere_scene, tmp_path):
+    out = tmp_path / "o"
+    cli("run", sphere_scene, "--out", out, "--set", "time.t_end=0")
+    p = cli("run", sphere_scene, "--out", out, "--set", "time.t_end=0", check=False)
+    assert p.returncode == 2 and "not empty" in p.stderr and "--overwrite" in p.stderr
+    cli("run", sphere_scene, "--out", out, "--set", "time.t_end=0", "--overwrite")
