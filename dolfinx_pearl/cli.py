@@ -5,6 +5,7 @@ Arguments with a single leading dash that this CLI does not know (-snes_monitor,
 -ksp_type gmres, ...) are handed to PETSc.
 """
 import argparse
+import os
 import pathlib
 import sys
 
@@ -59,6 +60,9 @@ def main(argv=None):
     cli_args, petsc_args = _split_petsc(argv)
     if not cli_args or cli_args[0] not in ("run", "list", "show", "-h", "--help"):
         cli_args = ["run"] + cli_args
+    # The XDMF writer keeps its HDF5 file open for the whole run; without this HDF5 locks it
+    # and nobody (h5py, ParaView) can look at a run that is still going.
+    os.environ.setdefault("HDF5_USE_FILE_LOCKING", "FALSE")
     import petsc4py
     petsc4py.init([sys.argv[0]] + petsc_args)  # before dolfinx imports PETSc
     from mpi4py import MPI

@@ -101,41 +101,33 @@ def _fmt(v):
 class FieldWriter:
     """XDMF series of the fields the scene asks for, each a P1 function with a stable name.
 
-    dolfinx rewrites the XML after every write_function; the HDF5 file is flushed after
-    every step so that h5py and ParaView can read a run that is still going.
+    The file is closed after every step and reopened in append mode for the next one: the
+    HDF5 data and the XML index on disk are then complete after each step, so h5py and ParaView
+    can read a run that is still going (dolfinx 0.5's XDMFFile has no flush).
     """
 
     def __init__(self, comm, path, model, names):
-        self.model = model
-        self.functions = {}
         from dolfinx import fem
+        self.comm, self.path, self.model = comm, path, model
+        self.functions = {}
         for name in names:
             if name == "rho":
                 self.functions[name] = model.rho
                 continue
             V, _ = model.sub_maps[model.field_names.index(name)]
             self.functions[name] = fem.Function(V, name=name)
-        self.file = compat.xdmf_file(comm, path, "w")
-        self.file.write_mesh(model.mesh)
+        with compat.xdmf_file(comm, path, "w") as f:
+            f.write_mesh(model.mesh)
 
     def write(self, t):
-        for name, f in self.functions.items():
-            if name != "rho":
-                f.x.array[:] = self.model.field(name)
-            self.file.write_function(f, t)
-        self.flush()
-
-    def flush(self):
-        # the XDMF writer keeps the HDF5 file open; closing and reopening it per step would
-        # rewrite the mesh, so the HDF5 library is asked to flush instead
-        import h5py  # noqa: F401  (h5py shares the HDF5 library; flushing goes through dolfinx)
-        try:
-            self.file.flush()  # not in every dolfinx release
-        except AttributeError:
-            pass
+        with compat.xdmf_file(self.comm, self.path, "a") as f:
+            for name, fn in self.functions.items():
+                if name != "rho":
+                    fn.x.array[:] = self.model.field(name)
+                f.write_function(fn, t)
 
     def close(self):
-        self.file.close()
+        pass
 
 
 def gather_phi(model):
