@@ -17,8 +17,6 @@ from . import compat
 HISTORY_COLUMNS = ["step", "t", "dt", "newton_its", "linear_its", "wall_s", "energy_helfrich",
                    "area", "volume", "area_drift", "volume_drift", "sigma", "snes_fnorm",
                    "rejected_steps"]
-RUN_FILES = ("fields.xdmf", "fields.h5", "history.csv", "summary.json", "scene.toml",
-             "shape.png", "energy.png")
 
 
 class OutputError(RuntimeError):
@@ -125,9 +123,6 @@ class FieldWriter:
                 if name != "rho":
                     fn.x.array[:] = self.model.field(name)
                 f.write_function(fn, t)
-
-    def close(self):
-        pass
 
 
 def gather_phi(model):

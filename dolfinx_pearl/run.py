@@ -172,7 +172,6 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD):
         last = history.rows[-1] if history.rows else None
         if last is not None and last["step"] % p["output"]["every"] != 0:
             writer.write(last["t"])  # the last good state is always in the series
-        writer.close()
         history.close()
 
     mem = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.SUM)

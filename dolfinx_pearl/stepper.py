@@ -124,7 +124,6 @@ class BorderedProblem:
         self.border_b.scale(-1.0)
         fem_petsc.set_bc(self.border_b, self.model.bcs, scale=0.0)
         self.inner_ksp.setOperators(self.fem.A)
-        self.factorised = False
 
     # shell matrix: y = [[J, b], [c^T, 0]] x
     def mult(self, mat, x, y):

@@ -1,6 +1,5 @@
 """Tests for dolfinx_pearl.energetics (sharp-interface Fig. 4c of Campelo & Hernandez-Machado 2007)."""
 import json
-import math
 import pathlib
 import subprocess
 import sys

@@ -1,5 +1,4 @@
 """End-to-end runs through the CLI: conservation, constraints, unknowns, failure, outputs."""
-import math
 
 import h5py
 import numpy as np

@@ -31,7 +31,7 @@ def main():
     wall = time.perf_counter() - t0
     s = json.loads((out / "summary.json").read_text())
     result = {"command": " ".join(["mpirun", "-n", str(a.ranks), "python", "-m", "dolfinx_pearl"] +
-                                  [x for x in cmd[cmd.index("tip-pearling"):] if x != str(out)]),
+                                  [x for x in cmd[cmd.index("tip-pearling"):] if x not in (str(out), "--out")]),
               "wall_s_process": wall, "wall_s_run": s["wall_s"], "status": s["status"],
               "steps": s["steps"], "t": s["t"], "newton_its_total": s["newton_its_total"],
               "newton_its_per_step": s["newton_its_total"] / max(s["steps"], 1),
