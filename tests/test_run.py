@@ -129,3 +129,31 @@ def test_refuses_non_empty_output(sphere_scene, tmp_path):
     p = cli("run", sphere_scene, "--out", out, "--set", "time.t_end=0", check=False)
     assert p.returncode == 2 and "not empty" in p.stderr and "--overwrite" in p.stderr
     cli("run", sphere_scene, "--out", out, "--set", "time.t_end=0", "--overwrite")
+
+
+def test_sigterm_stops_at_a_step_boundary(sphere_scene, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from conftest import ROOT
+    out = tmp_path / "term"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "dolfinx_pearl", "run", str(sphere_scene), "--out",
+                             str(out), "--set", "time.t_end=1e9", "--set", "time.dt_max=0.5"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if (out / "history.csv").exists() and len((out / "history.csv").read_text().splitlines()) > 4:
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    s = summary(out)
+    assert s["status"] == "interrupted" and "SIGTERM" in s["message"]
+    rows = history(out)
+    with h5py.File(out / "fields.h5", "r") as f:
+        assert len(f["Function/phi"]) == len(rows)  # the last state is in the series
+    assert "Traceback" not in err
