@@ -44,10 +44,6 @@ def mesh_from_gmsh(model, comm, gdim):
     return out[0], out[1], out[2]
 
 
-def create_connectivity(mesh, d0, d1):
-    mesh.topology.create_connectivity(d0, d1)
-
-
 def owned_size(V):
     """Number of dofs (blocks) this rank owns in V."""
     return V.dofmap.index_map.size_local * V.dofmap.index_map_bs

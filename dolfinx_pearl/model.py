@@ -228,16 +228,21 @@ from mpi4py import MPI  # noqa: E402
 _SUM = MPI.SUM
 
 
-def capsule_distance(radius, tip, cap=True):
+def capsule_distance(radius, tip, cap=True, radius_of_z=None):
     """Signed distance (positive outside) to a tube of ``radius`` along the axis ending at z=tip
-    with a hemispherical cap (or, with ``cap=False``, an open tube along the whole axis)."""
+    with a hemispherical cap (or, with ``cap=False``, an open tube along the whole axis).
+
+    ``radius_of_z`` (optional) modulates the tube radius along z; the cap keeps the radius the
+    tube has where it starts (a distance only approximately, which is all a perturbation needs).
+    """
+    R = radius_of_z or (lambda z: radius)
     zc = tip - radius
 
     def d(x):
         z, r = x[0], x[1]
         if not cap:
-            return r - radius
-        return np.where(z <= zc, r - radius, np.sqrt((z - zc) ** 2 + r ** 2) - radius)
+            return r - R(z)
+        return np.where(z <= zc, r - R(z), np.sqrt((z - zc) ** 2 + r ** 2) - R(np.minimum(z, zc)))
     return d
 
 

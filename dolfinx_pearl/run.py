@@ -28,27 +28,22 @@ def initial_phi(p):
     g, ini, eps = p["geometry"], p["initial"], p["model"]["eps"]
     if g["shape"] == "sphere":
         return M.tanh_profile(M.sphere_distance(g["radius"]), eps)
-    amplitude = ini["perturbation"]
-    if amplitude == 0.0:
-        return M.tanh_profile(M.capsule_distance(g["radius"], g["length"], g["cap"]), eps)
+    radius_of_z = _perturbed_radius(g, ini) if ini["perturbation"] > 0.0 else None
+    distance = M.capsule_distance(g["radius"], g["length"], g["cap"], radius_of_z)
+    return M.tanh_profile(distance, eps)
+
+
+def _perturbed_radius(g, ini):
+    """r0 (1 + a sum_k c_k cos(pi k z / L + theta_k)), c_k and theta_k drawn from the seed."""
     rng = np.random.default_rng(ini["seed"])
     k = np.arange(1, ini["modes"] + 1)
     coeff = rng.standard_normal(ini["modes"]) / math.sqrt(ini["modes"])
     phase = rng.uniform(0, 2 * math.pi, ini["modes"])
-    L = g["length"]
 
-    def radius(z):
-        wave = np.cos(np.pi * np.outer(z, k) / L + phase) @ coeff
-        return g["radius"] * (1.0 + amplitude * wave)
-
-    def phi(x):
-        z, r = x[0], x[1]
-        R = radius(z)
-        zc = g["length"] - g["radius"]
-        d = np.where(z <= zc, r - R, np.sqrt((z - zc) ** 2 + r ** 2) - radius(np.minimum(z, zc))) \
-            if g["cap"] else r - R
-        return np.tanh(d / (M.SQRT2 * eps))
-    return phi
+    def radius_of_z(z):
+        wave = np.cos(np.pi * np.outer(z, k) / g["length"] + phase) @ coeff
+        return g["radius"] * (1.0 + ini["perturbation"] * wave)
+    return radius_of_z
 
 
 def density_function(p):
@@ -129,15 +124,12 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD):
     status, message = "completed", ""
     stepper = None
     try:
-        stepper = S.TimeStepper(model, None, initial_solver, p["time"], area_target=None)
-        stepper.initialise()
+        S.compute_initial_state(model, initial_solver)
         area0 = model.assemble(model.area_form)
         volume0 = model.assemble(model.volume_form)
-        stepper.area_target = area0
-        if model.constraint == "global":
-            stepper.solver = S.NewtonSolver(S.BorderedProblem(fem_problem, area0), p["solver"])
-        else:
-            stepper.solver = initial_solver
+        solver = (S.NewtonSolver(S.BorderedProblem(fem_problem, area0), p["solver"])
+                  if model.constraint == "global" else initial_solver)
+        stepper = S.TimeStepper(model, solver, p["time"], area_target=area0)
 
         def record(info):
             e = model.helfrich_energy()

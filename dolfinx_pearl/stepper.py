@@ -212,6 +212,15 @@ class StepFailed(RuntimeError):
     pass
 
 
+def compute_initial_state(model, initial_solver):
+    """Phi and mu of the initial phi: one solve with dt = 0 (then phi = phi_n exactly)."""
+    model.dt.value = 0.0
+    ok, _, _, _ = initial_solver.solve()
+    if not ok:
+        raise StepFailed("the initial state could not be computed (SNES diverged at dt = 0)")
+    model.u_n.x.array[:] = model.u.x.array
+
+
 class TimeStepper:
     """Adaptive backward Euler: grow dt on easy convergence, reject and retry on failure.
 
@@ -219,21 +228,13 @@ class TimeStepper:
     restored and dt is cut, down to dt_min, below which the run stops with StepFailed.
     """
 
-    def __init__(self, model, solver, initial_solver, time_params, area_target):
-        self.model, self.solver, self.initial_solver = model, solver, initial_solver
+    def __init__(self, model, solver, time_params, area_target):
+        self.model, self.solver = model, solver
         self.tp, self.area_target = time_params, area_target
         self.t, self.step, self.dt = 0.0, 0, time_params["dt"]
         self.rejected = 0
         self.stop_requested = False
         self._sigma_n = None
-
-    def initialise(self):
-        """Phi and mu of the initial phi: one solve with dt = 0 (then phi = phi_n exactly)."""
-        self.model.dt.value = 0.0
-        ok, its, _, _ = self.initial_solver.solve()
-        if not ok:
-            raise StepFailed("the initial state could not be computed (SNES diverged at dt = 0)")
-        self.model.u_n.x.array[:] = self.model.u.x.array
 
     def targets(self):
         out = sorted(t for t in self.tp["output_times"] if 0 < t < self.tp["t_end"])
