@@ -60,3 +60,11 @@ def vector(u):
 
 def xdmf_file(comm, path, mode):
     return dolfinx.io.XDMFFile(comm, str(path), mode)
+
+
+def cell_dofs(V):
+    """(cells, dofs per cell) array of the dofs of each local cell."""
+    dofs = V.dofmap.list
+    if LEGACY:  # an AdjacencyList
+        return dofs.array.reshape(-1, V.dofmap.dof_layout.num_dofs)
+    return dofs

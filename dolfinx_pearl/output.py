@@ -17,6 +17,7 @@ from . import compat
 HISTORY_COLUMNS = ["step", "t", "dt", "newton_its", "linear_its", "wall_s", "energy_helfrich",
                    "area", "volume", "area_drift", "volume_drift", "sigma", "snes_fnorm",
                    "rejected_steps"]
+PEARL_COLUMNS = ["n_pearls", "min_neck", "connected"]  # when the scene tracks pearls
 
 
 class OutputError(RuntimeError):
@@ -71,18 +72,19 @@ def _jsonable(v):
 class History:
     """history.csv, one row per accepted step (step 0 = the initial state), flushed per row."""
 
-    def __init__(self, comm, path):
+    def __init__(self, comm, path, extra_columns=()):
         self.comm, self.rows = comm, []
+        self.columns = HISTORY_COLUMNS + list(extra_columns)
         self.file = open(path, "w", newline="") if comm.rank == 0 else None
         if self.file:
             self.writer = csv.writer(self.file)
-            self.writer.writerow(HISTORY_COLUMNS)
+            self.writer.writerow(self.columns)
             self.file.flush()
 
     def append(self, row):
         self.rows.append(row)
         if self.file:
-            self.writer.writerow([_fmt(row.get(c, "")) for c in HISTORY_COLUMNS])
+            self.writer.writerow([_fmt(row.get(c, "")) for c in self.columns])
             self.file.flush()
 
     def close(self):
@@ -126,16 +128,24 @@ class FieldWriter:
 
 
 def gather_phi(model):
-    """(points (n,2), phi (n,)) of the owned P1 dofs of phi on rank 0 (None elsewhere)."""
+    """(points (n,2), phi (n,), triangles (m,3)) of the whole P1 phi on rank 0, in global dof
+    numbering (None elsewhere): what the shape analysis and the plots need."""
     V, dofs = model.sub_maps[0]
-    n = compat.owned_size(V)
-    xy = V.tabulate_dof_coordinates()[:n, :2]
-    vals = model.u.x.array[dofs[:n]]
-    comm = model.mesh.comm
-    xs, vs = comm.gather(xy, root=0), comm.gather(vals, root=0)
-    if comm.rank != 0:
-        return None, None
-    return np.concatenate(xs), np.concatenate(vs)
+    im = V.dofmap.index_map
+    n = im.size_local
+    l2g = im.local_to_global(np.arange(n + im.num_ghosts, dtype=np.int32))
+    ncells = model.mesh.topology.index_map(model.mesh.topology.dim).size_local
+    parts = (l2g[:n], V.tabulate_dof_coordinates()[:n, :2], model.u.x.array[dofs[:n]],
+             l2g[compat.cell_dofs(V)[:ncells]])
+    gathered = model.mesh.comm.gather(parts, root=0)
+    if gathered is None:
+        return None, None, None
+    idx = np.concatenate([g[0] for g in gathered])
+    points = np.empty((im.size_global, 2))
+    phi = np.empty(im.size_global)
+    points[idx] = np.concatenate([g[1] for g in gathered])
+    phi[idx] = np.concatenate([g[2] for g in gathered])
+    return points, phi, np.concatenate([g[3] for g in gathered])
 
 
 def plot_shape(path, points, phi, title):
@@ -175,6 +185,58 @@ def plot_energy(path, rows, title):
     ax.set_ylabel("Helfrich energy (kappa = 1)")
     ax.set_title(title)
     ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_strip(path, snapshots, title, r_max=None):
+    """Snapshots of the membrane contour over time, mirrored about the axis, one row each
+    (the paper's Figs. 2b, 3b, 4b)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+    segs = [np.asarray(s, dtype=float).reshape(-1, 2, 2) for _, s in snapshots]
+    allpts = np.concatenate([s.reshape(-1, 2) for s in segs if s.size] or [np.zeros((1, 2))])
+    z0, z1 = allpts[:, 0].min(), allpts[:, 0].max()
+    rm = r_max or max(allpts[:, 1].max(), 1e-12)
+    aspect = 2 * rm / max(z1 - z0, 1e-12)
+    fig, axes = plt.subplots(len(snapshots), 1, squeeze=False,
+                             figsize=(10, max(1.5, len(snapshots) * (10 * aspect + 0.35))))
+    for ax, (t, _), s in zip(axes[:, 0], snapshots, segs):
+        mirrored = s.copy()
+        mirrored[:, :, 1] *= -1
+        ax.add_collection(LineCollection(np.concatenate([s, mirrored]), colors="k", linewidths=0.8))
+        ax.set_xlim(z0 - 1, z1 + 1)
+        ax.set_ylim(-rm * 1.05, rm * 1.05)
+        ax.set_aspect("equal")
+        ax.set_yticks([])
+        ax.text(0.005, 0.5, f"t = {t:.3g}", transform=ax.transAxes, fontsize=8, va="center")
+    axes[-1, 0].set_xlabel("z")
+    axes[0, 0].set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_pearls(path, rows, title):
+    """Number of pearls and the smallest neck radius against time."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    t = np.array([float(r["t"]) for r in rows])
+    n = np.array([float(r.get("n_pearls", 0) or 0) for r in rows])
+    neck = np.array([float(r["min_neck"]) if r.get("min_neck", "") != "" else np.nan for r in rows])
+    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(6, 5))
+    a1.step(t, n, where="post")
+    a1.set_ylabel("pearls")
+    a2.plot(t, neck, "-o", ms=2)
+    a2.set_ylabel("smallest neck radius")
+    a2.set_xlabel("t")
+    a1.set_title(title)
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -13,6 +13,7 @@ import numpy as np
 from mpi4py import MPI
 
 from . import output, scenes
+from .pearls import PearlTracker
 
 
 def log(comm, msg):
@@ -44,6 +45,34 @@ def _perturbed_radius(g, ini):
         wave = np.cos(np.pi * np.outer(z, k) / g["length"] + phase) @ coeff
         return g["radius"] * (1.0 + ini["perturbation"] * wave)
     return radius_of_z
+
+
+def relax_profile(model, solver, p, log):
+    """Let the sampled tanh profile settle into the mesh's own equilibrium profile.
+
+    A tanh sampled at the nodes is not a discrete equilibrium: its discrete Phi is O((h/eps)^2)
+    across the whole membrane, a spurious energy proportional to the area that swamps the
+    bending energy as eps/R falls (results/oracles/).  The model's own dynamics removes it on
+    the interface time scale eps^2/M, while the shape moves on the far slower scale R^6/(M eps^4),
+    so a few eps^2/M of backward Euler (no constraint, volume exactly conserved) give the
+    initial state; the run's clock starts after it.
+    """
+    from . import stepper as S
+    tau = p["model"]["eps"] ** 2 / p["model"]["mobility"]
+    duration = p["initial"]["relax"] * tau
+    if duration <= 0:
+        return
+    tp = dict(p["time"], t_end=duration, dt=0.01 * tau, dt_min=1e-4 * tau, dt_max=tau,
+              output_times=[], max_steps=0)
+    relaxer = S.TimeStepper(model, solver, tp, area_target=model.assemble(model.area_form))
+    e0 = model.helfrich_energy()
+    try:
+        relaxer.run(lambda info: None)
+    except S.StepFailed as e:
+        raise S.StepFailed(f"relaxing the initial profile failed ({e}); initial.relax = 0 "
+                           "starts from the sampled profile") from None
+    log(f"initial profile relaxed for {duration:.3g} ({relaxer.step} steps): "
+        f"E {e0:.6g} -> {model.helfrich_energy():.6g}")
 
 
 def density_function(p):
@@ -120,11 +149,16 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD):
               f"(C0 lambda = {p['derived']['c0_lambda']:.4g}), area constraint: {model.constraint}")
 
     writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p["output"]["fields"])
-    history = output.History(comm, out_dir / "history.csv")
+    track = p["output"]["pearls"] and p["geometry"]["shape"] == "tube"
+    tracker = PearlTracker(model, p["time"]["t_end"]) if track else None
+    history = output.History(comm, out_dir / "history.csv",
+                             output.PEARL_COLUMNS if track else ())
     status, message = "completed", ""
-    stepper = None
+    stepper, have_state = None, False
     try:
         S.compute_initial_state(model, initial_solver)
+        have_state = True
+        relax_profile(model, initial_solver, p, log=lambda m: log(comm, m))
         area0 = model.assemble(model.area_form)
         volume0 = model.assemble(model.volume_form)
         solver = (S.NewtonSolver(S.BorderedProblem(fem_problem, area0), p["solver"])
@@ -140,13 +174,16 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD):
                        sigma=float(model.sigma.value) if model.sigma is not None else "",
                        wall_s=time.perf_counter() - wall0,
                        rejected_steps=info.get("rejected", 0))
+            if tracker:
+                row.update(tracker(info["t"]))
             history.append(row)
             if info["step"] % p["output"]["every"] == 0 or info.get("final"):
                 writer.write(info["t"])
             if p["output"]["progress"] and info["step"] > 0:
                 log(comm, f"step {info['step']:5d}  t={info['t']:.5g}  dt={info['dt']:.3g}  "
                           f"newton={info['newton_its']}  E={e:.6g}  dA/A={row['area_drift']:+.2e}  "
-                          f"dV/V={row['volume_drift']:+.2e}")
+                          f"dV/V={row['volume_drift']:+.2e}"
+                          + (f"  pearls={row['n_pearls']}" if "n_pearls" in row else ""))
             return row
 
         first = record(dict(step=0, t=0.0, dt=0.0, newton_its=0, linear_its=0, snes_fnorm=0.0))
@@ -164,6 +201,8 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD):
         last = history.rows[-1] if history.rows else None
         if last is not None and last["step"] % p["output"]["every"] != 0:
             writer.write(last["t"])  # the last good state is always in the series
+        elif last is None and have_state:
+            writer.write(0.0)  # failed while relaxing the profile: its last accepted state
         history.close()
 
     mem = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.SUM)
@@ -181,12 +220,17 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD):
         energy_monotone=bool(all(b["energy_helfrich"] <= a["energy_helfrich"] * (1 + 1e-9) + 1e-12
                                  for a, b in zip(rows, rows[1:]))),
     )
-    points, phi = output.gather_phi(model)
+    if tracker:
+        summary.update(comm.bcast(tracker.finish(summary["t"]) if comm.rank == 0 else None))
+    points, phi, _ = output.gather_phi(model)
     if comm.rank == 0:
         title = f"{name}: t = {summary['t']:.4g}" + (
             f", E = {summary['energy_helfrich']:.4g}" if rows else " (no state computed)")
         output.plot_shape(out_dir / "shape.png", points, phi, title)
         output.plot_energy(out_dir / "energy.png", rows, name)
+        if tracker:
+            output.plot_strip(out_dir / "strip.png", tracker.snapshots, f"{name}: membrane over time")
+            output.plot_pearls(out_dir / "pearls.png", rows, name)
         output.write_json_atomic(out_dir / "summary.json", summary)
     log(comm, f"{name}: {status}{' (' + message + ')' if message else ''}; {summary['steps']} steps, "
               f"t={summary['t']:.6g}, wall {summary['wall_s']:.1f} s -> {out_dir}")

@@ -75,6 +75,9 @@ PDE_SCHEMA = {
         "perturbation": Key(0.0, float, nonneg, "relative amplitude of a radius perturbation"),
         "modes": Key(8, int, positive_int, "number of random axial modes in it"),
         "seed": Key(1, int, nonneg, "seed of the perturbation (independent of MPI ranks)"),
+        "relax": Key(5.0, float, nonneg,
+                     "evolve the sampled tanh profile for this time, in units of eps^2/M, "
+                     "before t = 0 so the interface settles into the discrete profile (0: off)"),
     },
     "time": {
         "t_end": Key(1.0, float, nonneg, "end time (0: report the initial state only)"),
@@ -98,6 +101,8 @@ PDE_SCHEMA = {
         "fields": Key(["phi"], list, doc="fields written to XDMF: phi, Phi, mu, sigma, rho"),
         "every": Key(1, int, positive_int, "write XDMF every N accepted steps"),
         "progress": Key(True, bool, doc="one line per step on rank 0"),
+        "pearls": Key(True, bool, doc="tubes: find pearls and necks every step (history, summary, "
+                                      "figures)"),
     },
 }
 

@@ -7,17 +7,28 @@ from conftest import cli, history, summary
 COMPARED = ["step", "t", "dt", "newton_its", "energy_helfrich", "area", "volume", "sigma"]
 
 
-@pytest.mark.parametrize("constraint", ["none", "global"])
-def test_serial_and_two_ranks_agree(sphere_scene, tmp_path, constraint):
+TUBE = ["--set", "geometry.radius=6", "--set", "geometry.length=30", "--set", "geometry.domain_length=40",
+        "--set", "geometry.domain_radius=14", "--set", "mesh.h=1.0", "--set", "time.t_end=500",
+        "--set", "initial.perturbation=0.15"]
+
+
+@pytest.mark.parametrize("case", ["sphere-none", "sphere-global", "tube-none"])
+def test_serial_and_two_ranks_agree(sphere_scene, tmp_path, case):
+    shape, constraint = case.split("-")
+    args = [sphere_scene] if shape == "sphere" else ["tip-pearling"] + TUBE
     outs = {}
     for ranks in (1, 2):
         outs[ranks] = tmp_path / f"n{ranks}"
-        cli("run", sphere_scene, "--out", outs[ranks], "--set", f"model.area_constraint={constraint}",
+        cli("run", *args, "--out", outs[ranks], "--set", f"model.area_constraint={constraint}",
             ranks=ranks)
     assert summary(outs[2])["ranks"] == 2
     h1, h2 = history(outs[1]), history(outs[2])
     assert len(h1) == len(h2)
-    for col in COMPARED:
+    compared = COMPARED + (["n_pearls", "min_neck"] if shape == "tube" else [])
+    if shape == "tube":  # the pearl analysis sees the whole membrane whatever the partition
+        assert float(h1[-1]["min_neck"]) > 0
+        assert np.allclose(summary(outs[1])["necks"], summary(outs[2])["necks"], rtol=1e-8, atol=0)
+    for col in compared:
         a = np.array([float(r[col]) if r[col] != "" else 0.0 for r in h1])
         b = np.array([float(r[col]) if r[col] != "" else 0.0 for r in h2])
         scale = np.maximum(np.abs(a), 1e-300)

@@ -102,7 +102,7 @@ def test_t_end_zero_reports_initial_state(sphere_scene, tmp_path):
 
 def test_snes_failure_at_dt_min_ends_failed_with_last_good_state(sphere_scene, tmp_path):
     out = tmp_path / "fail"
-    p = cli("run", sphere_scene, "--out", out, "--set", "solver.max_it=1",
+    p = cli("run", sphere_scene, "--out", out, "--set", "solver.max_it=1", "--set", "initial.relax=0",
             "--set", "time.dt=0.5", "--set", "time.dt_min=0.2", check=False)
     assert p.returncode == 1
     s = summary(out)
@@ -110,6 +110,16 @@ def test_snes_failure_at_dt_min_ends_failed_with_last_good_state(sphere_scene, t
     assert "Traceback" not in p.stderr
     with h5py.File(out / "fields.h5", "r") as f:
         assert len(f["Function/phi"]) == 1  # the initial (last good) state
+
+
+def test_failure_while_relaxing_the_profile_is_reported(sphere_scene, tmp_path):
+    out = tmp_path / "fail"
+    p = cli("run", sphere_scene, "--out", out, "--set", "solver.max_it=1", check=False)
+    assert p.returncode == 1
+    s = summary(out)
+    assert s["status"] == "failed" and "relaxing the initial profile" in s["message"]
+    with h5py.File(out / "fields.h5", "r") as f:
+        assert len(f["Function/phi"]) == 1
 
 
 def test_reservoir_tube_runs_and_pearling_scene_defaults(tmp_path):

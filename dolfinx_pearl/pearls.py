@@ -1,0 +1,59 @@
+"""Pearl analysis of a running simulation: every accepted step, on rank 0.
+
+The numerics live in analysis.py (numpy, serial); this module feeds it the gathered P1 field,
+keeps what the run reports (per-step pearl count and smallest neck for history.csv, the pearl
+list and the order of appearance for summary.json) and a few snapshots of the membrane contour
+for the strip figure.
+"""
+import numpy as np
+
+from . import analysis, output
+
+
+class PearlTracker:
+    def __init__(self, model, t_end, snapshots=8):
+        self.model = model
+        self.history = []                      # PearlAnalysis per accepted step (rank 0)
+        self.snapshot_times = list(np.linspace(0.0, t_end, snapshots + 1)) if t_end > 0 else [0.0]
+        self.snapshots = []                    # (t, contour segments)
+        self.last = None
+
+    def __call__(self, t):
+        """Analyse the current state; the history columns (blank on ranks > 0)."""
+        points, phi, cells = output.gather_phi(self.model)
+        if points is None:
+            return {}
+        profile, pa = analysis.analyse(points, phi, cells=cells, t=t)
+        self.history.append(pa)
+        self.last = (profile, pa)
+        if self.snapshot_times and t >= self.snapshot_times[0] * (1 - 1e-12):
+            while self.snapshot_times and t >= self.snapshot_times[0] * (1 - 1e-12):
+                self.snapshot_times.pop(0)
+            self.snapshots.append((t, profile.segments))
+        return dict(n_pearls=pa.n_pearls,
+                    min_neck=pa.min_neck_radius if pa.min_neck_radius is not None else "",
+                    connected=int(pa.connected))
+
+    def finish(self, t):
+        """Summary entries; makes sure the final state is among the snapshots."""
+        if not self.history:
+            return {}
+        if not self.snapshots or self.snapshots[-1][0] < t:
+            self.snapshots.append((t, self.last[0].segments))
+        pa = self.history[-1]
+        order = analysis.pearl_order(self.history)
+        return {
+            "n_pearls": pa.n_pearls,
+            "pearls": analysis.to_dict(pa.pearls),
+            "necks": analysis.to_dict(pa.necks),
+            "min_neck_radius": analysis.to_dict(pa.min_neck_radius),
+            "connected": pa.connected,
+            "first_pearl_neck_ratio": analysis.to_dict(pa.first_pearl_neck_ratio),
+            "largest_pearl_radius": pa.largest_pearl_radius,
+            "smallest_pearl_radius": pa.smallest_pearl_radius,
+            "pearl_size_ratio": (pa.largest_pearl_radius / pa.smallest_pearl_radius
+                                 if pa.n_pearls else None),
+            "tube_radius": pa.tube_radius,
+            "pearl_order": analysis.to_dict(order),
+            "pearls_tip_first": order.tip_first,
+        }
