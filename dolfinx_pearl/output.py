@@ -12,7 +12,6 @@ import shutil
 
 import numpy as np
 
-from . import compat
 
 HISTORY_COLUMNS = ["step", "t", "dt", "newton_its", "linear_its", "wall_s", "energy_helfrich",
                    "area", "volume", "area_drift", "volume_drift", "sigma", "snes_fnorm",
@@ -116,10 +115,12 @@ class FieldWriter:
                 continue
             V, _ = model.sub_maps[model.field_names.index(name)]
             self.functions[name] = fem.Function(V, name=name)
+        from . import compat  # dolfinx: only runs that have a mesh import it
         with compat.xdmf_file(comm, path, "w") as f:
             f.write_mesh(model.mesh)
 
     def write(self, t):
+        from . import compat
         with compat.xdmf_file(self.comm, self.path, "a") as f:
             for name, fn in self.functions.items():
                 if name != "rho":
@@ -130,6 +131,7 @@ class FieldWriter:
 def gather_phi(model):
     """(points (n,2), phi (n,), triangles (m,3)) of the whole P1 phi on rank 0, in global dof
     numbering (None elsewhere): what the shape analysis and the plots need."""
+    from . import compat
     V, dofs = model.sub_maps[0]
     im = V.dofmap.index_map
     n = im.size_local

@@ -229,3 +229,21 @@ def test_module_does_not_import_fem_stack():
             "bad = [k for k in ('dolfinx', 'ufl', 'petsc4py', 'gmsh', 'scipy', 'mpi4py') if k in sys.modules]\n"
             "assert not bad, bad\n")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_energetics_scene_runs_from_the_cli_without_a_mesh(tmp_path):
+    """The shipped scene goes through the normal CLI and never imports the mesh/FEM stack."""
+    import json
+    import subprocess
+    import sys
+    code = ("import sys, runpy; sys.argv = ['dolfinx_pearl', 'run', 'energetics', '--out', sys.argv[1]]\n"
+            "try:\n    runpy.run_module('dolfinx_pearl', run_name='__main__')\n"
+            "except SystemExit as e:\n    assert not e.code, e.code\n"
+            "bad = [k for k in ('dolfinx', 'gmsh', 'dolfinx_pearl.domain', 'dolfinx_pearl.model') if k in sys.modules]\n"
+            "assert not bad, bad\n")
+    out = tmp_path / "en"
+    subprocess.run([sys.executable, "-c", code, str(out)], check=True)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "completed" and "unknowns" not in s
+    assert 0.9 < s["critical_c0"]["optimised"] < s["critical_c0"]["paper"] < 1.1
+    assert (out / "delta_energy.png").exists() and (out / "critical_c0_vs_N.csv").exists()

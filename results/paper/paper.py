@@ -1,0 +1,105 @@
+"""The paper's four results, each as a shipped scene run with one command; the table of paper
+claims against our numbers, and the figures.
+
+    ./run.sh py list >/dev/null && .venv/bin/python results/paper/paper.py [SCENE ...] [--ranks N]
+
+Runs each scene with `mpirun -n N python -m dolfinx_pearl run SCENE` (N = 2 by default; the
+energetics scene is serial and builds no mesh) into results/runs/paper/<scene>/ (not committed),
+copies the small outputs (summary subset, PNGs, CSVs) to results/paper/<scene>/ and rewrites
+results/paper/table.md from every summary present.  Extra `--set` style overrides can be given
+per scene as SCENE:KEY=VALUE (e.g. tip-pearling:mesh.h=1 for the paper's resolution, which is
+stored as tip-pearling@h1).
+"""
+import argparse
+import json
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+
+HERE = pathlib.Path(__file__).resolve().parent
+ROOT = HERE.parent.parent
+RUNS = ROOT / "results" / "runs" / "paper"
+SCENES = ["energetics", "onset", "tip-pearling", "inhomogeneous"]
+KEEP = ["status", "steps", "t", "wall_s", "ranks", "unknowns_total", "peak_memory_mb",
+        "energy_helfrich_initial", "energy_helfrich", "volume_drift", "area_drift", "rejected_steps",
+        "newton_its_total", "n_pearls", "pearls", "necks", "min_neck_radius", "connected",
+        "first_pearl_neck_ratio", "largest_pearl_radius", "smallest_pearl_radius",
+        "pearl_size_ratio", "pearls_tip_first", "pearl_order", "tube_radius", "critical_c0",
+        "critical_c0_continuum_exact", "config_at_critical"]
+
+
+def run(scene, sets, ranks):
+    tag = scene + "".join(f"@{s.split('=')[0].split('.')[-1]}{s.split('=')[1]}" for s in sets)
+    out = RUNS / tag
+    cmd = [sys.executable, "-m", "dolfinx_pearl", "run", scene, "--out", str(out), "--overwrite"]
+    for s in sets:
+        cmd += ["--set", s]
+    if scene != "energetics" and ranks > 1:
+        cmd = ["mpirun", "-n", str(ranks)] + cmd
+    print(" ".join(cmd), flush=True)
+    subprocess.run(cmd, check=False, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    dest = HERE / tag
+    dest.mkdir(exist_ok=True)
+    s = json.loads((out / "summary.json").read_text())
+    small = {k: s[k] for k in KEEP if k in s}
+    small["command"] = " ".join(["./run.sh", "mpi", str(ranks)] if scene != "energetics" else ["./run.sh", "py"]) \
+        + f" run {scene}" + "".join(f" --set {x}" for x in sets)
+    small["mesh_h"] = s.get("parameters", {}).get("mesh", {}).get("h")
+    (dest / "summary.json").write_text(json.dumps(small, indent=1))
+    for f in out.iterdir():
+        if f.suffix in (".png", ".csv") and f.name != "history.csv":
+            shutil.copy(f, dest / f.name)
+    if (out / "history.csv").exists():
+        shutil.copy(out / "history.csv", dest / "history.csv")
+
+
+def fmt(x, spec=".3g"):
+    return "–" if x is None else format(x, spec)
+
+
+def table():
+    rows = ["| result | paper | ours | command | wall (s) | mesh h / unknowns |", "|---|---|---|---|---|---|"]
+    for d in sorted(p for p in HERE.iterdir() if (p / "summary.json").exists()):
+        s = json.loads((d / "summary.json").read_text())
+        name = d.name
+        wall = fmt(s.get("wall_s"), ".0f")
+        size = f"{s.get('mesh_h')} / {s.get('unknowns_total')}" if s.get("unknowns_total") else "no mesh"
+        if name.startswith("energetics"):
+            c = s["critical_c0"]
+            paper = "𝖢₀ᶜ(N=8) ≈ 1.06 (Fig. 4c: ΔE changes sign near 𝖢₀ − 2/3 ≈ 0.4)"
+            ours = (f"𝖢₀ᶜ = {c['paper']:.4f} (small spheres at zero energy, integer count), "
+                    f"{c['optimised']:.4f} (radius optimised), {c['continuum']:.4f} (continuous count)")
+        elif name.startswith("onset"):
+            paper = "first pearl / neck radius ≈ 3 at 𝖢₀λ = 0.48"
+            ours = (f"ratio {fmt(s.get('first_pearl_neck_ratio'))}; {s.get('n_pearls')} pearl(s), "
+                    f"smallest neck {fmt(s.get('min_neck_radius'))} (tube r₀ {fmt(s.get('tube_radius'))})")
+        elif name.startswith("tip-pearling"):
+            paper = "pearls one by one from the tip, necks open (𝖢₀λ = 0.68)"
+            ours = (f"{s.get('n_pearls')} pearls, tip first: {s.get('pearls_tip_first')}, "
+                    f"connected: {s.get('connected')}, smallest neck {fmt(s.get('min_neck_radius'))}")
+        elif name.startswith("inhomogeneous"):
+            paper = "small pearls attached to a larger one (𝖢₀λ = 1.1)"
+            ours = (f"{s.get('n_pearls')} pearls, largest/smallest radius "
+                    f"{fmt(s.get('pearl_size_ratio'))}, connected: {s.get('connected')}")
+        else:
+            continue
+        rows.append(f"| {name} ({s.get('status')}) | {paper} | {ours} | `{s['command']}` | {wall} | {size} |")
+    (HERE / "table.md").write_text("\n".join(rows) + "\n")
+    print("\n".join(rows))
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("scenes", nargs="*", default=SCENES)
+    ap.add_argument("--ranks", type=int, default=2)
+    a = ap.parse_args()
+    for item in a.scenes:
+        scene, *sets = item.split(":")
+        run(scene, sets, a.ranks)
+    table()
+
+
+if __name__ == "__main__":
+    main()
