@@ -126,6 +126,8 @@ def membrane_profile(points, phi, z_bins=None, cells=None, level: float = 0.0) -
         cells = np.asarray(cells, dtype=np.intp).reshape(-1, 3)
     segments, h = _contour(pts, phi, cells, level)
     zs = _stations(z_bins, pts[:, 0].min(), pts[:, 0].max(), h)
+    if z_bins is None:  # a pinch narrower than the station spacing must still be seen
+        zs = np.union1d(zs, _axis_pinch_stations(pts, phi, h, level))
     r = _outermost(segments, zs)
     missing = r < 0
     if missing.any():  # no contour in the column: all inside or all outside, ask the axis
@@ -195,6 +197,26 @@ def _axis_phi(pts, phi, zq, h):
     za, pa = pts[on_axis, 0], phi[on_axis]
     order = np.argsort(za)
     return np.interp(zq, za[order], pa[order])
+
+
+def _axis_pinch_stations(pts, phi, h, level):
+    """Middle of every interval where phi on the axis is outside between two inside parts
+    (a pinched neck), from the linear crossings of the axis vertices."""
+    r = pts[:, 1]
+    on_axis = r <= r.min() + 0.5 * h
+    order = np.argsort(pts[on_axis, 0])
+    za, pa = pts[on_axis, 0][order], phi[on_axis][order] - level
+    out = np.flatnonzero((pa[:-1] < 0) & (pa[1:] >= 0))       # inside -> outside, going +z
+    back = np.flatnonzero((pa[:-1] >= 0) & (pa[1:] < 0))      # outside -> inside
+    mids = []
+    for i in out:
+        j = back[back > i]
+        if j.size:
+            j = j[0]
+            z_out = za[i] + pa[i] / (pa[i] - pa[i + 1]) * (za[i + 1] - za[i])
+            z_in = za[j] + pa[j] / (pa[j] - pa[j + 1]) * (za[j + 1] - za[j])
+            mids.append(0.5 * (z_out + z_in))
+    return np.array(mids)
 
 
 def _to_grid(pts, phi):

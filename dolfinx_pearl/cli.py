@@ -1,4 +1,5 @@
 """python -m dolfinx_pearl [run SCENE|FILE.toml] [--set K=V ...] [--out DIR] [--overwrite] [PETSc options]
+   python -m dolfinx_pearl analyze RUN_DIR [--out FILE]
 
 Bad input ends in one line on stderr and exit status 2, before anything is written.
 Arguments with a single leading dash that this CLI does not know (-snes_monitor,
@@ -35,6 +36,10 @@ def _parser():
     s = sub.add_parser("show", help="print the resolved parameters of a scene as TOML")
     s.add_argument("scene")
     s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    a = sub.add_parser("analyze", help="pearl analysis of a finished run from its fields.h5")
+    a.add_argument("run_dir", help="a run folder (fields.h5 + fields.xdmf)")
+    a.add_argument("--out", default=None, help="analysis JSON (default RUN_DIR/analysis.json); "
+                   ".csv and .png are written beside it")
     return p
 
 
@@ -58,7 +63,7 @@ def _split_petsc(argv):
 def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
     cli_args, petsc_args = _split_petsc(argv)
-    if not cli_args or cli_args[0] not in ("run", "list", "show", "-h", "--help"):
+    if not cli_args or cli_args[0] not in ("run", "list", "show", "analyze", "-h", "--help"):
         cli_args = ["run"] + cli_args
     # The XDMF writer keeps its HDF5 file open for the whole run; without this HDF5 locks it
     # and nobody (h5py, ParaView) can look at a run that is still going.
@@ -67,9 +72,14 @@ def main(argv=None):
     petsc4py.init([sys.argv[0]] + petsc_args)  # before dolfinx imports PETSc
     from mpi4py import MPI
     comm = MPI.COMM_WORLD
-    from . import output, scenes
+    from . import output, postprocess, scenes
     try:
         args = _parser().parse_args(cli_args)
+        if args.command == "analyze":
+            report = postprocess.analyze_collective(comm, args.run_dir, args.out)
+            if comm.rank == 0:
+                postprocess.print_report(report)
+            return 0
         if args.command == "list":
             if comm.rank == 0:
                 for name, desc in scenes.available().items():
@@ -83,7 +93,7 @@ def main(argv=None):
         out = pathlib.Path(args.out) if args.out else pathlib.Path("results/runs") / params["scene"]["name"]
         from . import run
         summary = run.run(params, out, overwrite=args.overwrite, comm=comm)
-    except (ArgumentError, scenes.SceneError, output.OutputError) as e:
+    except (ArgumentError, scenes.SceneError, output.OutputError, postprocess.AnalysisError) as e:
         if comm.rank == 0:
             print(f"dolfinx_pearl: error: {e}", file=sys.stderr, flush=True)
         return 2

@@ -1,0 +1,427 @@
+"""`python -m dolfinx_pearl analyze RUN_DIR`: pearl analysis of a finished run from its files.
+
+No dolfinx and no re-run: the mesh and every stored phi come straight out of fields.h5 with
+h5py.  dolfinx 0.5's XDMFFile writes, for P1 fields on a P1 mesh,
+
+    /Mesh/mesh/geometry   (n, 2)  vertex coordinates (z, r), global order
+    /Mesh/mesh/topology   (m, 3)  triangles, indices into geometry
+    /Function/phi/<t>     (n, 1)  phi at the same vertices, one dataset per stored time
+
+and fields.xdmf lists each stored time with the dataset that holds it (the dataset names are
+the times with '.' replaced by '_', so the XML is where the exact times are read).  The
+geometry is in the writer's global order whatever the number of ranks it ran on, so one
+reader serves serial and parallel runs.
+
+Outputs (next to the JSON, default RUN_DIR/analysis.json), all replaced atomically:
+analysis.json (final pearls, order of appearance, ratios, one entry per stored time),
+analysis.csv (one row per stored time) and analysis.png (a strip of mirrored membrane shapes
+over time, like the paper's Figs. 2b/3b/4b, above the pearl count vs time).
+Under mpirun rank 0 does all the work; the other ranks wait for its answer.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import pathlib
+import time
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from typing import List
+
+import numpy as np
+
+from . import analysis
+from .output import write_json_atomic
+
+CSV_COLUMNS = ["frame", "step", "t", "n_pearls", "min_neck", "connected", "n_gaps",
+               "first_pearl_neck_ratio", "largest_pearl_radius", "smallest_pearl_radius",
+               "z_tip", "tube_radius"]
+
+
+class AnalysisError(RuntimeError):
+    """Bad input to `analyze`: the CLI prints it as one line and exits 2."""
+
+
+@dataclass
+class StoredRun:
+    """The mesh of a run and where each stored phi lives in fields.h5."""
+    h5_path: pathlib.Path
+    points: np.ndarray          # (n, 2) z, r
+    cells: np.ndarray           # (m, 3)
+    times: List[float]          # stored times, increasing
+    datasets: List[str]         # HDF5 path of phi at each time
+    fields: List[str]           # every field in the file
+
+    def phi(self, h5, k):
+        values = np.asarray(h5[self.datasets[k]][...], dtype=float).ravel()
+        if values.shape[0] != self.points.shape[0]:
+            raise AnalysisError(f"{self.h5_path}: {self.datasets[k]} has {values.shape[0]} values "
+                                f"for {self.points.shape[0]} mesh vertices")
+        return values
+
+
+# --------------------------------------------------------------------------- reading
+def open_run(run_dir, field: str = "phi") -> StoredRun:
+    """Mesh, stored times and dataset names of ``field`` in a run folder (AnalysisError if bad)."""
+    run_dir = pathlib.Path(run_dir)
+    if not run_dir.exists():
+        raise AnalysisError(f"run folder '{run_dir}' does not exist")
+    if not run_dir.is_dir():
+        raise AnalysisError(f"'{run_dir}' is not a folder")
+    h5_path = run_dir / "fields.h5"
+    if not h5_path.is_file():
+        raise AnalysisError(f"'{run_dir}' is not a run folder (no fields.h5)")
+    import h5py
+    try:
+        with h5py.File(h5_path, "r") as h5:
+            points = _dataset(h5, h5_path, "/Mesh/mesh/geometry")
+            cells = _dataset(h5, h5_path, "/Mesh/mesh/topology")
+            fields = sorted(h5["Function"].keys()) if "Function" in h5 else []
+            if field not in fields:
+                have = ", ".join(fields) if fields else "none"
+                raise AnalysisError(f"{h5_path} has no {field} field (fields stored: {have})")
+            names = list(h5["Function"][field].keys())
+    except OSError as e:
+        raise AnalysisError(f"cannot read {h5_path}: {_first_line(e)}") from None
+    if points.ndim != 2 or points.shape[1] not in (2, 3) or len(points) == 0:
+        raise AnalysisError(f"{h5_path}: /Mesh/mesh/geometry has shape {points.shape}, "
+                            f"expected (n, 2) or (n, 3)")
+    if cells.ndim != 2 or cells.shape[1] != 3:
+        raise AnalysisError(f"{h5_path}: /Mesh/mesh/topology has shape {cells.shape}, "
+                            f"expected (m, 3) triangles")
+    if cells.size and (cells.min() < 0 or cells.max() >= len(points)):
+        raise AnalysisError(f"{h5_path}: /Mesh/mesh/topology refers to missing vertices")
+    if not names:
+        raise AnalysisError(f"{h5_path} has no stored {field} time step")
+    times, datasets = _stored_times(run_dir / "fields.xdmf", field, names)
+    return StoredRun(h5_path, points[:, :2].astype(float), cells.astype(np.intp),
+                     times, datasets, fields)
+
+
+def _dataset(h5, h5_path, name):
+    if name not in h5:
+        raise AnalysisError(f"{h5_path} has no {name} (not written by dolfinx's XDMFFile?)")
+    return np.asarray(h5[name][...])
+
+
+def _stored_times(xdmf_path, field, h5_names):
+    """(times, dataset paths) from fields.xdmf; from the dataset names if there is no XDMF."""
+    if not xdmf_path.is_file():
+        pairs = []
+        for name in h5_names:
+            try:
+                pairs.append((float(name.replace("_", ".")), f"/Function/{field}/{name}"))
+            except ValueError:
+                raise AnalysisError(f"fields.h5: cannot read a time from dataset name "
+                                    f"'/Function/{field}/{name}' (and there is no fields.xdmf)") from None
+    else:
+        try:
+            root = ET.parse(xdmf_path).getroot()
+        except ET.ParseError as e:
+            raise AnalysisError(f"cannot read {xdmf_path}: {e}") from None
+        pairs = []
+        for grid in root.iter("Grid"):
+            if grid.get("GridType") != "Collection" or grid.get("Name") != field:
+                continue
+            for step in grid.findall("Grid"):
+                t_el = step.find("Time")
+                item = step.find(f"Attribute[@Name='{field}']/DataItem")
+                if t_el is None or item is None or ":" not in (item.text or ""):
+                    raise AnalysisError(f"{xdmf_path}: a {field} time step without Time or data")
+                try:
+                    t = float(t_el.get("Value"))
+                except (TypeError, ValueError):
+                    raise AnalysisError(f"{xdmf_path}: bad time value {t_el.get('Value')!r}") from None
+                pairs.append((t, item.text.strip().split(":", 1)[1]))
+        if not pairs:
+            raise AnalysisError(f"{xdmf_path} lists no {field} time step")
+        known = {f"/Function/{field}/{n}" for n in h5_names}
+        missing = [p for _, p in pairs if p not in known]
+        if missing:
+            raise AnalysisError(f"{xdmf_path} refers to {missing[0]}, which fields.h5 does not have")
+    pairs.sort(key=lambda p: p[0])
+    return [p[0] for p in pairs], [p[1] for p in pairs]
+
+
+def _first_line(e):
+    return str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+
+
+def _history_steps(run_dir):
+    """{t: step} from history.csv (empty when it is missing or unreadable)."""
+    try:
+        with open(pathlib.Path(run_dir) / "history.csv", newline="") as f:
+            return {float(row["t"]): int(row["step"]) for row in csv.DictReader(f)}
+    except (OSError, KeyError, ValueError, TypeError):
+        return {}
+
+
+# --------------------------------------------------------------------------- analysis
+def analyse_run(run_dir, **find_pearls_kwargs):
+    """Profile and pearls of every stored time: (StoredRun, [Profile], [PearlAnalysis])."""
+    import h5py
+    run = open_run(run_dir)
+    profiles, snapshots = [], []
+    try:
+        with h5py.File(run.h5_path, "r") as h5:
+            for k, t in enumerate(run.times):
+                prof, pa = analysis.analyse(run.points, run.phi(h5, k), cells=run.cells, t=t,
+                                            **find_pearls_kwargs)
+                profiles.append(prof)
+                snapshots.append(pa)
+    except OSError as e:
+        raise AnalysisError(f"cannot read {run.h5_path}: {_first_line(e)}") from None
+    return run, profiles, snapshots
+
+
+def build_report(run_dir, run, snapshots, settings):
+    """analysis.json content and the analysis.csv rows."""
+    steps_at = _history_steps(run_dir)
+    order = analysis.pearl_order(snapshots)
+    final = snapshots[-1]
+    rows = []
+    for k, pa in enumerate(snapshots):
+        rows.append({
+            "frame": k, "step": steps_at.get(pa.t, ""), "t": pa.t, "n_pearls": pa.n_pearls,
+            "min_neck": pa.min_neck_radius, "connected": pa.connected, "n_gaps": len(pa.gaps),
+            "first_pearl_neck_ratio": pa.first_pearl_neck_ratio,
+            "largest_pearl_radius": pa.largest_pearl_radius,
+            "smallest_pearl_radius": pa.smallest_pearl_radius,
+            "z_tip": pa.z_tip, "tube_radius": pa.tube_radius})
+    with_pearls = [pa.t for pa in snapshots if pa.n_pearls > 0]
+    pinched = [pa.t for pa in snapshots if pa.gaps]
+    report = {
+        "run_dir": str(run_dir),
+        "source": "fields.h5",
+        "settings": settings,
+        "n_vertices": int(len(run.points)), "n_cells": int(len(run.cells)),
+        "stored_times": len(run.times), "t_first": run.times[0], "t_last": run.times[-1],
+        "fields": run.fields,
+        # the state at the last stored time
+        "t": final.t,
+        "n_pearls": final.n_pearls,
+        "pearls": [{"z": z, "r": r} for z, r in final.pearls],
+        "necks": [{"z": z, "r": r} for z, r in final.necks],
+        "min_neck": final.min_neck_radius,
+        "connected": final.connected,
+        "gaps": final.gaps,
+        "first_pearl_neck_ratio": final.first_pearl_neck_ratio,
+        "first_neck_pinched": final.first_pearl_neck_ratio == math.inf,
+        "largest_pearl_radius": final.largest_pearl_radius,
+        "smallest_pearl_radius": final.smallest_pearl_radius,
+        "z_tip": final.z_tip,
+        # over the run
+        "max_pearls": max(pa.n_pearls for pa in snapshots),
+        "t_first_pearl": with_pearls[0] if with_pearls else None,
+        "t_first_pinch": pinched[0] if pinched else None,
+        "pearl_order": [{"t": t, "z": z, "distance_from_tip": d} for t, z, d in order.appeared],
+        "tip_first": order.tip_first,
+        "steps": [pa.to_dict() for pa in snapshots],
+    }
+    return analysis.to_dict(report), rows
+
+
+def write_csv_atomic(path, rows, columns):
+    path = pathlib.Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(columns)
+        for row in rows:
+            w.writerow([_csv_value(row.get(c, "")) for c in columns])
+    os.replace(tmp, path)
+
+
+def _csv_value(v):
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)     # inf stays 'inf': a pinched first neck
+    return v
+
+
+# --------------------------------------------------------------------------- figure
+def snapshot_frames(snapshots, max_frames=7):
+    """Frames for the strip: first, each first appearance of a new pearl count, last;
+    padded with evenly spaced frames (or thinned evenly) to at most max_frames."""
+    n = len(snapshots)
+    picks = {0, n - 1}
+    best = 0
+    for k, pa in enumerate(snapshots):
+        if pa.n_pearls > best:
+            best = pa.n_pearls
+            picks.add(k)
+    picks = sorted(picks)
+    if len(picks) > max_frames:
+        keep = np.linspace(0, len(picks) - 1, max_frames).round().astype(int)
+        picks = [picks[i] for i in keep]
+    for k in np.linspace(0, n - 1, min(n, max_frames)).round().astype(int).tolist():
+        if len(picks) >= min(n, max_frames):
+            break
+        if k not in picks:
+            picks.append(k)
+    return sorted(set(picks))
+
+
+def plot_analysis(path, run, h5_phi, profiles, snapshots, title):
+    """Strip of mirrored shapes (phi < 0 filled, pearls marked) over time + pearl count vs t."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.tri as mtri
+    frames = snapshot_frames(snapshots)
+    z, r = run.points[:, 0], run.points[:, 1]
+    n = len(z)
+    mirrored = mtri.Triangulation(np.concatenate([z, z]), np.concatenate([r, -r]),
+                                  np.concatenate([run.cells, run.cells + n]))
+    # crop to the membrane: the far field of the domain is empty
+    seg = np.concatenate([profiles[k].segments.reshape(-1, 2) for k in frames])
+    if len(seg):
+        z_hi = min(z.max(), seg[:, 0].max() + 0.1 * np.ptp(z))
+        r_hi = min(r.max(), 1.15 * seg[:, 1].max())
+    else:
+        z_hi, r_hi = z.max(), r.max()
+    z_lo = z.min()
+    width, axes_frac = 9.0, 0.82
+    row_h = float(np.clip(width * axes_frac * 2 * r_hi / max(z_hi - z_lo, 1e-12), 0.4, 3.0)) + 0.15
+    fig = plt.figure(figsize=(width, row_h * len(frames) + 3.5))
+    grid = fig.add_gridspec(len(frames) + 2, 1, height_ratios=[row_h] * len(frames) + [0.5, 2.6],
+                            left=0.14, right=0.9, top=0.97, bottom=0.06, hspace=0.12)
+    for row, k in enumerate(frames):
+        ax = fig.add_subplot(grid[row])
+        pa, phi = snapshots[k], h5_phi(k)
+        both = np.concatenate([phi, phi])
+        ax.tricontourf(mirrored, both, levels=[-1e9, 0.0], colors=["#9ecae1"])
+        ax.tricontour(mirrored, both, levels=[0.0], colors="k", linewidths=0.8)
+        if pa.pearls:
+            pz, pr = np.array(pa.pearls).T
+            ax.plot(pz, pr, "v", color="#d62728", ms=4)
+        if pa.necks:
+            nz, nr = np.array(pa.necks).T
+            ax.plot(nz, nr, "^", color="#2ca02c", ms=4)
+        ax.set_xlim(z_lo, z_hi)
+        ax.set_ylim(-r_hi, r_hi)
+        ax.set_aspect("equal")
+        ax.set_yticks([])
+        ax.tick_params(labelbottom=row == len(frames) - 1)
+        ax.set_ylabel(f"t={pa.t:.3g}\n{pa.n_pearls} pearl{'s' if pa.n_pearls != 1 else ''}",
+                      rotation=0, ha="right", va="center", fontsize=8)
+        if row == 0:
+            ax.set_title(f"{title}: membrane (phi < 0 filled), pearls v, necks ^")
+    ax.set_xlabel("z", labelpad=1)
+    ax = fig.add_subplot(grid[-1])
+    t = np.array([pa.t for pa in snapshots])
+    count = np.array([pa.n_pearls for pa in snapshots])
+    neck = np.array([np.nan if pa.min_neck_radius is None else pa.min_neck_radius
+                     for pa in snapshots])
+    log_t = len(t) > 2 and t[-1] > 0 and (t > 0).sum() >= 2
+    sel = t > 0 if log_t else np.ones_like(t, dtype=bool)
+    ax.step(t[sel], count[sel], where="post", color="#d62728", label="pearls")
+    ax.set_ylabel("number of pearls", color="#d62728")
+    ax.set_xlabel("t (log)" if log_t else "t")
+    if log_t:
+        ax.set_xscale("log")
+    ax.yaxis.get_major_locator().set_params(integer=True)
+    ax.grid(alpha=0.3)
+    if np.isfinite(neck).any():
+        ax2 = ax.twinx()
+        ax2.plot(t[sel], neck[sel], "o-", ms=2, color="#2ca02c")
+        ax2.set_ylabel("smallest neck radius", color="#2ca02c")
+        ax2.set_ylim(bottom=0)
+    path = pathlib.Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+# --------------------------------------------------------------------------- command
+def analyze(run_dir, out=None, **find_pearls_kwargs):
+    """Analyse a run folder and write analysis.json/.csv/.png (serial).  Returns the report."""
+    import h5py
+    wall0 = time.perf_counter()
+    run_dir = pathlib.Path(run_dir)
+    run, profiles, snapshots = analyse_run(run_dir, **find_pearls_kwargs)
+    out = pathlib.Path(out) if out else run_dir / "analysis.json"
+    if out.is_dir():
+        raise AnalysisError(f"--out '{out}' is a folder; give a file name like {out / 'analysis.json'}")
+    if not out.parent.is_dir():
+        raise AnalysisError(f"cannot write '{out}': folder '{out.parent}' does not exist")
+    if not os.access(out.parent, os.W_OK):
+        raise AnalysisError(f"cannot write '{out}': no permission")
+    settings = dict(min_prominence=0.05, relative=True, tube_radius=None, pinch_radius=0.0)
+    settings.update(find_pearls_kwargs)
+    report, rows = build_report(run_dir, run, snapshots, settings)
+    title = _scene_name(run_dir)
+    try:
+        with h5py.File(run.h5_path, "r") as h5:
+            plot_analysis(out.with_suffix(".png"), run, lambda k: run.phi(h5, k), profiles,
+                          snapshots, title)
+        write_csv_atomic(out.with_suffix(".csv"), rows, CSV_COLUMNS)
+        report["wall_s"] = time.perf_counter() - wall0
+        report["outputs"] = [out.name, out.with_suffix(".csv").name, out.with_suffix(".png").name]
+        write_json_atomic(out, report)
+    except OSError as e:
+        raise AnalysisError(f"cannot write next to '{out}': {_first_line(e)}") from None
+    return report
+
+
+def _scene_name(run_dir):
+    try:
+        return json.loads((pathlib.Path(run_dir) / "summary.json").read_text())["scene"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return pathlib.Path(run_dir).name
+
+
+def analyze_collective(comm, run_dir, out=None, **kwargs):
+    """``analyze`` on rank 0 while the other ranks wait (without spinning a core); every rank
+    returns rank 0's report or raises its AnalysisError."""
+    if comm.size == 1:
+        return analyze(run_dir, out, **kwargs)
+    answer = None
+    if comm.rank == 0:
+        try:
+            answer = ("ok", analyze(run_dir, out, **kwargs))
+        except AnalysisError as e:
+            answer = ("error", str(e))
+        except BaseException:
+            _release(comm, ("crash", "rank 0 failed, see its traceback"))
+            raise
+        _release(comm, answer)
+    else:
+        answer = _wait(comm)
+    kind, value = answer
+    if kind != "ok":
+        raise AnalysisError(value)
+    return value
+
+
+def _release(comm, answer):
+    comm.ibarrier().Wait()
+    comm.bcast(answer, root=0)
+
+
+def _wait(comm):
+    req = comm.ibarrier()
+    while not req.Test():     # a blocking bcast would spin at 100 % CPU next to rank 0
+        time.sleep(0.02)
+    return comm.bcast(None, root=0)
+
+
+def print_report(report, stream=None):
+    """A few human lines about the final state."""
+    import sys
+    stream = stream or sys.stdout
+    ratio = report["first_pearl_neck_ratio"]
+    ratio_s = "pinched" if report["first_neck_pinched"] else (f"{ratio:.3g}" if ratio else "-")
+    pearls = ", ".join(f"(z={p['z']:.3g}, r={p['r']:.3g})" for p in report["pearls"]) or "none"
+    print(f"analyzed {report['stored_times']} stored times (t = {report['t_first']:.4g} .. "
+          f"{report['t_last']:.4g}) of {report['run_dir']} in {report['wall_s']:.2f} s", file=stream)
+    print(f"final: {report['n_pearls']} pearl(s) {pearls}; smallest neck "
+          f"{report['min_neck'] if report['min_neck'] is None else format(report['min_neck'], '.3g')}; "
+          f"first pearl/neck {ratio_s}; {'connected' if report['connected'] else 'pinched off'}",
+          file=stream)
+    print(f"pearls appeared {'tip first' if report['tip_first'] else 'not tip first'} "
+          f"({len(report['pearl_order'])} seen); wrote {', '.join(report['outputs'])}", file=stream)
