@@ -1,0 +1,164 @@
+"""Open a dolfinx_pearl run in ParaView's own XDMF reader, check it, and render the pearls.
+
+    pvpython render_pearls.py RUN_DIR OUT.png [--time T] [--size W H] [--json REPORT.json]
+    xvfb-run -a pvpython render_pearls.py RUN_DIR OUT.png     # on a machine without a display
+
+Debian's ParaView renders through X (its offscreen mode needs a display too), hence xvfb-run
+on a headless machine.  Runs with ParaView 5.11 (Debian 12); plain ParaView Python, nothing
+from dolfinx_pearl is imported.
+
+What it does:
+  1. reads RUN_DIR/fields.xdmf with Xdmf3ReaderS (it reads dolfinx 0.5's XDMF as one
+     unstructured grid per time; the older XDMFReader returns the bare mesh grid as an extra
+     block next to the field, doubling points and cells);
+  2. checks the reader's time steps against history.csv (every row whose step is a multiple of
+     output.every, plus the last row: what the run writes) and its point arrays against
+     summary.json's output.fields;
+  3. renders phi at the last stored time (or --time) reflected about the axis r = 0, with the
+     membrane phi = 0 as a black line, to OUT.png.
+It prints a JSON report (times, arrays, checks, bounds) as its last line of output, and
+exits 0 when every check passes, 1 when one fails (the picture is still written), 2 on bad
+input.
+"""
+import argparse
+import csv
+import json
+import os
+import sys
+
+
+def fail(message, code=2):
+    print(f"render_pearls: error: {message}", file=sys.stderr, flush=True)
+    sys.exit(code)
+
+
+def expected_times(run_dir):
+    """Times the run wrote to fields.xdmf, from history.csv and summary.json."""
+    with open(os.path.join(run_dir, "summary.json")) as f:
+        summary = json.load(f)
+    out = summary["parameters"]["output"]
+    with open(os.path.join(run_dir, "history.csv"), newline="") as f:
+        rows = list(csv.DictReader(f))
+    every = int(out.get("every", 1))
+    times = [float(r["t"]) for r in rows if int(r["step"]) % every == 0]
+    if rows and int(rows[-1]["step"]) % every != 0:
+        times.append(float(rows[-1]["t"]))
+    return times, list(out["fields"]), summary
+
+
+def same_times(a, b, rtol=1e-9):
+    return len(a) == len(b) and all(abs(x - y) <= rtol * max(abs(x), abs(y), 1.0)
+                                    for x, y in zip(a, b))
+
+
+def main(argv):
+    ap = argparse.ArgumentParser(prog="render_pearls.py", description=__doc__.split("\n")[0])
+    ap.add_argument("run_dir")
+    ap.add_argument("png")
+    ap.add_argument("--time", type=float, default=None, help="time to render (default: last)")
+    ap.add_argument("--size", type=int, nargs=2, default=None, metavar=("W", "H"),
+                    help="image size in pixels (default: 1200 wide, height from the domain)")
+    ap.add_argument("--json", default=None, help="also write the report to this file")
+    args = ap.parse_args(argv)
+
+    xdmf = os.path.join(args.run_dir, "fields.xdmf")
+    if not os.path.isfile(xdmf):
+        fail(f"'{args.run_dir}' is not a run folder (no fields.xdmf)")
+    try:
+        times_expected, fields_expected, summary = expected_times(args.run_dir)
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        fail(f"cannot read the run's history.csv/summary.json: {e}")
+
+    from paraview import simple as pvs
+    from paraview import servermanager as sm
+
+    reader = pvs.Xdmf3ReaderS(FileName=[os.path.abspath(xdmf)])
+    times = [float(t) for t in reader.TimestepValues]
+    if not times:
+        fail(f"ParaView's reader found no time steps in {xdmf}")
+    t_show = times[-1] if args.time is None else min(times, key=lambda t: abs(t - args.time))
+    reader.UpdatePipeline(t_show)
+    info = reader.GetDataInformation()
+    arrays = sorted(reader.PointData.keys())
+    phi_range = list(reader.PointData["phi"].GetRange()) if "phi" in arrays else None
+
+    checks = {
+        "times_match_history": same_times(times, times_expected),
+        "arrays_match_summary": arrays == sorted(fields_expected),
+        "has_phi": "phi" in arrays,
+        "has_cells": info.GetNumberOfCells() > 0,
+    }
+    report = {
+        "reader": "Xdmf3ReaderS", "paraview": str(pvs.GetParaViewVersion()),
+        "run_dir": args.run_dir, "status": summary.get("status"),
+        "n_times": len(times), "n_times_expected": len(times_expected),
+        "t_first": times[0], "t_last": times[-1], "t_rendered": t_show,
+        "arrays": arrays, "arrays_expected": sorted(fields_expected),
+        "n_points": info.GetNumberOfPoints(), "n_cells": info.GetNumberOfCells(),
+        "phi_range": phi_range, "checks": checks,
+    }
+
+    if checks["has_phi"]:
+        report.update(render(pvs, sm, reader, t_show, args.png, args.size))
+    print(json.dumps(report))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(report, f, indent=2)
+    failed = [k for k, ok in checks.items() if not ok]
+    if failed:
+        fail(f"check(s) failed: {', '.join(failed)} (see the report above)", code=1)
+    return 0
+
+
+def render(pvs, sm, reader, t, png, size):
+    """phi reflected about r = 0 with the phi = 0 contour; returns bounds and contour size."""
+    full = pvs.Reflect(Input=reader, Plane="Y", Center=0.0, CopyInput=1)   # r -> -r, keep r
+    membrane = pvs.Contour(Input=full, ContourBy=["POINTS", "phi"], Isosurfaces=[0.0])
+    full.UpdatePipeline(t)
+    membrane.UpdatePipeline(t)
+    x0, x1, y0, y1 = list(full.GetDataInformation().GetBounds())[:4]
+    margin = 40                      # pixels above and below the domain, for the caption
+    if size is None:
+        size = [1200, int(min(max(1200 * (y1 - y0) / max(x1 - x0, 1e-12), 100), 1100)) + 2 * margin]
+    view = pvs.CreateRenderView()
+    view.ViewSize = list(size)
+    view.ViewTime = t
+    view.Background = [1.0, 1.0, 1.0]
+    view.OrientationAxesVisibility = 0
+    if hasattr(view, "UseColorPaletteForBackground"):
+        view.UseColorPaletteForBackground = 0
+
+    shown = pvs.Show(full, view)
+    pvs.ColorBy(shown, ("POINTS", "phi"))
+    lut = pvs.GetColorTransferFunction("phi")
+    lut.ApplyPreset("Cool to Warm", True)
+    lut.RescaleTransferFunction(-1.0, 1.0)
+    line = pvs.Show(membrane, view)
+    pvs.ColorBy(line, None)
+    line.AmbientColor = line.DiffuseColor = [0.0, 0.0, 0.0]
+    line.LineWidth = 2.5
+    label = pvs.Text(Text=f"phi at t = {t:.4g}: blue -1 inside, red +1 outside, membrane phi = 0 "
+                          f"black; mirrored about the axis r = 0")
+    text = pvs.Show(label, view)
+    text.WindowLocation = "Upper Left Corner"
+    text.FontSize = 14
+    text.Color = [0.0, 0.0, 0.0]
+
+    view.InteractionMode = "2D"
+    view.CameraPosition = [0.0, 0.0, 1.0]
+    view.CameraViewUp = [0.0, 1.0, 0.0]
+    view.CameraParallelProjection = 1
+    pvs.ResetCamera(view)
+    # fit the domain: half the visible height is the parallel scale
+    w, h = size[0], size[1] - 2 * margin
+    view.CameraParallelScale = 0.51 * max(y1 - y0, (x1 - x0) * h / w) * size[1] / h
+    pvs.Render(view)
+    pvs.SaveScreenshot(png, view, ImageResolution=list(size), TransparentBackground=0)
+    pvs.Delete(view)      # before exit: a live view makes pvpython's exit raise an X error
+    del view
+    return {"png": png, "image_size": list(size), "bounds_reflected": [x0, x1, y0, y1],
+            "contour_points": membrane.GetDataInformation().GetNumberOfPoints()}
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
