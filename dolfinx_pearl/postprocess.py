@@ -399,12 +399,12 @@ def analyze_collective(comm, run_dir, out=None, **kwargs):
 
 
 def _release(comm, answer):
-    comm.ibarrier().Wait()
+    comm.Ibarrier().Wait()
     comm.bcast(answer, root=0)
 
 
 def _wait(comm):
-    req = comm.ibarrier()
+    req = comm.Ibarrier()
     while not req.Test():     # a blocking bcast would spin at 100 % CPU next to rank 0
         time.sleep(0.02)
     return comm.bcast(None, root=0)

@@ -62,3 +62,44 @@ def sphere_scene(tmp_path):
     f = tmp_path / "sphere.toml"
     f.write_text(SPHERE)
     return f
+
+
+# A capped tube with a reservoir base that pearls (two pearls, first neck pinched) in ~6 s:
+# the finished run that the analyze and ParaView tests read.  Every 3rd step is stored, so the
+# stored times are a strict subset of history.csv (plus the last step).
+TINY_TUBE = """
+[scene]
+name = "tiny-tube"
+[geometry]
+shape = "tube"
+radius = 5.0
+length = 50.0
+domain_length = 60.0
+domain_radius = 14.0
+fine_radius = 9.0
+[mesh]
+h = 1.0
+h_far = 2.0
+[model]
+eps = 1.0
+c0 = "0.68/lambda"
+[boundary]
+base = "reservoir"
+[time]
+t_end = 2.0e4
+dt = 1.0
+dt_max = 2.0e3
+[output]
+every = 3
+progress = false
+"""
+
+
+@pytest.fixture(scope="session")
+def tiny_tube_run(tmp_path_factory):
+    """Folder of a finished TINY_TUBE run (serial), shared by the whole session: read only."""
+    base = tmp_path_factory.mktemp("tiny_tube")
+    scene = base / "tiny-tube.toml"
+    scene.write_text(TINY_TUBE)
+    cli("run", scene, "--out", base / "run")
+    return base / "run"
