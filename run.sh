@@ -36,12 +36,26 @@ ensure_env() {
   export XDG_CACHE_HOME="${XDG_CACHE_HOME:-$here/.cache}"
 }
 
+# ParaView for the XDMF viewing check (tests/test_paraview.py), only on the test path: Debian's
+# pvpython renders through X, so xvfb-run (xvfb + xauth) stands in for a display.
+ensure_paraview() {
+  if command -v pvpython >/dev/null && { [ -n "${DISPLAY:-}" ] || command -v xvfb-run >/dev/null; }; then
+    return
+  fi
+  echo "run.sh: installing ParaView for the XDMF check: paraview python3-paraview xvfb xauth" >&2
+  export DEBIAN_FRONTEND=noninteractive
+  { apt-get update -q && apt-get install -y -q --no-install-recommends \
+      paraview python3-paraview xvfb xauth; } >&2 \
+    || echo "run.sh: could not install ParaView; tests/test_paraview.py will be skipped" >&2
+}
+
 cmd="${1:-main}"
 [ $# -gt 0 ] && shift
 ensure_env
 case "$cmd" in
   main)  exec mpirun -n 2 python -m dolfinx_pearl "$@" ;;
   test)
+    ensure_paraview
     python -m pytest -q -m "not mpi" tests "$@"
     mpirun -n 2 python -m pytest -q -m mpi -p no:cacheprovider tests "$@"
     ;;

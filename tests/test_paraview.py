@@ -1,0 +1,114 @@
+"""ParaView's own XDMF reader opens a finished run: dolfinx_pearl/paraview/render_pearls.py.
+
+Runs when pvpython is installed (`./run.sh test` installs paraview, python3-paraview and xvfb)
+and there is a display or xvfb-run; skipped with the reason otherwise.
+"""
+import json
+import os
+import shutil
+import subprocess
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import ROOT, summary
+
+SCRIPT = ROOT / "dolfinx_pearl" / "paraview" / "render_pearls.py"
+PVPYTHON = shutil.which("pvpython")
+XVFB = shutil.which("xvfb-run")
+
+pytestmark = [
+    pytest.mark.skipif(PVPYTHON is None, reason="pvpython not installed (Debian: apt-get install "
+                       "paraview python3-paraview xvfb xauth; ./run.sh test does it)"),
+    pytest.mark.skipif(PVPYTHON is not None and not os.environ.get("DISPLAY") and XVFB is None,
+                       reason="no DISPLAY and no xvfb-run for ParaView's X rendering "
+                              "(apt-get install xvfb xauth)"),
+]
+
+
+def pvpython(*args, timeout=300):
+    cmd = [PVPYTHON, str(SCRIPT), *map(str, args)]
+    if not os.environ.get("DISPLAY"):
+        cmd = [XVFB, "-a", "-s", "-screen 0 1600x1200x24"] + cmd
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def last_json(stdout):
+    return json.loads(stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def rendered(tiny_tube_run, tmp_path_factory):
+    out = tmp_path_factory.mktemp("paraview")
+    p = pvpython(tiny_tube_run, out / "pearls.png", "--json", out / "report.json")
+    return p, out
+
+
+def test_reader_sees_every_stored_step_and_array(tiny_tube_run, rendered):
+    p, out = rendered
+    assert p.returncode == 0, p.stderr[-3000:]
+    rep = json.loads((out / "report.json").read_text())
+    assert rep == last_json(p.stdout)
+    assert all(rep["checks"].values()), rep["checks"]
+    with h5py.File(tiny_tube_run / "fields.h5") as h5:
+        n_stored = len(h5["Function/phi"])
+        n_vertices, n_cells = h5["Mesh/mesh/geometry"].shape[0], h5["Mesh/mesh/topology"].shape[0]
+        fields = sorted(h5["Function"].keys())
+    assert rep["n_times"] == rep["n_times_expected"] == n_stored
+    assert rep["arrays"] == fields == ["phi"]
+    assert (rep["n_points"], rep["n_cells"]) == (n_vertices, n_cells)   # one grid, no extra blocks
+    assert rep["t_first"] == 0.0 and rep["t_last"] == pytest.approx(summary(tiny_tube_run)["t"])
+    assert rep["t_rendered"] == rep["t_last"]
+    lo, hi = rep["phi_range"]
+    assert -1.05 < lo < -0.9 and 0.9 < hi < 1.05
+    x0, x1, y0, y1 = rep["bounds_reflected"]
+    assert y0 == pytest.approx(-y1) and y1 > 0                          # mirrored about r = 0
+    assert rep["contour_points"] > 50
+
+
+def test_picture_shows_the_mirrored_pearls(rendered):
+    """Not blank: the blue inside, red outside and black membrane are there, and the picture
+    is symmetric about its middle row (the axis) apart from the caption."""
+    import matplotlib.image
+    p, out = rendered
+    img = matplotlib.image.imread(out / "pearls.png")[..., :3]
+    h, w, _ = img.shape
+    assert [w, h] == last_json(p.stdout)["image_size"]
+    r, b = img[..., 0], img[..., 2]
+    blue = (b > 0.5) & (r < 0.35)
+    red = (r > 0.45) & (b < 0.25)
+    black = img.max(axis=2) < 0.15
+    assert blue.mean() > 0.03 and red.mean() > 0.2 and black.sum() > 1000, (
+        blue.mean(), red.mean(), black.sum())
+    band = img[45:h - 45]                                                # below the caption
+    mismatch = np.abs(band - band[::-1]).max(axis=2) > 0.25
+    assert mismatch.mean() < 0.03, mismatch.mean()
+    # two pearls: along the middle row, the inside (blue) is cut twice by the outside
+    mid = blue[h // 2]
+    runs = np.flatnonzero(np.diff(mid.astype(int)) == 1).size + int(mid[0])
+    assert runs >= 2
+
+
+def test_mismatch_with_history_and_summary_fails(tiny_tube_run, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(tiny_tube_run, run)
+    s = json.loads((run / "summary.json").read_text())
+    s["parameters"]["output"]["fields"] = ["phi", "mu"]
+    (run / "summary.json").write_text(json.dumps(s))
+    lines = (run / "history.csv").read_text().splitlines()
+    (run / "history.csv").write_text("\n".join(lines[:-1]) + "\n")     # lose the last step
+    p = pvpython(run, tmp_path / "x.png")
+    assert p.returncode == 1, p.stderr[-2000:]
+    checks = last_json(p.stdout)["checks"]
+    assert not checks["times_match_history"] and not checks["arrays_match_summary"]
+    assert "render_pearls: error: check(s) failed: times_match_history, arrays_match_summary" \
+        in p.stderr
+    assert (tmp_path / "x.png").exists()
+
+
+def test_not_a_run_folder(tmp_path):
+    p = pvpython(tmp_path, tmp_path / "x.png")
+    assert p.returncode == 2 and "is not a run folder" in p.stderr
+    assert not (tmp_path / "x.png").exists()
