@@ -42,10 +42,10 @@ ensure_paraview() {
   if command -v pvpython >/dev/null && { [ -n "${DISPLAY:-}" ] || command -v xvfb-run >/dev/null; }; then
     return
   fi
-  echo "run.sh: installing ParaView for the XDMF check: paraview python3-paraview xvfb xauth" >&2
+  echo "run.sh: installing ParaView for the XDMF check: paraview python3-paraview xvfb xauth libgl1-mesa-dri" >&2
   export DEBIAN_FRONTEND=noninteractive
   { apt-get update -q && apt-get install -y -q --no-install-recommends \
-      paraview python3-paraview xvfb xauth; } >&2 \
+      paraview python3-paraview xvfb xauth libgl1-mesa-dri; } >&2 \
     || echo "run.sh: could not install ParaView; tests/test_paraview.py will be skipped" >&2
 }
 

@@ -73,7 +73,9 @@ def main(argv):
     from paraview import servermanager as sm
 
     reader = pvs.Xdmf3ReaderS(FileName=[os.path.abspath(xdmf)])
-    times = [float(t) for t in reader.TimestepValues]
+    steps = reader.TimestepValues          # a bare float when there is one time step
+    times = ([] if steps is None else [float(t) for t in steps] if hasattr(steps, "__len__")
+             else [float(steps)])
     if not times:
         fail(f"ParaView's reader found no time steps in {xdmf}")
     t_show = times[-1] if args.time is None else min(times, key=lambda t: abs(t - args.time))
