@@ -149,13 +149,19 @@ def _first_line(e):
     return str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
 
 
-def _history_steps(run_dir):
-    """{t: step} from history.csv (empty when it is missing or unreadable)."""
+def _history_steps(run_dir, times):
+    """history.csv's step number at each stored time ("" where none matches, or no history).
+    The XDMF and the CSV print times differently, so they are matched to round-off."""
     try:
         with open(pathlib.Path(run_dir) / "history.csv", newline="") as f:
-            return {float(row["t"]): int(row["step"]) for row in csv.DictReader(f)}
+            rows = [(float(row["t"]), int(row["step"])) for row in csv.DictReader(f)]
     except (OSError, KeyError, ValueError, TypeError):
-        return {}
+        rows = []
+    out = []
+    for t in times:
+        near = [step for th, step in rows if abs(th - t) <= 1e-12 * max(abs(t), 1.0)]
+        out.append(near[-1] if near else "")
+    return out
 
 
 # --------------------------------------------------------------------------- analysis
@@ -178,13 +184,13 @@ def analyse_run(run_dir, **find_pearls_kwargs):
 
 def build_report(run_dir, run, snapshots, settings):
     """analysis.json content and the analysis.csv rows."""
-    steps_at = _history_steps(run_dir)
+    steps_at = _history_steps(run_dir, [pa.t for pa in snapshots])
     order = analysis.pearl_order(snapshots)
     final = snapshots[-1]
     rows = []
     for k, pa in enumerate(snapshots):
         rows.append({
-            "frame": k, "step": steps_at.get(pa.t, ""), "t": pa.t, "n_pearls": pa.n_pearls,
+            "frame": k, "step": steps_at[k], "t": pa.t, "n_pearls": pa.n_pearls,
             "min_neck": pa.min_neck_radius, "connected": pa.connected, "n_gaps": len(pa.gaps),
             "first_pearl_neck_ratio": pa.first_pearl_neck_ratio,
             "largest_pearl_radius": pa.largest_pearl_radius,

@@ -40,11 +40,11 @@ def test_outputs_and_stored_times(tiny_tube_run, analyzed):
     assert "tip first" in p.stdout
     # the stored times are what the run wrote: every 3rd history row, plus the last one
     hist = history(tiny_tube_run)
-    expected = [float(r["t"]) for r in hist if int(r["step"]) % 3 == 0]
+    stored = [r for r in hist if int(r["step"]) % 3 == 0]
     if int(hist[-1]["step"]) % 3:
-        expected.append(float(hist[-1]["t"]))
-    assert [float(r["t"]) for r in rows] == pytest.approx(expected, rel=1e-12)
-    assert [r["step"] for r in rows][-1] == hist[-1]["step"]
+        stored.append(hist[-1])
+    assert [float(r["t"]) for r in rows] == pytest.approx([float(r["t"]) for r in stored], rel=1e-12)
+    assert [r["step"] for r in rows] == [r["step"] for r in stored]
     with h5py.File(tiny_tube_run / "fields.h5") as h5:
         assert rep["stored_times"] == len(h5["Function/phi"]) == len(rows)
         assert rep["n_vertices"] == h5["Mesh/mesh/geometry"].shape[0]

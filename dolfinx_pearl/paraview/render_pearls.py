@@ -91,7 +91,7 @@ def main(argv):
         "has_cells": info.GetNumberOfCells() > 0,
     }
     report = {
-        "reader": "Xdmf3ReaderS", "paraview": str(pvs.GetParaViewVersion()),
+        "reader": "Xdmf3ReaderS", "paraview": paraview_version(pvs, sm),
         "run_dir": args.run_dir, "status": summary.get("status"),
         "n_times": len(times), "n_times_expected": len(times_expected),
         "t_first": times[0], "t_last": times[-1], "t_rendered": t_show,
@@ -101,7 +101,7 @@ def main(argv):
     }
 
     if checks["has_phi"]:
-        report.update(render(pvs, sm, reader, t_show, args.png, args.size))
+        report.update(render(pvs, reader, t_show, args.png, args.size))
     print(json.dumps(report))
     if args.json:
         with open(args.json, "w") as f:
@@ -112,7 +112,14 @@ def main(argv):
     return 0
 
 
-def render(pvs, sm, reader, t, png, size):
+def paraview_version(pvs, sm):
+    try:
+        return sm.vtkSMProxyManager.GetParaViewSourceVersion()   # "paraview version 5.11.0"
+    except AttributeError:
+        return str(pvs.GetParaViewVersion())
+
+
+def render(pvs, reader, t, png, size):
     """phi reflected about r = 0 with the phi = 0 contour; returns bounds and contour size."""
     full = pvs.Reflect(Input=reader, Plane="Y", Center=0.0, CopyInput=1)   # r -> -r, keep r
     membrane = pvs.Contour(Input=full, ContourBy=["POINTS", "phi"], Isosurfaces=[0.0])
