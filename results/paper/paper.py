@@ -39,7 +39,9 @@ def run(scene, sets, ranks):
     if scene != "energetics" and ranks > 1:
         cmd = ["mpirun", "-n", str(ranks)] + cmd
     print(" ".join(cmd), flush=True)
-    subprocess.run(cmd, check=False, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMPI_ALLOW_RUN_AS_ROOT="1",
+               OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", OMPI_MCA_rmaps_base_oversubscribe="1")
+    subprocess.run(cmd, check=False, cwd=ROOT, env=env)
     dest = HERE / tag
     dest.mkdir(exist_ok=True)
     s = json.loads((out / "summary.json").read_text())
