@@ -203,10 +203,12 @@ class FDExplicit:
         off = -self.r_face / (h2 * np.sqrt(self.r[:-1] * self.r[1:]))
         return lz + top(dr, off)
 
-    def linear_dt_bound(self):
-        """dt_max of the linearisation about phi = +-1: 1 / (M lam (a + eps^2 lam)^2)."""
+    def linear_dt_bound(self, phase=None):
+        """dt_max of the linearisation about phi = +-1: 1 / (M lam (a + eps^2 lam)^2), with
+        a = f'(phase) = 2 - 2 eps C0 phase; phase None takes the larger a (the strict bound)."""
         lam = self.lambda_max()
-        a = 2.0 + 2.0 * float(np.max(np.abs(self.eps_C0)))  # max of f'(+1), f'(-1)
+        ec = float(np.max(np.abs(self.eps_C0))) if phase is None else float(np.mean(self.eps_C0))
+        a = 2.0 + 2.0 * ec if phase is None else 2.0 - 2.0 * ec * phase
         return 1.0 / (self.mobility * lam * (a + self.eps ** 2 * lam) ** 2)
 
     # -- time loop ----------------------------------------------------------------------------
@@ -248,7 +250,8 @@ class FDExplicit:
         stepping = 0.0
         for k in range(n_steps):
             t0 = time.perf_counter()
-            self.advance(last_dt if k == n_steps - 1 else dt)
+            with np.errstate(over="ignore", invalid="ignore"):  # a blow-up is reported below
+                self.advance(last_dt if k == n_steps - 1 else dt)
             stepping += time.perf_counter() - t0
             done = k == n_steps - 1
             if done or (k + 1) % check_every == 0:
