@@ -18,7 +18,7 @@ the explicit run itself is not done).
 """
 import csv
 import json
-import math
+import os
 import pathlib
 import sys
 import time
@@ -80,7 +80,7 @@ def step_cost(h, repeats=3, steps=2000):
         costs.append(res["step_s"])
     return dict(h=h, eps=1.0, nz=sim.nz, nr=sim.nr, dt_max=lo, dt_unstable=hi,
                 dt_linear_bound=sim.linear_dt_bound(), step_s=float(np.median(costs)),
-                step_s_all=costs)
+                step_s_all=costs, load_average_1min=os.getloadavg()[0])
 
 
 def main():

@@ -22,7 +22,6 @@ explicit loop), the process wall is recorded too.
 import argparse
 import csv
 import json
-import math
 import os
 import pathlib
 import subprocess
@@ -47,12 +46,12 @@ REFERENCE = dict(name="reference", h=0.125, dt=1.0)
 
 # name, kind, grid of (h, dt) or h only, extra scene keys, keys that must exist in the schema
 METHODS = [
-    dict(name="fem-be-fixed", kind="fem", h=[1.0, 0.5, 0.25], dt=[20.0, 10.0, 5.0, 2.0, 1.0],
+    dict(name="fem-be-fixed", kind="fem", h=[1.0, 0.5, 0.25], dt=[50.0, 20.0, 10.0, 5.0, 2.0, 1.0],
          sets={}),
     dict(name="fem-be-adaptive", kind="fem", h=[1.0, 0.5, 0.25], dt=[None],
          sets={"time.dt": 0.1, "time.dt_min": 1e-6, "time.dt_max": 100.0}),
     # second-order time stepping (another branch): added automatically once the keys exist
-    dict(name="fem-bdf2-fixed", kind="fem", h=[1.0, 0.5, 0.25], dt=[20.0, 10.0, 5.0, 2.0],
+    dict(name="fem-bdf2-fixed", kind="fem", h=[1.0, 0.5, 0.25], dt=[50.0, 20.0, 10.0, 5.0, 2.0, 1.0],
          sets={"time.scheme": "bdf2"}, requires=["time.scheme"]),
     dict(name="fem-bdf2-adaptive", kind="fem", h=[1.0, 0.5, 0.25], dt=[None],
          sets={"time.scheme": "bdf2", "time.adaptive": True, "time.tol": 1e-3, "time.dt": 0.1,
@@ -119,7 +118,16 @@ def fem_record(out, wall_process):
                 wall_process_s=wall_process, points=pts, cells=cells, phi=phi)
 
 
-def fd_record(p, h, dt_fraction, log):
+def fd_record(p, h, dt_fraction, log, reuse):
+    """The explicit scheme at dt_fraction x its limit measured by bisection on this problem
+    (cached in runs/fd-explicit-h<h>/ for --reuse)."""
+    cache = RUNS / f"fd-explicit-h{h:g}"
+    key = dict(h=h, t_end=T_END, dt_fraction=dt_fraction)
+    if reuse and (cache / "record.json").exists():
+        rec = json.loads((cache / "record.json").read_text())
+        if rec.pop("key") == key:
+            rec.update(np.load(cache / "state.npz"))
+            return rec
     lo, hi, evals = bisect_dt_max(p, h, n_steps=3000, rtol=0.02)
     dt = dt_fraction * lo
     for attempt in range(3):
@@ -131,11 +139,23 @@ def fd_record(p, h, dt_fraction, log):
             break
         log(f"  fd h={h:g}: {res['message']}; retry at 0.8 x dt")
         dt *= 0.8
-    return dict(status=res["status"], t=res["t"], steps=res["steps"], newton_its=0, linear_its=0,
-                rejected=attempt, energy=res["history"][-1]["energy_helfrich"],
-                wall_steps_s=wall, wall_process_s=wall, dt=dt, dt_max_measured=lo,
-                dt_linear_bound=sim.linear_dt_bound(), step_s=res["step_s"],
-                points=sim.points, cells=sim.cells(), phi=sim.phi.ravel().copy())
+    rec = dict(status=res["status"], t=res["t"], steps=res["steps"], newton_its=0, linear_its=0,
+               rejected=attempt, energy=res["history"][-1]["energy_helfrich"],
+               wall_steps_s=wall, wall_process_s=wall, dt=dt, dt_max_measured=lo,
+               dt_linear_bound=sim.linear_dt_bound(), step_s=res["step_s"])
+    cache.mkdir(exist_ok=True)
+    (cache / "record.json").write_text(json.dumps(dict(rec, key=key)))
+    arrays = dict(points=sim.points, cells=sim.cells(), phi=sim.phi.ravel().copy())
+    np.savez(cache / "state.npz", **arrays)
+    rec.update(arrays)
+    return rec
+
+
+def as_reference(rec):
+    ref = dict(rec)
+    ref["profile"] = analysis.membrane_profile(rec["points"], rec["phi"], z_bins=STATIONS,
+                                               cells=rec["cells"])
+    return ref
 
 
 def errors(rec, ref):
@@ -159,10 +179,8 @@ def main():
     p = scenes.load(str(SCENE))
     log(f"reference: FEM h={REFERENCE['h']} dt={REFERENCE['dt']} to T={T_END}")
     out, w = fem_run("reference", REFERENCE["h"], REFERENCE["dt"], {}, a.reuse)
-    ref = fem_record(out, w)
-    ref["profile"] = analysis.membrane_profile(ref["points"], ref["phi"], z_bins=STATIONS,
-                                               cells=ref["cells"])
-    rows = []
+    ref = as_reference(fem_record(out, w))
+    rows, records = [], {}
     for m in METHODS:
         if a.only is not None and m["name"] not in a.only:
             continue
@@ -178,7 +196,7 @@ def main():
                     rec = fem_record(out, w)
                 else:
                     tag = f"{m['name']}-h{h:g}"
-                    rec = fd_record(p, h, m["dt_fraction"], log)
+                    rec = fd_record(p, h, m["dt_fraction"], log, a.reuse)
                     dt = rec["dt"]
                 row = dict(method=m["name"], h=h, dt=dt if dt is not None else "",
                            status=rec["status"], t=rec["t"], steps=rec["steps"],
@@ -191,16 +209,28 @@ def main():
                 row.update(errors(rec, ref) if abs(rec["t"] - T_END) < 1e-9 * T_END
                            else dict(err_l2="", err_energy="", err_profile=""))
                 rows.append(row)
+                records[(m["name"], h, dt)] = rec
                 log(f"{tag}: {row['status']} steps={row['steps']} wall={row['wall_steps_s']:.2f}s "
                     f"E={row['energy']:.6g} errE={row['err_energy']} L2={row['err_l2']} "
                     f"dr={row['err_profile']}")
+    # time error alone (self-convergence): each fixed-dt run against the smallest dt at its h
+    for row in rows:
+        row.update(terr_l2="", terr_energy="", terr_profile="")
+        same = [k for k in records if k[0] == row["method"] and k[1] == row["h"]]
+        if "fixed" not in row["method"] or len(same) < 2 or row["err_l2"] == "":
+            continue
+        finest = min(same, key=lambda k: k[2])
+        if finest[2] != row["dt"] and records[finest]["t"] == records[(row["method"], row["h"], row["dt"])]["t"]:
+            e = errors(records[(row["method"], row["h"], row["dt"])], as_reference(records[finest]))
+            row.update({"t" + k: v for k, v in e.items()})
     # the reference itself, for the record
     rows.append(dict(method="reference", h=REFERENCE["h"], dt=REFERENCE["dt"], status=ref["status"],
                      t=ref["t"], steps=ref["steps"], newton_its=ref["newton_its"],
                      linear_its=ref["linear_its"], rejected=ref["rejected"], energy=ref["energy"],
                      wall_steps_s=ref["wall_steps_s"], wall_process_s=ref["wall_process_s"],
                      dt_max_measured="", dt_linear_bound="", step_s="",
-                     err_l2=0.0, err_energy=0.0, err_profile=0.0))
+                     err_l2=0.0, err_energy=0.0, err_profile=0.0,
+                     terr_l2="", terr_energy="", terr_profile=""))
     path = HERE / "work_precision.csv"
     if a.only is not None and path.exists():      # add/replace the rows of the methods run now
         with open(path) as f:
@@ -210,6 +240,8 @@ def main():
         w = csv.DictWriter(f, fieldnames=list(rows[-1]))
         w.writeheader()
         w.writerows(rows)
+    (HERE / "machine.json").write_text(json.dumps({"load_average_at_end": os.getloadavg(),
+                                                   "cpus": os.cpu_count()}))
     log(f"wrote {path}")
     import report
     report.main()
