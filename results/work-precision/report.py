@@ -65,15 +65,19 @@ def main():
     fixed = [m for m in methods if "fixed" in m]
     fig, axes = plt.subplots(2, 3, figsize=(15, 8))
     for ax, (key, label) in zip(axes[0], METRICS):
+        colour = iter(plt.rcParams["axes.prop_cycle"].by_key()["color"] * 4)
         for m in fixed:
             for h in sorted({x["h"] for x in rows if x["method"] == m}):
+                c = next(colour)
                 r = sorted((x for x in rows if x["method"] == m and x["h"] == h), key=lambda x: x["dt"])
-                ax.loglog([x["dt"] for x in r], [x[key] for x in r], style[m], label=f"{m} h={h:g}")
+                ax.loglog([x["dt"] for x in r], [x[key] for x in r], style[m], color=c,
+                          label=f"{m} h={h:g}")
                 r = [x for x in r if x["t" + key]]
-                ax.loglog([x["dt"] for x in r], [x["t" + key] for x in r], style[m], alpha=0.5,
-                          mfc="none", label=f"{m} h={h:g}: time error alone")
+                ax.loglog([x["dt"] for x in r], [x["t" + key] for x in r], style[m], color=c,
+                          alpha=0.6, mfc="none", label=f"{m} h={h:g}: time error alone")
         ax.set_xlabel("dt")
-        ax.set_ylabel(label + " (filled: total; open: vs smallest dt at the same h)")
+        ax.set_ylabel(label)
+        ax.set_title("filled: total error; open: vs the smallest dt at the same h", fontsize=8)
         ax.grid(True, which="both", alpha=0.3)
     axes[0][0].legend(fontsize=7)
     for ax, (key, label) in zip(axes[1], METRICS):
