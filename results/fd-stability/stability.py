@@ -132,9 +132,10 @@ def plot(rows):
         r = [x for x in rows if x["series"] == series]
         h = np.array([x["h"] for x in r])
         ax.loglog(h, [x["dt_stable"] for x in r], "o", label="measured dt_max (bisection)")
-        ax.loglog(h, [x["dt_linear_bound"] for x in r], "-", label="linearised bound")
+        ax.loglog(h, [x["dt_linear_bound"] for x in r], "-", label="linearised bound (phi = -1, strict)")
+        ax.loglog(h, [x["dt_bound_outside"] for x in r], "--", label="linearised bound (phi = +1)")
         k = 6 if series == "fixed-eps" else 2
-        ax.loglog(h, r[0]["dt_stable"] * (h / h[0]) ** k, ":", color="0.5", label=f"~ h^{k}")
+        ax.loglog(h, r[-1]["dt_stable"] * (h / h[-1]) ** k, ":", color="0.5", label=f"~ h^{k}")
         ax.set_xlabel("h")
         ax.set_ylabel("dt_max")
         ax.set_title(title)
