@@ -333,9 +333,15 @@ def bisect_dt_max(p, h, n_steps=3000, rtol=0.01, bound=2.0, guess=None, log=None
 
 
 # -- command line -----------------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2 (as the main CLI)
+        print(f"dolfinx_pearl: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
 def main(argv=None):
     from . import scenes
-    ap = argparse.ArgumentParser(
+    ap = _Parser(
         prog="python -m dolfinx_pearl.fd_explicit",
         description="Explicit-Euler finite-difference reference solver of the FEM model "
                     "(uniform cell-centred axisymmetric lattice).")

@@ -115,7 +115,37 @@ def test_cli_runs_and_rejects_bad_lattice(tmp_path, capsys):
     assert len(err) == 1 and err[0].startswith("dolfinx_pearl: error:") and "multiple" in err[0]
 
 
-@pytest.mark.parametrize("bad", ["model.area_constraint=global"])
-def test_unsupported_scene_is_an_error(bad, capsys):
-    assert fd_main(["tip-pearling", *[a for s in SPHERE + [bad] for a in ("--set", s)]]) == 2
-    assert "not implemented" in capsys.readouterr().err
+@pytest.mark.parametrize("bad, expect", [(["--set", "model.area_constraint=global"], "not implemented"),
+                                         (["--set", "model.eps=-1"], "must be > 0"),
+                                         (["--dt", "fast"], "invalid float value")])
+def test_bad_input_is_one_line_exit_2(bad, expect, capsys):
+    with pytest.raises(SystemExit) if bad[0] == "--dt" else _no_exit() as e:
+        code = fd_main(["tip-pearling", *[a for s in SPHERE for a in ("--set", s)], *bad])
+    assert (e.value.code if bad[0] == "--dt" else code) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dolfinx_pearl: error:") and expect in err[0], err
+
+
+def test_reservoir_base_holds_the_profile():
+    p = scenes.load("tip-pearling", ["geometry.radius=5", "geometry.length=20",
+                                     "geometry.domain_length=30", "geometry.domain_radius=12"])
+    assert p["boundary"]["base"] == "reservoir"
+    sim = FDExplicit(p, 1.0)
+    res = sim.run(t_end=5.0, dt=0.9 * sim.linear_dt_bound())
+    assert res["status"] == "completed"
+    # the first column sits h/2 from the held face: it stays at the (z-invariant) tube profile,
+    # up to the sampled tanh relaxing to the lattice's own profile (~0.02 at h = eps)
+    assert np.max(np.abs(sim.phi[0] - sim.phi_base)) < 5e-2
+    # and lipid crosses the base: the enclosed volume is not conserved, unlike a closed base
+    h = res["history"]
+    assert abs(h[-1]["volume"] / h[0]["volume"] - 1) > 1e-9
+
+
+class _no_exit:
+    value = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
