@@ -1,7 +1,8 @@
 r"""The paper's scheme as a reference solver: explicit Euler, second-order finite differences.
 
 Same equation, signs and parameters as the FEM model (model.py), on a uniform axisymmetric
-(z, r) lattice of spacing h, in numpy only:
+(z, r) lattice of spacing h; the stepping is numpy only (the initial phi and the energy units
+are taken from run.initial_phi and model.helfrich_scale, so importing this module loads dolfinx):
 
     Phi = f(phi) - eps^2 L phi,              f = (phi^2 - 1)(phi - eps C0),  C0 = C0_H / sqrt 2
     mu  = 2 f'(phi) Phi - 2 eps^2 L Phi,     f' = 3 phi^2 - 1 - 2 eps C0 phi
@@ -55,16 +56,6 @@ import time
 import numpy as np
 
 SQRT2 = math.sqrt(2.0)
-AREA_DENSITY = 3.0 / (2.0 * SQRT2)  # as model.AREA_DENSITY (model.py imports dolfinx)
-
-
-def helfrich_scale(eps):
-    """model.helfrich_scale: F = sum m Phi^2 -> Canham-Helfrich energy with kappa = 1."""
-    return 3.0 / (4.0 * SQRT2 * eps ** 3)
-
-
-class BlowUp(RuntimeError):
-    pass
 
 
 class FDExplicit:
@@ -98,8 +89,10 @@ class FDExplicit:
         self.inv_rh2 = 1.0 / (self.r * h * h)             # divergence -> Laplacian
         self.reservoir = p["boundary"]["base"] == "reservoir"
 
-        # the FEM's initial condition, evaluated at the cell centres (run.initial_phi)
-        from . import run as fem_run
+        # the FEM's units and initial condition (run.initial_phi at the cell centres)
+        from . import model as fem_model, run as fem_run
+        self.energy_scale = fem_model.helfrich_scale(self.eps)   # F -> Canham-Helfrich, kappa = 1
+        self.area_density = fem_model.AREA_DENSITY               # a[phi] = this * eps |grad phi|^2
         Z, R = np.meshgrid(self.z, self.r, indexing="ij")
         self.points = np.stack([Z.ravel(), R.ravel()], axis=1)
         x = np.stack([Z.ravel(), R.ravel(), np.zeros(Z.size)])
@@ -155,7 +148,7 @@ class FDExplicit:
     # -- reported functionals (same definitions and units as the FEM run) -------------------
     def energy_helfrich(self):
         Phi, _ = self.fields()
-        return helfrich_scale(self.eps) * float(np.sum(self.mass * Phi * Phi))
+        return self.energy_scale * float(np.sum(self.mass * Phi * Phi))
 
     def area(self):
         """3/(2 sqrt 2) eps |grad phi|^2 2 pi r: the face differences' Dirichlet sum."""
@@ -164,7 +157,7 @@ class FDExplicit:
         gr = np.sum((u[:, 1:] - u[:, :-1]) ** 2 * self.r_face) * two_pi
         if self.reservoir:
             gz += np.sum(2.0 * (self.phi_base - u[0]) ** 2 * self.r) * two_pi
-        return AREA_DENSITY * self.eps * float(gz + gr)   # (du/h)^2 * h^2 * 2 pi r
+        return self.area_density * self.eps * float(gz + gr)   # (du/h)^2 * h^2 * 2 pi r
 
     def volume(self):
         return float(np.sum(self.mass * 0.5 * (1.0 - self.phi)))
@@ -228,10 +221,10 @@ class FDExplicit:
         if n_steps is None:
             if t_end is None:
                 raise ValueError("give t_end or n_steps")
-            n_steps = max(1, int(math.ceil((t_end - self.t) / dt * (1 - 1e-12))))
+            n_steps = max(0, int(math.ceil((t_end - self.t) / dt * (1 - 1e-12))))
             last_dt = (t_end - self.t) - (n_steps - 1) * dt
         else:
-            last_dt = dt
+            t_end, last_dt = None, dt
         history = []
         wall0 = time.perf_counter()
 
@@ -247,13 +240,15 @@ class FDExplicit:
         record()
         good, good_t, good_step = self.phi.copy(), self.t, self.step
         status, message = "completed", ""
-        stepping = 0.0
+        stepping, k = 0.0, -1
         for k in range(n_steps):
             t0 = time.perf_counter()
             with np.errstate(over="ignore", invalid="ignore"):  # a blow-up is reported below
                 self.advance(last_dt if k == n_steps - 1 else dt)
             stepping += time.perf_counter() - t0
             done = k == n_steps - 1
+            if done and t_end is not None:
+                self.t = t_end  # not the sum of the steps' rounding
             if done or (k + 1) % check_every == 0:
                 peak = float(np.max(np.abs(self.phi)))
                 if not peak <= self.bound:                 # also catches NaN
