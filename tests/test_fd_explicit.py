@@ -35,7 +35,7 @@ def fd_state(h):
     assert res["status"] == "completed" and abs(res["t"] - T_END) < 1e-12
     first, last = res["history"][0], res["history"][-1]
     return dict(energy0=first["energy_helfrich"], energy=last["energy_helfrich"],
-                volume=last["volume"], radius=equator_radius(sim.points, sim.cells(), sim.phi.ravel()))
+                area=last["area"], volume=last["volume"], radius=equator_radius(sim.points, sim.cells(), sim.phi.ravel()))
 
 
 def fem_state(tmp_path, h):
@@ -48,7 +48,7 @@ def fem_state(tmp_path, h):
     points, cells, phi, t = compare.read_run_phi(out)
     assert abs(t - T_END) < 1e-9
     return dict(energy0=s["energy_helfrich_initial"], energy=s["energy_helfrich"],
-                volume=s["volume"], radius=equator_radius(points, cells, phi))
+                area=s["area"], volume=s["volume"], radius=equator_radius(points, cells, phi))
 
 
 def test_fd_agrees_with_fem_and_the_difference_converges(tmp_path):
@@ -58,6 +58,7 @@ def test_fd_agrees_with_fem_and_the_difference_converges(tmp_path):
         assert fd["energy"] < fd["energy0"] and fem["energy"] < fem["energy0"]
         diff[h] = dict(energy0=abs(fd["energy0"] / fem["energy0"] - 1),
                        energy=abs(fd["energy"] / fem["energy"] - 1),
+                       area=abs(fd["area"] / fem["area"] - 1),
                        volume=abs(fd["volume"] / fem["volume"] - 1),
                        radius=abs(fd["radius"] - fem["radius"]))
     # Shape: the difference is discretisation error, halving h cuts it by well over 2x
@@ -65,6 +66,7 @@ def test_fd_agrees_with_fem_and_the_difference_converges(tmp_path):
     for key in ("volume", "radius"):
         assert diff[0.5][key] < 0.5 * diff[1.0][key], (key, diff)
     assert diff[0.5]["volume"] < 5e-3 and diff[0.5]["radius"] < 0.05 * 0.5, diff
+    assert diff[0.5]["area"] < 5e-3, diff  # the reported membrane area, same definition
     # Energy: at h = eps and eps/2 the energy of either discretisation is far from converged
     # (results/oracles: +32 % at h = eps), so no order is expected between them.  But the sampled
     # initial profile's energies differ by ~3 % at h = eps/2 and the same dynamics take both to
