@@ -42,7 +42,8 @@ def fem_state(tmp_path, h):
     out = tmp_path / f"fem{h}"
     sets = SPHERE + [f"mesh.h={h}", f"mesh.h_far={h}", "mesh.structured=true",
                      f"time.t_end={T_END}", "time.dt=0.0125", "time.dt_min=0.0125",
-                     "time.dt_max=0.0125", "output.every=100000", "output.progress=false"]
+                     "time.dt_max=0.0125", "output.every=100000", "output.progress=false",
+                     "initial.relax=0"]  # both start from the sampled tanh
     cli("run", "tip-pearling", "--out", out, *[a for s in sets for a in ("--set", s)])
     s = summary(out)
     points, cells, phi, t = compare.read_run_phi(out)
