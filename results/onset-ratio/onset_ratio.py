@@ -25,9 +25,12 @@ def run(r0, h):
             "output.progress=false"]
     cmd = [sys.executable, "-m", "dolfinx_pearl", "run", "onset", "--out", str(out),
            "--overwrite"] + [a for x in sets for a in ("--set", x)]
+    done = out / "summary.json"
+    if done.exists() and json.loads(done.read_text()).get("status") == "completed":
+        return json.loads(done.read_text())  # an interrupted study picks up where it stopped
     print(" ".join(cmd), flush=True)
     subprocess.run(cmd, check=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
-    return json.loads((out / "summary.json").read_text())
+    return json.loads(done.read_text())
 
 
 def main():
