@@ -1,4 +1,5 @@
 """python -m dolfinx_pearl [run SCENE|FILE.toml] [--set K=V ...] [--out DIR] [--overwrite] [PETSc options]
+python -m dolfinx_pearl run --restart RUN_DIR [--set time.t_end=...] [PETSc options]
 
 Bad input ends in one line on stderr and exit status 2, before anything is written.
 Arguments with a single leading dash that this CLI does not know (-snes_monitor,
@@ -26,11 +27,13 @@ def _parser():
                 description="Phase-field simulation of curvature-driven pearling of membrane tubes.")
     sub = p.add_subparsers(dest="command")
     r = sub.add_parser("run", help="run a scene")
-    r.add_argument("scene", nargs="?", default=DEFAULT_SCENE, help="scene name or TOML file")
+    r.add_argument("scene", nargs="?", default=None, help="scene name or TOML file")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a parameter, e.g. --set model.eps=0.5 (TOML value syntax)")
     r.add_argument("--out", default=None, help="output folder (default results/runs/<scene>)")
     r.add_argument("--overwrite", action="store_true", help="replace the run in a non-empty --out")
+    r.add_argument("--restart", default=None, metavar="RUN_DIR",
+                   help="continue the run in RUN_DIR from its checkpoint (its own scene.toml)")
     sub.add_parser("list", help="the shipped scenes")
     s = sub.add_parser("show", help="print the resolved parameters of a scene as TOML")
     s.add_argument("scene")
@@ -40,7 +43,7 @@ def _parser():
 
 def _split_petsc(argv):
     """(CLI args, PETSc args): unknown single-dash options and their values go to PETSc."""
-    known_flags = {"--set", "--out", "--overwrite", "-h", "--help"}
+    known_flags = {"--set", "--out", "--overwrite", "--restart", "-h", "--help"}
     cli, petsc, i = [], [], 0
     while i < len(argv):
         a = argv[i]
@@ -67,7 +70,7 @@ def main(argv=None):
     petsc4py.init([sys.argv[0]] + petsc_args)  # before dolfinx imports PETSc
     from mpi4py import MPI
     comm = MPI.COMM_WORLD
-    from . import output, scenes
+    from . import checkpoint, output, scenes
     try:
         args = _parser().parse_args(cli_args)
         if args.command == "list":
@@ -75,15 +78,22 @@ def main(argv=None):
                 for name, desc in scenes.available().items():
                     print(f"{name:16s} {desc}")
             return 0
-        params = scenes.load(args.scene, args.set)
+        if args.command == "run" and args.restart:
+            if args.scene or args.out or args.overwrite:
+                raise ArgumentError("--restart RUN_DIR takes the scene and folder of that run: "
+                                    "no SCENE, --out or --overwrite")
+            from . import resume
+            params = resume.restart_params(args.restart, args.set)
+        else:
+            params = scenes.load(args.scene or DEFAULT_SCENE, args.set)
         if args.command == "show":
             if comm.rank == 0:
                 print(scenes.to_toml(params), end="")
             return 0
-        out = pathlib.Path(args.out) if args.out else pathlib.Path("results/runs") / params["scene"]["name"]
+        out = pathlib.Path(args.restart or args.out or pathlib.Path("results/runs") / params["scene"]["name"])
         from . import run
-        summary = run.run(params, out, overwrite=args.overwrite, comm=comm)
-    except (ArgumentError, scenes.SceneError, output.OutputError) as e:
+        summary = run.run(params, out, overwrite=args.overwrite, comm=comm, restart=bool(args.restart))
+    except (ArgumentError, scenes.SceneError, output.OutputError, checkpoint.CheckpointError) as e:
         if comm.rank == 0:
             print(f"dolfinx_pearl: error: {e}", file=sys.stderr, flush=True)
         return 2

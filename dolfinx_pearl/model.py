@@ -204,6 +204,10 @@ class MembraneModel:
         self.u.x.scatter_forward()
         self.u_n.x.array[:] = self.u.x.array
 
+    def state_functions(self):
+        """The Functions that hold the state at a step boundary (what a checkpoint saves)."""
+        return {"u": self.u, "u_n": self.u_n}
+
     def field(self, name):
         """View of one field's dof values in the mixed vector (local, with ghosts)."""
         return self.u.x.array[self.sub_maps[self.field_names.index(name)][1]]

@@ -19,6 +19,9 @@ HISTORY_COLUMNS = ["step", "t", "dt", "newton_its", "linear_its", "wall_s", "ene
                    "rejected_steps"]
 
 
+LOCK_NAME = ".run.lock"  # held by the run using the folder (see locks.py); not run output
+
+
 class OutputError(RuntimeError):
     pass
 
@@ -29,12 +32,14 @@ def prepare_dir(comm, out_dir, overwrite):
     error = None
     if comm.rank == 0:
         try:
-            if out_dir.exists() and any(out_dir.iterdir()):
+            if out_dir.exists() and any(c.name != LOCK_NAME for c in out_dir.iterdir()):
                 if not overwrite:
                     error = (f"output folder '{out_dir}' is not empty (pass --overwrite to replace "
                              f"its run)")
                 else:
                     for child in out_dir.iterdir():
+                        if child.name == LOCK_NAME:
+                            continue
                         if child.is_dir():
                             shutil.rmtree(child)
                         else:
@@ -71,13 +76,15 @@ def _jsonable(v):
 class History:
     """history.csv, one row per accepted step (step 0 = the initial state), flushed per row."""
 
-    def __init__(self, comm, path):
-        self.comm, self.rows = comm, []
-        self.file = open(path, "w", newline="") if comm.rank == 0 else None
+    def __init__(self, comm, path, resume_rows=None):
+        """resume_rows: continue a file that already holds these rows (a restart)."""
+        self.comm, self.rows = comm, list(resume_rows or [])
+        self.file = open(path, "a" if resume_rows else "w", newline="") if comm.rank == 0 else None
         if self.file:
             self.writer = csv.writer(self.file)
-            self.writer.writerow(HISTORY_COLUMNS)
-            self.file.flush()
+            if not resume_rows:
+                self.writer.writerow(HISTORY_COLUMNS)
+                self.file.flush()
 
     def append(self, row):
         self.rows.append(row)
@@ -104,9 +111,12 @@ class FieldWriter:
     can read a run that is still going (dolfinx 0.5's XDMFFile has no flush).
     """
 
-    def __init__(self, comm, path, model, names):
+    def __init__(self, comm, path, model, names, new_file=True,
+                 mesh_xpath="/Xdmf/Domain/Grid[@GridType='Uniform'][1]"):
+        """new_file=False continues an existing series (a restart), on the mesh block at
+        ``mesh_xpath``."""
         from dolfinx import fem
-        self.comm, self.path, self.model = comm, path, model
+        self.comm, self.path, self.model, self.mesh_xpath = comm, path, model, mesh_xpath
         self.functions = {}
         for name in names:
             if name == "rho":
@@ -114,15 +124,16 @@ class FieldWriter:
                 continue
             V, _ = model.sub_maps[model.field_names.index(name)]
             self.functions[name] = fem.Function(V, name=name)
-        with compat.xdmf_file(comm, path, "w") as f:
-            f.write_mesh(model.mesh)
+        if new_file:
+            with compat.xdmf_file(comm, path, "w") as f:
+                f.write_mesh(model.mesh)
 
     def write(self, t):
         with compat.xdmf_file(self.comm, self.path, "a") as f:
             for name, fn in self.functions.items():
                 if name != "rho":
                     fn.x.array[:] = self.model.field(name)
-                f.write_function(fn, t)
+                f.write_function(fn, t, self.mesh_xpath)
 
 
 def gather_phi(model):

@@ -4,6 +4,7 @@ Data flow: scene (dict) -> domain (gmsh -> dolfinx mesh) -> model (UFL forms) ->
 (SNES) -> outputs.  Everything is collective; printing and small files are rank 0's.
 """
 import math
+import pathlib
 import resource
 import signal
 import sys
@@ -90,25 +91,38 @@ class _StopFlag:
             signal.signal(s, h)
 
 
-def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD):
-    """Run the scene ``p`` into ``out_dir``; returns the summary dict."""
+def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
+    """Run the scene ``p`` into ``out_dir``; returns the summary dict.
+
+    restart=True continues the run in ``out_dir`` from its checkpoint (see checkpoint.py)."""
     if p["scene"]["kind"] == "energetics":
         return run_energetics(p, out_dir, overwrite, comm)
     import logging
     logging.getLogger().setLevel(logging.WARNING)  # ffcx/cffi compile chatter
-    from . import domain, stepper as S
+    from . import checkpoint, domain, jitcache, locks, resume, stepper as S
     from .model import MembraneModel
     wall0 = time.perf_counter()
-    out_dir = output.prepare_dir(comm, out_dir, overwrite)
+    folder_lock = locks.FolderLock(comm, out_dir).acquire()
+    if restart:
+        out_dir = pathlib.Path(out_dir)
+        saved = checkpoint.read(comm, out_dir)
+        wall0 -= saved["run"]["wall_s"]  # wall time counts on from the checkpoint
+    else:
+        out_dir = output.prepare_dir(comm, out_dir, overwrite)
     name = p["scene"]["name"]
     summary = {"status": "running", "scene": name, "ranks": comm.size,
                "parameters": p, "versions": library_versions()}
+    if restart:
+        summary.update(restarts=saved["run"]["restarts"] + 1, restarted_from_step=saved["stepper"]["step"],
+                       checkpoint_ranks=saved["ranks"])
     if comm.rank == 0:
-        (out_dir / "scene.toml").write_text(scenes.to_toml(p))
+        if not restart:
+            (out_dir / "scene.toml").write_text(scenes.to_toml(p))
         output.write_json_atomic(out_dir / "summary.json", summary)
 
     mesh, facet_tags = domain.build_mesh(comm, p)
-    model = MembraneModel(mesh, facet_tags, p)
+    with jitcache.compile_lock(comm):  # concurrent or killed compiles cannot jam the cache
+        model = MembraneModel(mesh, facet_tags, p)
     model.set_initial(initial_phi(p), density_function(p) if model.rho is not None else None)
     fem_problem = S.FEMProblem(model)
     initial_solver = S.NewtonSolver(fem_problem, p["solver"])
@@ -119,17 +133,37 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD):
               f"on {comm.size} rank(s); C0 = {p['derived']['c0']:.6g} "
               f"(C0 lambda = {p['derived']['c0_lambda']:.4g}), area constraint: {model.constraint}")
 
-    writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p["output"]["fields"])
-    history = output.History(comm, out_dir / "history.csv")
+    if restart:
+        # drop what was written after the checkpoint; the continued run writes it again
+        t_saved, step_saved = saved["stepper"]["t"], saved["stepper"]["step"]
+        rows = resume.truncate_history(out_dir / "history.csv", step_saved) if comm.rank == 0 else None
+        if comm.rank == 0:
+            resume.truncate_xdmf(out_dir / "fields.xdmf", t_saved)
+        mesh_xpath = resume.continue_series(comm, out_dir, mesh)
+        writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p["output"]["fields"],
+                                    new_file=False, mesh_xpath=mesh_xpath)
+        history = output.History(comm, out_dir / "history.csv", resume_rows=comm.bcast(rows, root=0))
+        log(comm, f"{name}: continuing from the checkpoint at step {step_saved}, t={t_saved:.6g} "
+                  f"(written on {saved['ranks']} rank(s))")
+    else:
+        writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p["output"]["fields"])
+        history = output.History(comm, out_dir / "history.csv")
+    policy = checkpoint.Policy(comm, p["checkpoint"])
     status, message = "completed", ""
     stepper = None
     try:
-        S.compute_initial_state(model, initial_solver)
-        area0 = model.assemble(model.area_form)
-        volume0 = model.assemble(model.volume_form)
+        if restart:
+            area0, volume0 = saved["run"]["area0"], saved["run"]["volume0"]
+        else:
+            S.compute_initial_state(model, initial_solver)
+            area0 = model.assemble(model.area_form)
+            volume0 = model.assemble(model.volume_form)
         solver = (S.NewtonSolver(S.BorderedProblem(fem_problem, area0), p["solver"])
                   if model.constraint == "global" else initial_solver)
         stepper = S.TimeStepper(model, solver, p["time"], area_target=area0)
+        if restart:
+            checkpoint.load(comm, saved, model, stepper)
+            policy.written(stepper.step)
 
         def record(info):
             e = model.helfrich_energy()
@@ -149,11 +183,25 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD):
                           f"dV/V={row['volume_drift']:+.2e}")
             return row
 
-        first = record(dict(step=0, t=0.0, dt=0.0, newton_its=0, linear_its=0, snes_fnorm=0.0))
-        summary.update(energy_helfrich_initial=first["energy_helfrich"], area_initial=area0,
-                       volume_initial=volume0)
+        def write_checkpoint():
+            checkpoint.save(comm, out_dir, model, stepper, dict(
+                area0=area0, volume0=volume0, wall_s=time.perf_counter() - wall0,
+                energy_helfrich_initial=summary["energy_helfrich_initial"],
+                restarts=summary.get("restarts", 0)))
+            policy.written(stepper.step)
+
+        if restart:
+            summary.update(energy_helfrich_initial=saved["run"]["energy_helfrich_initial"],
+                           area_initial=area0, volume_initial=volume0)
+        else:
+            first = record(dict(step=0, t=0.0, dt=0.0, newton_its=0, linear_its=0, snes_fnorm=0.0))
+            summary.update(energy_helfrich_initial=first["energy_helfrich"], area_initial=area0,
+                           volume_initial=volume0)
         with _StopFlag(stepper) as flag:
-            stepper.run(record, on_progress=lambda m: log(comm, m))
+            stepper.run(record, on_progress=lambda m: log(comm, m),
+                        on_boundary=lambda: policy.due(stepper.step) and write_checkpoint())
+            if policy.last_step != stepper.step:
+                write_checkpoint()  # the state a run ends with can always be continued
         if flag.signal:
             status, message = "interrupted", f"stopped by {flag.signal} at t={stepper.t:.6g}"
         elif stepper.t < p["time"]["t_end"] * (1 - 1e-12) and p["time"]["t_end"] > 0:
@@ -188,6 +236,7 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD):
         output.plot_shape(out_dir / "shape.png", points, phi, title)
         output.plot_energy(out_dir / "energy.png", rows, name)
         output.write_json_atomic(out_dir / "summary.json", summary)
+    folder_lock.release()
     log(comm, f"{name}: {status}{' (' + message + ')' if message else ''}; {summary['steps']} steps, "
               f"t={summary['t']:.6g}, wall {summary['wall_s']:.1f} s -> {out_dir}")
     return summary

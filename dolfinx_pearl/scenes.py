@@ -99,6 +99,10 @@ PDE_SCHEMA = {
         "every": Key(1, int, positive_int, "write XDMF every N accepted steps"),
         "progress": Key(True, bool, doc="one line per step on rank 0"),
     },
+    "checkpoint": {
+        "every": Key(1, int, nonneg, "write checkpoint.h5 every N accepted steps (0: never by steps)"),
+        "minutes": Key(0.0, float, nonneg, "also every M minutes of wall time (0: never by time)"),
+    },
 }
 
 ENERGETICS_SCHEMA = {

@@ -240,12 +240,30 @@ class TimeStepper:
         out = sorted(t for t in self.tp["output_times"] if 0 < t < self.tp["t_end"])
         return out + [self.tp["t_end"]]
 
-    def run(self, on_step, on_progress=None):
-        """Step to t_end; on_step(info) is called after every accepted step."""
+    def state_dict(self):
+        """Everything besides the model's Functions needed to continue exactly (checkpoints)."""
+        sigma = self.model.sigma
+        return {"t": self.t, "step": self.step, "dt": self.dt, "rejected": self.rejected,
+                "sigma": float(sigma.value) if sigma is not None else None}
+
+    def load_state_dict(self, d):
+        self.t, self.step, self.dt, self.rejected = float(d["t"]), int(d["step"]), float(d["dt"]), int(d["rejected"])
+        if self.model.sigma is not None:
+            self.model.sigma.value = d["sigma"]
+
+    def stop_agreed(self):
+        """A signal may reach the ranks at different times: stop when any rank has one."""
+        return self.model.mesh.comm.allreduce(self.stop_requested, op=MPI.LOR)
+
+    def run(self, on_step, on_progress=None, on_boundary=None):
+        """Step to t_end; on_step(info) is called after every accepted step, on_boundary() at
+        every step boundary before the next step is tried (checkpoints)."""
         tp, model = self.tp, self.model
         targets = self.targets()
         arrays = model.u.x.array
-        while self.t < tp["t_end"] * (1 - 1e-14) and not self.stop_requested:
+        while self.t < tp["t_end"] * (1 - 1e-14) and not self.stop_agreed():
+            if on_boundary:
+                on_boundary()
             if tp["max_steps"] and self.step >= tp["max_steps"]:
                 break
             next_target = next(t for t in targets if t > self.t * (1 + 1e-14))

@@ -1,0 +1,138 @@
+"""Continuing a run folder from its checkpoint: cut history.csv and the XDMF series back to it.
+
+After a crash (SIGKILL, node failure) history rows and XDMF steps may exist past the last
+checkpoint; the continued run recomputes them, so they are dropped first and nothing is
+duplicated.  Every file is rewritten under a temporary name and renamed.
+
+If the restart runs on a different partition (another number of ranks), dolfinx writes field
+values in that partition's node order, so the new steps cannot share the old mesh block: the
+new mesh is added to the same fields.xdmf/fields.h5 under another name (``mesh_1``, ...) and
+the new steps point at it (XDMF allows a mesh per time step; ParaView reads it as one series).
+"""
+import csv
+import os
+import pathlib
+import xml.etree.ElementTree as ET
+
+
+INT_COLUMNS = {"step", "newton_its", "linear_its", "rejected_steps", "n_pearls"}
+XI = "http://www.w3.org/2001/XInclude"
+
+
+def _replace_text(path, text):
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def truncate_history(path, last_step):
+    """Keep rows with step <= last_step (rank 0); returns them as typed dicts."""
+    path = pathlib.Path(path)
+    with open(path, newline="") as f:
+        lines = f.read().splitlines(keepends=True)
+    header = next(csv.reader(lines[:1]))
+    kept, rows = [lines[0]], []
+    for line in lines[1:]:
+        values = next(csv.reader([line]), [])
+        if len(values) != len(header) or not line.endswith("\n"):
+            break  # a torn last line (SIGKILL mid-write): never past the checkpoint
+        row = dict(zip(header, values))
+        if int(row["step"]) > last_step:
+            break
+        kept.append(line)
+        rows.append({k: _typed(k, v) for k, v in row.items()})
+    if not rows or rows[-1]["step"] != last_step:
+        raise RuntimeError(f"{path} does not reach the checkpoint's step {last_step}")
+    _replace_text(path, "".join(kept))
+    return rows
+
+
+def _typed(column, value):
+    if value == "":
+        return ""
+    return int(value) if column in INT_COLUMNS else float(value)
+
+
+def truncate_xdmf(xdmf_path, t_last):
+    """Drop every time step after t_last from fields.xdmf and its HDF5 datasets (rank 0)."""
+    import h5py
+    xdmf_path = pathlib.Path(xdmf_path)
+    ET.register_namespace("xi", XI)
+    tree = ET.parse(xdmf_path)
+    domain = tree.getroot().find("Domain")
+    for collection in domain.findall("Grid[@CollectionType='Temporal']"):
+        for grid in list(collection.findall("Grid")):
+            if float(grid.find("Time").get("Value")) > t_last * (1 + 1e-12) + 1e-300:
+                collection.remove(grid)
+    referenced = {item.text.strip().split(":", 1)[1] for item in tree.iter("DataItem")}
+    tmp = xdmf_path.with_name(xdmf_path.name + ".tmp")
+    tree.write(tmp, xml_declaration=True, encoding="utf-8")
+    os.replace(tmp, xdmf_path)
+    with h5py.File(xdmf_path.with_suffix(".h5"), "a") as f:
+        for field in list(f.get("Function", {})):
+            group = f["Function"][field]
+            for key in list(group):
+                if f"/Function/{field}/{key}" not in referenced:
+                    del group[key]
+
+
+def mesh_block(comm, run_dir, mesh):
+    """Name of the mesh block in fields.h5 whose node order is this partition's, or None.
+
+    The partition's order is what dolfinx would write: write it to a probe file and compare."""
+    import h5py
+    import numpy as np
+    from . import compat
+    run_dir = pathlib.Path(run_dir)
+    probe = run_dir / ".mesh-probe.xdmf"
+    with compat.xdmf_file(comm, probe, "w") as f:
+        f.write_mesh(mesh)
+    name = None
+    if comm.rank == 0:
+        with h5py.File(probe.with_suffix(".h5"), "r") as p, h5py.File(run_dir / "fields.h5", "r") as f:
+            ours = {k: p["Mesh/mesh"][k][()] for k in ("geometry", "topology")}
+            for candidate in f["Mesh"]:
+                theirs = f["Mesh"][candidate]
+                if all(theirs[k].shape == v.shape and np.array_equal(theirs[k][()], v) for k, v in ours.items()):
+                    name = candidate
+                    break
+        probe.unlink()
+        probe.with_suffix(".h5").unlink()
+    return comm.bcast(name, root=0)
+
+
+def continue_series(comm, run_dir, mesh):
+    """The mesh_xpath the continued run's steps must point at (adds a mesh block if needed)."""
+    import h5py
+    from . import compat
+    name = mesh_block(comm, run_dir, mesh)
+    if name == "mesh":
+        return "/Xdmf/Domain/Grid[@GridType='Uniform'][1]"  # dolfinx's default: the first mesh
+    if name is None:  # another partition: add its mesh under a new name
+        if comm.rank == 0:
+            with h5py.File(pathlib.Path(run_dir) / "fields.h5", "r") as f:
+                name = f"mesh_{len(f['Mesh'])}"
+        name = comm.bcast(name, root=0)
+        old = mesh.name
+        mesh.name = name
+        with compat.xdmf_file(comm, pathlib.Path(run_dir) / "fields.xdmf", "a") as f:
+            f.write_mesh(mesh)
+        mesh.name = old
+    return f"/Xdmf/Domain/Grid[@Name='{name}']"
+
+
+RESTART_KEYS = {"time.t_end", "time.max_steps", "output.progress", "checkpoint.every", "checkpoint.minutes"}
+
+
+def restart_params(run_dir, overrides):
+    """The run's own scene.toml plus overrides that keep it the same run (no dolfinx)."""
+    from . import scenes
+    scene = pathlib.Path(run_dir) / "scene.toml"
+    if not scene.is_file():
+        raise scenes.SceneError(f"'{run_dir}' is not a run folder (no scene.toml)")
+    base, params = scenes.load(scene), scenes.load(scene, overrides)
+    changed = [f"{s}.{k}" for s in params if s != "derived" for k in params[s] if params[s][k] != base[s][k]]
+    bad = [c for c in changed if c not in RESTART_KEYS]
+    if bad:
+        raise scenes.SceneError(f"--restart cannot change {', '.join(bad)} (only {', '.join(sorted(RESTART_KEYS))})")
+    return params
