@@ -7,6 +7,7 @@
 #   ./run.sh bench           benchmark of the default run -> results/benchmark/
 #   ./run.sh py ARGS...      python -m dolfinx_pearl ARGS... (serial)
 #   ./run.sh mpi N ARGS...   mpirun -n N python -m dolfinx_pearl ARGS...
+#   ./run.sh sweep SCENE KEY V1 V2 ... [--grid KEY2 W1 ...] [--ranks N] [--jobs J] [-- RUN OPTIONS]
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 cd "$here"
@@ -50,6 +51,7 @@ case "$cmd" in
     ;;
   bench) exec python results/benchmark/benchmark.py "$@" ;;
   py)    exec python -m dolfinx_pearl "$@" ;;
+  sweep) exec python -m dolfinx_pearl.sweep "$@" ;;
   mpi)   n="$1"; shift; exec mpirun -n "$n" python -m dolfinx_pearl "$@" ;;
-  *)     echo "run.sh: unknown command '$cmd' (main | test | bench | py | mpi N)" >&2; exit 2 ;;
+  *)     echo "run.sh: unknown command '$cmd' (main | test | bench | py | mpi N | sweep)" >&2; exit 2 ;;
 esac

@@ -1,0 +1,175 @@
+"""Checkpoints and --restart: SIGTERM, SIGKILL, another number of ranks, refusals, JIT cache."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import ROOT, cli, history, summary
+
+# a 40-step sphere run (dt_max pins dt; about 5 s serial)
+LONG = ["--set", "time.t_end=20", "--set", "time.dt_max=0.5", "--set", "output.fields=['phi', 'mu']"]
+WALL = "wall_s"
+
+
+def start(scene, out, *extra):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.Popen([sys.executable, "-m", "dolfinx_pearl", "run", str(scene), "--out", str(out),
+                             *LONG, *extra], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_rows(out, n, proc, timeout=120):
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        f = out / "history.csv"
+        if f.exists() and len(f.read_text().splitlines()) > n:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"run ended or stalled before {n} rows")
+
+
+def assert_same_history(a, b, rtol=1e-10):
+    ra, rb = history(a), history(b)
+    assert [r["step"] for r in ra] == [r["step"] for r in rb]
+    for col in ra[0]:
+        if col == WALL:
+            continue
+        for x, y in zip(ra, rb):
+            if x[col] == y[col]:
+                continue
+            fx, fy = float(x[col]), float(y[col])
+            assert abs(fx - fy) <= rtol * max(abs(fx), abs(fy), 1e-300) or abs(fx - fy) < 1e-14, (col, x["step"], fx, fy)
+
+
+def assert_series_matches_history(out):
+    """Every history row has exactly one XDMF step, in order, and the XML lists exactly those."""
+    rows = history(out)
+    times = [float(r["t"]) for r in rows]
+    with h5py.File(out / "fields.h5", "r") as f:
+        for field in ("phi", "mu"):
+            assert len(f["Function"][field]) == len(rows), field
+    xml = (out / "fields.xdmf").read_text()
+    listed = [float(v) for v in __import__("re").findall(r'<Time Value="([^"]+)"', xml)]
+    assert listed == times + times  # the phi collection, then the mu collection
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    from conftest import SPHERE
+    base = tmp_path_factory.mktemp("restart")
+    scene = base / "sphere.toml"
+    scene.write_text(SPHERE)
+    ref = base / "ref"
+    cli("run", scene, "--out", ref, *LONG)
+    return scene, ref
+
+
+def test_sigterm_then_restart_matches_uninterrupted_run(reference, tmp_path):
+    scene, ref = reference
+    out = tmp_path / "term"
+    proc = start(scene, out)
+    wait_rows(out, 8, proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    s = summary(out)
+    assert s["status"] == "interrupted"
+    assert not list(out.glob("*.tmp"))
+    with h5py.File(out / "checkpoint.h5", "r") as f:
+        assert f["stepper"].attrs["step"] == s["steps"] < 40  # the checkpoint is the last state
+    cli("run", "--restart", out)
+    s = summary(out)
+    assert s["status"] == "completed" and s["restarts"] == 1 and s["steps"] == 40
+    assert_same_history(out, ref)
+    assert_series_matches_history(out)
+    with h5py.File(out / "fields.h5", "r") as a, h5py.File(ref / "fields.h5", "r") as b:
+        last = sorted(a["Function/phi"], key=lambda k: float(k.replace("_", ".")))[-1]
+        assert np.array_equal(a["Function/phi"][last][()], b["Function/phi"][last][()])
+
+
+def test_sigkill_then_restart_from_last_checkpoint(reference, tmp_path):
+    """Checkpoint every 3 steps: a kill leaves rows and XDMF steps past it, which are dropped."""
+    scene, ref = reference
+    out = tmp_path / "kill"
+    proc = start(scene, out, "--set", "checkpoint.every=3")
+    wait_rows(out, 12, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    assert summary(out)["status"] == "running"  # what a killed run leaves
+    with h5py.File(out / "checkpoint.h5", "r") as f:
+        saved = int(f["stepper"].attrs["step"])
+    assert saved % 3 == 0 and saved >= 9
+    p = cli("run", "--restart", out)
+    assert f"from the checkpoint at step {saved}" in p.stdout
+    assert summary(out)["status"] == "completed"
+    assert_same_history(out, ref)
+    assert_series_matches_history(out)
+
+
+def test_restart_on_two_ranks_continues_a_serial_run(reference, tmp_path):
+    """The state is keyed by input vertex index, so another rank count continues the same state;
+    the continuation then agrees with the serial run to parallel round-off (as serial vs MPI)."""
+    scene, ref = reference
+    out = tmp_path / "ranks"
+    cli("run", scene, "--out", out, *LONG, "--set", "time.max_steps=15")
+    cli("run", "--restart", out, "--set", "time.max_steps=0", ranks=2)
+    s = summary(out)
+    assert s["status"] == "completed" and s["ranks"] == 2 and s["checkpoint_ranks"] == 1
+    rows, ref_rows = history(out), history(ref)
+    assert len(rows) == len(ref_rows) == 41
+    for col in ("t", "dt", "energy_helfrich", "area", "volume"):
+        a = np.array([float(r[col]) for r in rows])
+        b = np.array([float(r[col]) for r in ref_rows])
+        assert np.allclose(a, b, rtol=1e-8, atol=0), col
+    assert_series_matches_history(out)
+    with h5py.File(out / "fields.h5", "r") as f:
+        assert set(f["Mesh"]) == {"mesh", "mesh_1"}  # the 2-rank steps have their own mesh block
+    assert 'Grid[@Name=\'mesh_1\']' in (out / "fields.xdmf").read_text()
+
+
+def test_restart_refusals(reference, tmp_path):
+    scene, ref = reference
+    p = cli("run", "--restart", tmp_path / "nothing", check=False)
+    assert p.returncode == 2 and "dolfinx_pearl: error:" in p.stderr and "Traceback" not in p.stderr
+    p = cli("run", "--restart", ref, "--set", "model.c0=0.3", check=False)
+    assert p.returncode == 2 and "cannot change model.c0" in p.stderr
+    p = cli("run", scene, "--restart", ref, check=False)
+    assert p.returncode == 2 and "no SCENE" in p.stderr
+    empty = tmp_path / "nockpt"
+    empty.mkdir()
+    (empty / "scene.toml").write_text((ref / "scene.toml").read_text())
+    p = cli("run", "--restart", empty, check=False)
+    assert p.returncode == 2 and "no checkpoint" in p.stderr
+
+
+def test_folder_in_use_is_refused(reference, tmp_path):
+    scene, _ = reference
+    out = tmp_path / "busy"
+    proc = start(scene, out, "--set", "time.t_end=1e9")
+    try:
+        wait_rows(out, 2, proc)
+        p = cli("run", scene, "--out", out, "--overwrite", "--set", "time.t_end=0", check=False)
+        assert p.returncode == 2 and "in use by another run" in p.stderr
+    finally:
+        proc.kill()
+        proc.communicate()
+
+
+def test_dead_compile_lock_does_not_jam_the_cache(sphere_scene, tmp_path, monkeypatch):
+    """A compile killed between ffcx's lock (<module>.c) and its ready mark (.c.cached) makes
+    every later process wait 10 s and fail with TimeoutError; runs here clear such locks."""
+    env_cache = tmp_path / "cache"
+    monkeypatch.setenv("XDG_CACHE_HOME", str(env_cache))  # a cold cache of its own
+    cli("run", sphere_scene, "--out", tmp_path / "a", "--set", "time.t_end=0")
+    marks = list((env_cache / "fenics").glob("*.c.cached"))
+    assert marks
+    for m in marks:  # every module now looks like a compile that was killed
+        m.unlink()
+    cli("run", sphere_scene, "--out", tmp_path / "b", "--set", "time.t_end=0")
+    assert summary(tmp_path / "b")["status"] == "completed"
+    assert len(list((env_cache / "fenics").glob("*.c.cached"))) == len(marks)
+    assert list((env_cache / "fenics").glob("*.c.stale"))
