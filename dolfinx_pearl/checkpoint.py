@@ -23,6 +23,7 @@ import numpy as np
 
 FILENAME = "checkpoint.h5"
 FORMAT_VERSION = 1
+FSYNC = os.environ.get("DOLFINX_PEARL_CHECKPOINT_FSYNC", "1") != "0"  # durable against power loss, not only SIGKILL
 
 
 class CheckpointError(RuntimeError):
@@ -42,6 +43,15 @@ def _vertex_keys(V_sub, mesh):
     return dof_of, keys, mesh.geometry.x[node, :2]
 
 
+def _layout(model):
+    """[(function name, sub index, dofs, keys, xy)] -- computed once per model."""
+    if getattr(model, "_checkpoint_layout", None) is None:
+        model._checkpoint_layout = [
+            (name, i, V_sub) + _vertex_keys(V_sub, model.mesh)
+            for name, fn in model.state_functions().items() for i, V_sub in enumerate(_subspaces(fn))]
+    return model._checkpoint_layout
+
+
 def _subspaces(fn):
     V = fn.function_space
     n = V.num_sub_spaces
@@ -55,21 +65,19 @@ def _owned(V_sub, dofs):
 def save(comm, run_dir, model, stepper, run_state):
     """Write the checkpoint (collective; rank 0 writes)."""
     import h5py
-    mesh = model.mesh
+    functions = model.state_functions()
     gathered = {}
     coords = None
-    for name, fn in model.state_functions().items():
-        for i, V_sub in enumerate(_subspaces(fn)):
-            dofs, keys, xy = _vertex_keys(V_sub, mesh)
-            own = _owned(V_sub, dofs)
-            parts = comm.gather((keys[own], fn.x.array[dofs[own]], xy[own]), root=0)
-            if comm.rank == 0:
-                k = np.concatenate([p[0] for p in parts])
-                order = np.argsort(k, kind="stable")
-                gathered[f"{name}/{i}"] = np.concatenate([p[1] for p in parts])[order]
-                if coords is None:
-                    keys_sorted = k[order]
-                    coords = np.concatenate([p[2] for p in parts])[order]
+    for name, i, V_sub, dofs, keys, xy in _layout(model):
+        own = _owned(V_sub, dofs)
+        parts = comm.gather((keys[own], functions[name].x.array[dofs[own]], xy[own]), root=0)
+        if comm.rank == 0:
+            k = np.concatenate([p[0] for p in parts])
+            order = np.argsort(k, kind="stable")
+            gathered[f"{name}/{i}"] = np.concatenate([p[1] for p in parts])[order]
+            if coords is None:
+                keys_sorted = k[order]
+                coords = np.concatenate([p[2] for p in parts])[order]
     if comm.rank == 0:
         run_dir = pathlib.Path(run_dir)
         tmp = run_dir / (FILENAME + ".tmp")
@@ -84,7 +92,8 @@ def save(comm, run_dir, model, stepper, run_state):
             _write_dict(f.create_group("stepper"), stepper.state_dict())
             _write_dict(f.create_group("run"), run_state)
             f.flush()
-            os.fsync(f.id.get_vfd_handle())
+            if FSYNC:
+                os.fsync(f.id.get_vfd_handle())
         os.replace(tmp, run_dir / FILENAME)
     comm.barrier()
 

@@ -183,12 +183,18 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
                           f"dV/V={row['volume_drift']:+.2e}")
             return row
 
+        cost = {"checkpoints": 0, "checkpoint_s": 0.0}
+
         def write_checkpoint():
+            t0 = time.perf_counter()
             checkpoint.save(comm, out_dir, model, stepper, dict(
                 area0=area0, volume0=volume0, wall_s=time.perf_counter() - wall0,
                 energy_helfrich_initial=summary["energy_helfrich_initial"],
                 restarts=summary.get("restarts", 0)))
             policy.written(stepper.step)
+            cost["checkpoints"] += 1
+            cost["checkpoint_s"] += time.perf_counter() - t0
+            summary.update(cost)  # this run's checkpoints (not those before a restart)
 
         if restart:
             summary.update(energy_helfrich_initial=saved["run"]["energy_helfrich_initial"],

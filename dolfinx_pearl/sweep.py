@@ -149,6 +149,15 @@ def write_table(out_dir, keys, rows):
     os.replace(tmp, path)
 
 
+def _previous_exit_codes(out_dir, dirs):
+    try:
+        with open(pathlib.Path(out_dir) / "sweep.csv", newline="") as f:
+            old = {r["run_dir"]: r.get("exit_code", "") for r in csv.DictReader(f)}
+    except OSError:
+        return {}
+    return {d: old[d.name] for d in dirs if old.get(d.name, "") != ""}
+
+
 def _number(v):
     m = re.match(r"\s*[-+]?[0-9.]+(e[-+]?[0-9]+)?", str(v), re.I)
     return float(m.group(0)) if m else None
@@ -225,7 +234,7 @@ def main(argv=None):
     (out_dir / "logs").mkdir(parents=True, exist_ok=True)
     points = [list(zip(keys, combo)) for combo in itertools.product(*axes)]
     dirs = [out_dir / folder_name(a) for a in points]
-    exit_codes = {}
+    exit_codes = _previous_exit_codes(out_dir, dirs)  # skipped runs keep theirs
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     env.setdefault("OMPI_MCA_odls_base_sigkill_timeout", "30")
 

@@ -1,5 +1,7 @@
 """Checkpoints and --restart: SIGTERM, SIGKILL, another number of ranks, refusals, JIT cache."""
 import os
+import pathlib
+import shutil
 import signal
 import subprocess
 import sys
@@ -73,6 +75,9 @@ def test_sigterm_then_restart_matches_uninterrupted_run(reference, tmp_path):
     out = tmp_path / "term"
     proc = start(scene, out)
     wait_rows(out, 8, proc)
+    # a second run into the folder while it is in use is refused
+    p = cli("run", scene, "--out", out, "--overwrite", "--set", "time.t_end=0", check=False)
+    assert p.returncode == 2 and "in use by another run" in p.stderr
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 1, err
@@ -146,24 +151,14 @@ def test_restart_refusals(reference, tmp_path):
     assert p.returncode == 2 and "no checkpoint" in p.stderr
 
 
-def test_folder_in_use_is_refused(reference, tmp_path):
-    scene, _ = reference
-    out = tmp_path / "busy"
-    proc = start(scene, out, "--set", "time.t_end=1e9")
-    try:
-        wait_rows(out, 2, proc)
-        p = cli("run", scene, "--out", out, "--overwrite", "--set", "time.t_end=0", check=False)
-        assert p.returncode == 2 and "in use by another run" in p.stderr
-    finally:
-        proc.kill()
-        proc.communicate()
-
-
 def test_dead_compile_lock_does_not_jam_the_cache(sphere_scene, tmp_path, monkeypatch):
     """A compile killed between ffcx's lock (<module>.c) and its ready mark (.c.cached) makes
     every later process wait 10 s and fail with TimeoutError; runs here clear such locks."""
     env_cache = tmp_path / "cache"
-    monkeypatch.setenv("XDG_CACHE_HOME", str(env_cache))  # a cold cache of its own
+    shared = pathlib.Path(os.environ.get("XDG_CACHE_HOME", pathlib.Path.home() / ".cache")) / "fenics"
+    if shared.is_dir():  # a warm copy saves the compile; the test works from a cold one too
+        shutil.copytree(shared, env_cache / "fenics", ignore=shutil.ignore_patterns("*.lock"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(env_cache))
     cli("run", sphere_scene, "--out", tmp_path / "a", "--set", "time.t_end=0")
     marks = list((env_cache / "fenics").glob("*.c.cached"))
     assert marks
@@ -171,5 +166,6 @@ def test_dead_compile_lock_does_not_jam_the_cache(sphere_scene, tmp_path, monkey
         m.unlink()
     cli("run", sphere_scene, "--out", tmp_path / "b", "--set", "time.t_end=0")
     assert summary(tmp_path / "b")["status"] == "completed"
-    assert len(list((env_cache / "fenics").glob("*.c.cached"))) == len(marks)
-    assert list((env_cache / "fenics").glob("*.c.stale"))
+    ready = list((env_cache / "fenics").glob("*.c.cached"))  # the modules this run needs ...
+    assert ready and all(m.with_name(m.name.replace(".c.cached", ".c.stale")).exists()
+                         for m in ready)  # ... were all dead locks, cleared and compiled again
