@@ -1,0 +1,137 @@
+"""Shape diagram of the C0 sweep: classify each run's final shape and draw it.
+
+    python shape_diagram.py RUNS_DIR        (run.sh beside this file calls it)
+
+For each run of RUNS_DIR/sweep.csv: the last phi of fields.h5 on its mesh, the membrane
+profile r(z) (exact P1 contour) and its pearls and necks (dolfinx_pearl.analysis), then
+
+* cylinder -- no pearl and no neck above the analysis threshold (5 % of the tube radius),
+* pearls   -- a neck narrower than NECK_PEARL x r0 (or pinched off),
+* unduloid -- modulated, every neck wider than that.
+
+Writes shape_diagram.csv, shape_diagram.png and shape_diagram.json next to this file.
+"""
+import csv
+import json
+import pathlib
+import re
+import sys
+import xml.etree.ElementTree as ET
+
+import h5py
+import numpy as np
+
+HERE = pathlib.Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent.parent))
+from dolfinx_pearl import analysis  # noqa: E402
+
+NECK_PEARL = 0.5  # neck radius / initial tube radius below which a neck makes pearls
+COLOURS = {"cylinder": "#4daf4a", "unduloid": "#377eb8", "pearls": "#e41a1c", "n/a": "0.6"}
+
+
+def final_state(run_dir):
+    """(points, cells, phi, t) of the last step in fields.xdmf, on the mesh block it uses."""
+    root = ET.parse(run_dir / "fields.xdmf").getroot()
+    phi_grids = root.find("Domain").find("Grid[@Name='phi']").findall("Grid")
+    last = phi_grids[-1]
+    t = float(last.find("Time").get("Value"))
+    data = last.find("Attribute").find("DataItem").text.strip().split(":", 1)[1]
+    include = last.find("{http://www.w3.org/2001/XInclude}include").get("xpointer")
+    m = re.search(r"@Name='([^']+)'", include)
+    mesh = m.group(1) if m else "mesh"
+    with h5py.File(run_dir / "fields.h5", "r") as f:
+        return f[f"Mesh/{mesh}/geometry"][()], f[f"Mesh/{mesh}/topology"][()], f[data][()].ravel(), t
+
+
+def classify(pa, r0):
+    if pa.n_pearls == 0 and not pa.necks:
+        return "cylinder"
+    if not pa.connected or (pa.min_neck_radius is not None and pa.min_neck_radius < NECK_PEARL * r0):
+        return "pearls"
+    return "unduloid"
+
+
+def main(runs_dir):
+    runs_dir = pathlib.Path(runs_dir)
+    with open(runs_dir / "sweep.csv", newline="") as f:
+        sweep = list(csv.DictReader(f))
+    rows, shapes = [], []
+    for s in sweep:
+        run = runs_dir / s["run_dir"]
+        c0l = float(s["model.c0"].split("/")[0])
+        row = {"c0_lambda": c0l, "status": s["status"], "t": s["t"], "steps": s["steps"],
+               "wall_s": s["wall_s"], "energy_helfrich": s["energy_helfrich"],
+               "area_drift": s["area_drift"], "volume_drift": s["volume_drift"]}
+        if s["status"] == "completed":
+            summary = json.loads((run / "summary.json").read_text())
+            r0 = summary["parameters"]["geometry"]["radius"]
+            pts, cells, phi, t = final_state(run)
+            prof, pa = analysis.analyse(pts, phi, cells=cells, t=t)
+            shape = classify(pa, r0)
+            row.update(shape=shape, n_pearls=pa.n_pearls,
+                       min_neck_over_r0=(pa.min_neck_radius / r0) if pa.min_neck_radius is not None else "",
+                       max_radius_over_r0=float(np.max(prof.r[prof.r < pts[:, 1].max()])) / r0,
+                       z_tip=pa.z_tip, connected=pa.connected,
+                       checkpoints=summary.get("checkpoints", ""), checkpoint_s=summary.get("checkpoint_s", ""))
+            shapes.append((c0l, shape, pts, phi, pa))
+        else:
+            row.update(shape="n/a")
+        rows.append(row)
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    with open(HERE / "shape_diagram.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    (HERE / "shape_diagram.json").write_text(json.dumps({"neck_pearl_threshold": NECK_PEARL, "runs": rows},
+                                                        indent=1, default=str) + "\n")
+    plot(rows, shapes)
+    for r in rows:
+        print(f"C0 lambda = {r['c0_lambda']:.2f}: {r['shape']:9s} pearls={r.get('n_pearls', '')} "
+              f"min neck/r0={r.get('min_neck_over_r0', '')}")
+
+
+def plot(rows, shapes):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.tri as mtri
+    n = len(shapes)
+    fig = plt.figure(figsize=(12, 1.25 * n + 3.2))
+    grid = fig.add_gridspec(n + 1, 1, height_ratios=[1.0] * n + [2.4], hspace=0.15)
+    for k, (c0l, shape, pts, phi, pa) in enumerate(shapes):
+        ax = fig.add_subplot(grid[k])
+        z, r = pts[:, 0], pts[:, 1]
+        tri = mtri.Triangulation(np.r_[z, z], np.r_[r, -r])
+        ax.tricontourf(tri, np.r_[phi, phi], levels=[-1e9, 0.0], colors=[COLOURS[shape]], alpha=0.6)
+        ax.tricontour(tri, np.r_[phi, phi], levels=[0.0], colors="k", linewidths=0.6)
+        ax.set_aspect("equal")
+        ax.set_xlim(0, z.max())
+        ax.set_ylim(-r.max() * 0.75, r.max() * 0.75)
+        ax.set_yticks([])
+        ax.set_xticks([] if k < n - 1 else ax.get_xticks())
+        ax.text(1.01, 0.5, f"C0 lambda = {c0l:.1f}\n{shape}", transform=ax.transAxes, va="center", fontsize=8)
+    ax = fig.add_subplot(grid[n])
+    x = [r["c0_lambda"] for r in rows if r["shape"] != "n/a"]
+    neck = [r["min_neck_over_r0"] if r["min_neck_over_r0"] != "" else np.nan for r in rows if r["shape"] != "n/a"]
+    rmax = [r["max_radius_over_r0"] for r in rows if r["shape"] != "n/a"]
+    ax.plot(x, neck, "-", color="0.4", lw=1)
+    ax.plot(x, rmax, "--", color="0.4", lw=1)
+    for r in rows:
+        if r["shape"] == "n/a":
+            ax.axvline(r["c0_lambda"], color=COLOURS["n/a"], ls=":")
+            continue
+        if r["min_neck_over_r0"] != "":
+            ax.plot(r["c0_lambda"], r["min_neck_over_r0"], "o", color=COLOURS[r["shape"]], ms=8)
+        ax.plot(r["c0_lambda"], r["max_radius_over_r0"], "s", color=COLOURS[r["shape"]], ms=6)
+    ax.axhline(NECK_PEARL, color="k", lw=0.5, ls=":")
+    ax.axhline(1.0, color="k", lw=0.5)
+    ax.set_xlabel("C0 lambda")
+    ax.set_ylabel("radius / r0")
+    ax.set_title("o smallest neck, s largest radius (colour: shape; dotted: pearl threshold)", fontsize=9)
+    fig.suptitle("tip-pearling (mesh.h = 1) at t = 3e6: final shape against C0 lambda", y=0.995)
+    fig.savefig(HERE / "shape_diagram.png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1] if len(sys.argv) > 1 else HERE / "runs")
