@@ -235,16 +235,20 @@ def main(argv=None):
     points = [list(zip(keys, combo)) for combo in itertools.product(*axes)]
     dirs = [out_dir / folder_name(a) for a in points]
     exit_codes = _previous_exit_codes(out_dir, dirs)  # skipped runs keep theirs
+    running = {}  # Popen -> (run folder, log file, start time)
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     env.setdefault("OMPI_MCA_odls_base_sigkill_timeout", "30")
 
     def table():
+        active = {v[0] for v in running.values()}
         rows = [row(a, d, exit_codes.get(d)) for a, d in zip(points, dirs)]
+        for r, d in zip(rows, dirs):
+            if d in active:
+                r["status"] = "running"
         write_table(out_dir, keys, rows)
         return rows
 
     stop = {"signal": None}
-    running = {}  # Popen -> run folder
 
     def on_signal(signum, frame):
         stop["signal"] = signum
@@ -270,6 +274,7 @@ def main(argv=None):
                 proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=ROOT,
                                         start_new_session=True)  # signals reach it through us only
                 running[proc] = (d, log, time.perf_counter())
+                table()
             time.sleep(0.2)
             for proc in [p for p in running if p.poll() is not None]:
                 d, log, t0 = running.pop(proc)

@@ -5,9 +5,11 @@
 For each run of RUNS_DIR/sweep.csv: the last phi of fields.h5 on its mesh, the membrane
 profile r(z) (exact P1 contour) and its pearls and necks (dolfinx_pearl.analysis), then
 
-* cylinder -- no pearl and no neck above the analysis threshold (5 % of the tube radius),
+* cylinder -- no neck narrower than NECK_CYLINDER x r0 (a tip bulge may be there: the capped
+              end swells at every C0 of the sweep),
 * pearls   -- a neck narrower than NECK_PEARL x r0 (or pinched off),
-* unduloid -- modulated, every neck wider than that.
+* unduloid -- in between: the tube is modulated with open necks.
+The two thresholds are presentation choices; the CSV has the raw radii to reclassify.
 
 Writes shape_diagram.csv, shape_diagram.png and shape_diagram.json next to this file.
 """
@@ -25,7 +27,8 @@ HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent.parent))
 from dolfinx_pearl import analysis  # noqa: E402
 
-NECK_PEARL = 0.5  # neck radius / initial tube radius below which a neck makes pearls
+NECK_PEARL = 0.5     # neck radius / initial tube radius below which a neck makes pearls
+NECK_CYLINDER = 0.85  # ... at or above which the tube counts as still cylindrical
 COLOURS = {"cylinder": "#4daf4a", "unduloid": "#377eb8", "pearls": "#e41a1c", "n/a": "0.6"}
 
 
@@ -44,7 +47,7 @@ def final_state(run_dir):
 
 
 def classify(pa, r0):
-    if pa.n_pearls == 0 and not pa.necks:
+    if not pa.necks or (pa.connected and pa.min_neck_radius >= NECK_CYLINDER * r0):
         return "cylinder"
     if not pa.connected or (pa.min_neck_radius is not None and pa.min_neck_radius < NECK_PEARL * r0):
         return "pearls"
@@ -82,7 +85,8 @@ def main(runs_dir):
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
-    (HERE / "shape_diagram.json").write_text(json.dumps({"neck_pearl_threshold": NECK_PEARL, "runs": rows},
+    (HERE / "shape_diagram.json").write_text(json.dumps({"neck_pearl_threshold": NECK_PEARL,
+                                                         "neck_cylinder_threshold": NECK_CYLINDER, "runs": rows},
                                                         indent=1, default=str) + "\n")
     plot(rows, shapes)
     for r in rows:
@@ -91,31 +95,34 @@ def main(runs_dir):
 
 
 def plot(rows, shapes):
+    """Final shapes in two columns (coloured by class), then neck and bulge radii against C0."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import matplotlib.tri as mtri
     n = len(shapes)
-    fig = plt.figure(figsize=(12, 1.25 * n + 3.2))
-    grid = fig.add_gridspec(n + 1, 1, height_ratios=[1.0] * n + [2.4], hspace=0.15)
+    nrow = (n + 1) // 2
+    fig = plt.figure(figsize=(13, 1.9 * nrow + 3.6))
+    grid = fig.add_gridspec(nrow + 1, 2, height_ratios=[1.0] * nrow + [1.9], hspace=0.35, wspace=0.05)
     for k, (c0l, shape, pts, phi, pa) in enumerate(shapes):
-        ax = fig.add_subplot(grid[k])
+        ax = fig.add_subplot(grid[k % nrow, k // nrow])
         z, r = pts[:, 0], pts[:, 1]
         tri = mtri.Triangulation(np.r_[z, z], np.r_[r, -r])
-        ax.tricontourf(tri, np.r_[phi, phi], levels=[-1e9, 0.0], colors=[COLOURS[shape]], alpha=0.6)
+        ax.tricontourf(tri, np.r_[phi, phi], levels=[-1e9, 0.0], colors=[COLOURS[shape]], alpha=0.55)
         ax.tricontour(tri, np.r_[phi, phi], levels=[0.0], colors="k", linewidths=0.6)
+        for zp, rp in pa.necks:
+            ax.plot([zp, zp], [-rp, rp], color="k", lw=0.5, ls=":")
         ax.set_aspect("equal")
         ax.set_xlim(0, z.max())
-        ax.set_ylim(-r.max() * 0.75, r.max() * 0.75)
+        ax.set_ylim(-30, 30)
         ax.set_yticks([])
-        ax.set_xticks([] if k < n - 1 else ax.get_xticks())
-        ax.text(1.01, 0.5, f"C0 lambda = {c0l:.1f}\n{shape}", transform=ax.transAxes, va="center", fontsize=8)
-    ax = fig.add_subplot(grid[n])
-    x = [r["c0_lambda"] for r in rows if r["shape"] != "n/a"]
-    neck = [r["min_neck_over_r0"] if r["min_neck_over_r0"] != "" else np.nan for r in rows if r["shape"] != "n/a"]
-    rmax = [r["max_radius_over_r0"] for r in rows if r["shape"] != "n/a"]
-    ax.plot(x, neck, "-", color="0.4", lw=1)
-    ax.plot(x, rmax, "--", color="0.4", lw=1)
+        ax.tick_params(labelsize=7)
+        ax.set_title(f"C0 lambda = {c0l:.1f}: {shape}", fontsize=9, loc="left", color=COLOURS[shape])
+    ax = fig.add_subplot(grid[nrow, :])
+    done = [r for r in rows if r["shape"] != "n/a"]
+    x = [r["c0_lambda"] for r in done]
+    ax.plot(x, [r["min_neck_over_r0"] if r["min_neck_over_r0"] != "" else np.nan for r in done], "-", color="0.5", lw=1)
+    ax.plot(x, [r["max_radius_over_r0"] for r in done], "--", color="0.5", lw=1)
     for r in rows:
         if r["shape"] == "n/a":
             ax.axvline(r["c0_lambda"], color=COLOURS["n/a"], ls=":")
@@ -124,12 +131,17 @@ def plot(rows, shapes):
             ax.plot(r["c0_lambda"], r["min_neck_over_r0"], "o", color=COLOURS[r["shape"]], ms=8)
         ax.plot(r["c0_lambda"], r["max_radius_over_r0"], "s", color=COLOURS[r["shape"]], ms=6)
     ax.axhline(NECK_PEARL, color="k", lw=0.5, ls=":")
+    ax.axhline(NECK_CYLINDER, color="k", lw=0.5, ls=":")
     ax.axhline(1.0, color="k", lw=0.5)
+    for name, colour in COLOURS.items():
+        if name != "n/a":
+            ax.plot([], [], "o", color=colour, label=name)
+    ax.legend(fontsize=8, loc="center right")
     ax.set_xlabel("C0 lambda")
     ax.set_ylabel("radius / r0")
-    ax.set_title("o smallest neck, s largest radius (colour: shape; dotted: pearl threshold)", fontsize=9)
-    fig.suptitle("tip-pearling (mesh.h = 1) at t = 3e6: final shape against C0 lambda", y=0.995)
-    fig.savefig(HERE / "shape_diagram.png", dpi=110, bbox_inches="tight")
+    ax.set_title(f"o smallest neck, s largest radius (dotted: thresholds {NECK_PEARL} and {NECK_CYLINDER} r0)", fontsize=9)
+    fig.suptitle("tip-pearling, mesh.h = 1, t = 3e6: final shape against C0 lambda", y=0.995)
+    fig.savefig(HERE / "shape_diagram.png", dpi=100, bbox_inches="tight")
     plt.close(fig)
 
 
