@@ -33,9 +33,10 @@ ensure_env() {
   export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
   # two ranks on two cores: no oversubscription noise, no hyperthread binding
   export OMPI_MCA_rmaps_base_oversubscribe=1 OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
-  # mpirun passes SIGTERM/SIGINT on, then SIGKILLs after this many seconds (default 1): give
-  # the ranks time to finish the step and write the checkpoint and summary
-  export OMPI_MCA_odls_base_sigkill_timeout="${OMPI_MCA_odls_base_sigkill_timeout:-30}"
+  # mpirun on SIGTERM/SIGINT: SIGCONT to the ranks, wait this many seconds, SIGTERM, wait as
+  # long again, SIGKILL.  The default 1 s is too short for the ranks to finish the step and
+  # write the checkpoint and summary.
+  export OMPI_MCA_odls_base_sigkill_timeout="${OMPI_MCA_odls_base_sigkill_timeout:-10}"
   # form-compiler cache inside the tree, so concurrent users do not share a stale one
   export XDG_CACHE_HOME="${XDG_CACHE_HOME:-$here/.cache}"
 }

@@ -4,6 +4,7 @@ Data flow: scene (dict) -> domain (gmsh -> dolfinx mesh) -> model (UFL forms) ->
 (SNES) -> outputs.  Everything is collective; printing and small files are rank 0's.
 """
 import math
+import os
 import pathlib
 import resource
 import signal
@@ -116,8 +117,10 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
         summary.update(restarts=saved["run"]["restarts"] + 1, restarted_from_step=saved["stepper"]["step"],
                        checkpoint_ranks=saved["ranks"])
     if comm.rank == 0:
-        if not restart:
-            (out_dir / "scene.toml").write_text(scenes.to_toml(p))
+        # on a restart too: a changed time.t_end etc. holds for later restarts
+        tmp = out_dir / "scene.toml.tmp"
+        tmp.write_text(scenes.to_toml(p))
+        os.replace(tmp, out_dir / "scene.toml")
         output.write_json_atomic(out_dir / "summary.json", summary)
 
     mesh, facet_tags = domain.build_mesh(comm, p)

@@ -16,8 +16,8 @@ the run folders themselves, so re-running the same command
 
 A failed run never stops the sweep.  ``DIR/sweep.csv`` (a row per run) is rewritten
 atomically whenever a run ends, and ``DIR/sweep.png`` plots the outcomes against the key.
-SIGINT/SIGTERM: passed on to the running runs (they stop at a step boundary with a
-checkpoint), then the table is written and the sweep exits 1.
+SIGINT/SIGTERM: passed on to the running runs, to their MPI ranks directly (they stop at a
+step boundary with a checkpoint), then the table is written and the sweep exits 1.
 This file is meant as a model for your own sweep scripts: the logic is ``plan``, ``command``
 and ``row``.
 """
@@ -138,6 +138,34 @@ def _pearls(summary, run_dir):
     return last.get("n_pearls", ""), last.get("min_neck", "")
 
 
+def signal_run(proc, signum, mpi):
+    """Pass a signal to a run.  Under mpirun, straight to its ranks: mpirun itself passes a
+    SIGTERM/SIGINT on only after odls_base_sigkill_timeout seconds, then SIGKILLs as many
+    seconds later (Open MPI 4: SIGCONT, wait, SIGTERM, wait, SIGKILL)."""
+    ranks = _rank_pids(proc.pid) if mpi else []
+    for pid in ranks:
+        try:
+            os.kill(pid, signum)
+        except ProcessLookupError:
+            pass
+    if not ranks:
+        proc.send_signal(signum)
+
+
+def _rank_pids(pid):
+    """The dolfinx_pearl processes mpirun (pid) has started on this machine (Linux /proc)."""
+    out = []
+    for children in pathlib.Path(f"/proc/{pid}/task").glob("*/children"):
+        for child in children.read_text().split():
+            try:
+                cmdline = pathlib.Path(f"/proc/{child}/cmdline").read_bytes()
+            except OSError:
+                continue
+            if b"dolfinx_pearl" in cmdline:
+                out.append(int(child))
+    return out
+
+
 def write_table(out_dir, keys, rows):
     path = pathlib.Path(out_dir) / "sweep.csv"
     tmp = path.with_name("sweep.csv.tmp")
@@ -237,7 +265,7 @@ def main(argv=None):
     exit_codes = _previous_exit_codes(out_dir, dirs)  # skipped runs keep theirs
     running = {}  # Popen -> (run folder, log file, start time)
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    env.setdefault("OMPI_MCA_odls_base_sigkill_timeout", "30")
+    env.setdefault("OMPI_MCA_odls_base_sigkill_timeout", "10")
 
     def table():
         active = {v[0] for v in running.values()}
@@ -253,7 +281,7 @@ def main(argv=None):
     def on_signal(signum, frame):
         stop["signal"] = signum
         for proc in running:
-            proc.send_signal(signum)
+            signal_run(proc, signum, mpi=args.ranks > 1)
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     todo = []

@@ -115,15 +115,30 @@ def test_sigkill_then_restart_from_last_checkpoint(reference, tmp_path):
     assert_series_matches_history(out)
 
 
-def test_restart_on_two_ranks_continues_a_serial_run(reference, tmp_path):
-    """The state is keyed by input vertex index, so another rank count continues the same state;
-    the continuation then agrees with the serial run to parallel round-off (as serial vs MPI)."""
+def test_restart_on_other_rank_counts_and_sigterm_under_mpirun(reference, tmp_path):
+    """Serial to step 15, continued on 2 ranks under mpirun and stopped by SIGTERM to the ranks
+    (as the sweep does it), then finished serially again.  The state is keyed by input vertex index, so every
+    restart starts from the saved state exactly; the result agrees with the serial run to
+    parallel round-off (the serial-vs-MPI tolerance of test_parallel)."""
     scene, ref = reference
     out = tmp_path / "ranks"
     cli("run", scene, "--out", out, *LONG, "--set", "time.max_steps=15")
-    cli("run", "--restart", out, "--set", "time.max_steps=0", ranks=2)
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_odls_base_sigkill_timeout="30")
+    proc = subprocess.Popen(["mpirun", "-n", "2", "--oversubscribe", sys.executable, "-m", "dolfinx_pearl", "run",
+                             "--restart", str(out), "--set", "time.max_steps=0"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wait_rows(out, 16 + 4, proc)
+    from dolfinx_pearl.sweep import signal_run
+    signal_run(proc, signal.SIGTERM, mpi=True)
+    _, err = proc.communicate(timeout=120)
     s = summary(out)
-    assert s["status"] == "completed" and s["ranks"] == 2 and s["checkpoint_ranks"] == 1
+    assert proc.returncode != 0 and s["status"] == "interrupted", err
+    assert s["ranks"] == 2 and s["checkpoint_ranks"] == 1 and 15 < s["steps"] < 40
+    on_two_ranks = s["steps"] - 15
+    cli("run", "--restart", out)
+    s = summary(out)
+    assert s["status"] == "completed" and s["ranks"] == 1 and s["checkpoint_ranks"] == 2 and s["restarts"] == 2
     rows, ref_rows = history(out), history(ref)
     assert len(rows) == len(ref_rows) == 41
     for col in ("t", "dt", "energy_helfrich", "area", "volume"):
@@ -133,7 +148,8 @@ def test_restart_on_two_ranks_continues_a_serial_run(reference, tmp_path):
     assert_series_matches_history(out)
     with h5py.File(out / "fields.h5", "r") as f:
         assert set(f["Mesh"]) == {"mesh", "mesh_1"}  # the 2-rank steps have their own mesh block
-    assert 'Grid[@Name=\'mesh_1\']' in (out / "fields.xdmf").read_text()
+    # steps 16 ... on 2 ranks (phi and mu each) point at it, the rest at the serial mesh
+    assert (out / "fields.xdmf").read_text().count("Grid[@Name='mesh_1']") == 2 * on_two_ranks
 
 
 def test_restart_refusals(reference, tmp_path):
