@@ -12,6 +12,9 @@ vertex coordinates beside them.  A restart on any number of ranks looks its own 
 key, so the state it continues from is bit-for-bit the saved one (the continuation then differs
 from a run on the original rank count only by parallel round-off).
 
+The XDMF index (fields.xdmf) is saved with it as text, so a restart puts back the index as it
+was at the checkpoint whatever state a kill left the file in.
+
 Atomicity.  Rank 0 writes ``checkpoint.h5.tmp`` and renames it to ``checkpoint.h5``: the file
 under the real name is always a complete checkpoint (a SIGKILL mid-write leaves only the .tmp).
 """
@@ -20,6 +23,7 @@ import pathlib
 import time
 
 import numpy as np
+from mpi4py import MPI
 
 FILENAME = "checkpoint.h5"
 FORMAT_VERSION = 1
@@ -62,8 +66,11 @@ def _owned(V_sub, dofs):
     return dofs < V_sub.dofmap.index_map.size_local * V_sub.dofmap.index_map_bs
 
 
-def save(comm, run_dir, model, stepper, run_state):
-    """Write the checkpoint (collective; rank 0 writes)."""
+def save(comm, run_dir, model, stepper, run_state, files=()):
+    """Write the checkpoint (collective; rank 0 writes).
+
+    ``files``: small text files of the run folder to snapshot with it (fields.xdmf: the XDMF
+    index as it is at this step, which a SIGKILL in a later step may leave half-written)."""
     import h5py
     functions = model.state_functions()
     gathered = {}
@@ -91,6 +98,8 @@ def save(comm, run_dir, model, stepper, run_state):
                 f[f"functions/{path}"] = values
             _write_dict(f.create_group("stepper"), stepper.state_dict())
             _write_dict(f.create_group("run"), run_state)
+            for name in files:
+                f[f"files/{name}"] = (run_dir / name).read_text()
             f.flush()
             if FSYNC:
                 os.fsync(f.id.get_vfd_handle())
@@ -136,7 +145,8 @@ def read(comm, run_dir):
                 data = {"ranks": int(f.attrs["ranks"]), "key": f["vertex/key"][()], "xy": f["vertex/xy"][()],
                         "functions": {f"{n}/{i}": f[f"functions/{n}/{i}"][()]
                                       for n in f["functions"] for i in f[f"functions/{n}"]},
-                        "stepper": _read_dict(f["stepper"]), "run": _read_dict(f["run"])}
+                        "stepper": _read_dict(f["stepper"]), "run": _read_dict(f["run"]),
+                        "files": {n: f["files"][n][()].decode() for n in f.get("files", {})}}
         except (OSError, KeyError) as e:
             error = f"cannot read the checkpoint in '{run_dir}': {e}"
     error = comm.bcast(error, root=0)
@@ -145,35 +155,23 @@ def read(comm, run_dir):
     return comm.bcast(data, root=0)
 
 
-def load(comm, data, model, stepper):
-    """Put a checkpoint's fields into the model and its counters into the stepper."""
-    mesh = model.mesh
+def load_fields(comm, data, model):
+    """Put a checkpoint's fields into the model (raises CheckpointError on another mesh).
+    The stepper's counters go in with ``stepper.load_state_dict(data["stepper"])``."""
     functions = model.state_functions()
     missing = {n.split("/")[0] for n in data["functions"]} ^ set(functions)
     if missing:
         raise CheckpointError(f"the checkpoint's fields do not match this run's ({', '.join(sorted(missing))})")
-    for name, fn in functions.items():
-        for i, V_sub in enumerate(_subspaces(fn)):
-            dofs, keys, xy = _vertex_keys(V_sub, mesh)
-            pos = np.searchsorted(data["key"], keys)
-            ok = (pos < len(data["key"])) & (data["key"][np.minimum(pos, len(data["key"]) - 1)] == keys)
-            ok = comm.allreduce(bool(ok.all()), op=_LAND())
-            if not ok or comm.allreduce(float(np.max(np.abs(data["xy"][pos] - xy), initial=0.0)),
-                                        op=_MAX()) > 1e-9:
-                raise CheckpointError("the checkpoint was written on a different mesh")
-            fn.x.array[dofs] = data["functions"][f"{name}/{i}"][pos]
+    for name, i, V_sub, dofs, keys, xy in _layout(model):
+        pos = np.searchsorted(data["key"], keys)
+        ok = (pos < len(data["key"])) & (data["key"][np.minimum(pos, len(data["key"]) - 1)] == keys)
+        ok = comm.allreduce(bool(ok.all()), op=MPI.LAND)
+        if not ok or comm.allreduce(float(np.max(np.abs(data["xy"][pos] - xy), initial=0.0)),
+                                    op=MPI.MAX) > 1e-9:
+            raise CheckpointError("the checkpoint was written on a different mesh")
+        functions[name].x.array[dofs] = data["functions"][f"{name}/{i}"][pos]
+    for fn in functions.values():
         fn.x.scatter_forward()
-    stepper.load_state_dict(data["stepper"])
-
-
-def _LAND():
-    from mpi4py import MPI
-    return MPI.LAND
-
-
-def _MAX():
-    from mpi4py import MPI
-    return MPI.MAX
 
 
 class Policy:

@@ -16,7 +16,6 @@ import xml.etree.ElementTree as ET
 
 
 INT_COLUMNS = {"step", "newton_its", "linear_its", "rejected_steps", "n_pearls"}
-XI = "http://www.w3.org/2001/XInclude"
 
 
 def _replace_text(path, text):
@@ -53,21 +52,13 @@ def _typed(column, value):
     return int(value) if column in INT_COLUMNS else float(value)
 
 
-def truncate_xdmf(xdmf_path, t_last):
-    """Drop every time step after t_last from fields.xdmf and its HDF5 datasets (rank 0)."""
+def restore_xdmf(xdmf_path, text):
+    """Put back the XDMF index saved with the checkpoint (rank 0) and delete the HDF5
+    datasets of later steps, which it does not reference (the continued run rewrites them)."""
     import h5py
     xdmf_path = pathlib.Path(xdmf_path)
-    ET.register_namespace("xi", XI)
-    tree = ET.parse(xdmf_path)
-    domain = tree.getroot().find("Domain")
-    for collection in domain.findall("Grid[@CollectionType='Temporal']"):
-        for grid in list(collection.findall("Grid")):
-            if float(grid.find("Time").get("Value")) > t_last * (1 + 1e-12) + 1e-300:
-                collection.remove(grid)
-    referenced = {item.text.strip().split(":", 1)[1] for item in tree.iter("DataItem")}
-    tmp = xdmf_path.with_name(xdmf_path.name + ".tmp")
-    tree.write(tmp, xml_declaration=True, encoding="utf-8")
-    os.replace(tmp, xdmf_path)
+    _replace_text(xdmf_path, text)
+    referenced = {item.text.strip().split(":", 1)[1] for item in ET.fromstring(text).iter("DataItem")}
     with h5py.File(xdmf_path.with_suffix(".h5"), "a") as f:
         for field in list(f.get("Function", {})):
             group = f["Function"][field]

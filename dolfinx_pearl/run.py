@@ -116,12 +116,17 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
     if restart:
         summary.update(restarts=saved["run"]["restarts"] + 1, restarted_from_step=saved["stepper"]["step"],
                        checkpoint_ranks=saved["ranks"])
-    if comm.rank == 0:
-        # on a restart too: a changed time.t_end etc. holds for later restarts
-        tmp = out_dir / "scene.toml.tmp"
-        tmp.write_text(scenes.to_toml(p))
-        os.replace(tmp, out_dir / "scene.toml")
-        output.write_json_atomic(out_dir / "summary.json", summary)
+
+    def announce():
+        if comm.rank == 0:
+            # on a restart too: a changed time.t_end etc. holds for later restarts
+            tmp = out_dir / "scene.toml.tmp"
+            tmp.write_text(scenes.to_toml(p))
+            os.replace(tmp, out_dir / "scene.toml")
+            output.write_json_atomic(out_dir / "summary.json", summary)
+
+    if not restart:
+        announce()
 
     mesh, facet_tags = domain.build_mesh(comm, p)
     with jitcache.compile_lock(comm):  # concurrent or killed compiles cannot jam the cache
@@ -137,11 +142,13 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
               f"(C0 lambda = {p['derived']['c0_lambda']:.4g}), area constraint: {model.constraint}")
 
     if restart:
+        checkpoint.load_fields(comm, saved, model)  # first: it refuses another mesh
+        announce()
         # drop what was written after the checkpoint; the continued run writes it again
         t_saved, step_saved = saved["stepper"]["t"], saved["stepper"]["step"]
         rows = resume.truncate_history(out_dir / "history.csv", step_saved) if comm.rank == 0 else None
         if comm.rank == 0:
-            resume.truncate_xdmf(out_dir / "fields.xdmf", t_saved)
+            resume.restore_xdmf(out_dir / "fields.xdmf", saved["files"]["fields.xdmf"])
         mesh_xpath = resume.continue_series(comm, out_dir, mesh)
         writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p["output"]["fields"],
                                     new_file=False, mesh_xpath=mesh_xpath)
@@ -165,7 +172,7 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
                   if model.constraint == "global" else initial_solver)
         stepper = S.TimeStepper(model, solver, p["time"], area_target=area0)
         if restart:
-            checkpoint.load(comm, saved, model, stepper)
+            stepper.load_state_dict(saved["stepper"])
             policy.written(stepper.step)
 
         def record(info):
@@ -193,7 +200,7 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
             checkpoint.save(comm, out_dir, model, stepper, dict(
                 area0=area0, volume0=volume0, wall_s=time.perf_counter() - wall0,
                 energy_helfrich_initial=summary["energy_helfrich_initial"],
-                restarts=summary.get("restarts", 0)))
+                restarts=summary.get("restarts", 0)), files=["fields.xdmf"])
             policy.written(stepper.step)
             cost["checkpoints"] += 1
             cost["checkpoint_s"] += time.perf_counter() - t0

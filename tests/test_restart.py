@@ -97,7 +97,8 @@ def test_sigterm_then_restart_matches_uninterrupted_run(reference, tmp_path):
 
 
 def test_sigkill_then_restart_from_last_checkpoint(reference, tmp_path):
-    """Checkpoint every 3 steps: a kill leaves rows and XDMF steps past it, which are dropped."""
+    """Checkpoint every 3 steps: a kill leaves rows and XDMF steps past it, which are dropped,
+    and possibly torn files, which are put back from the checkpoint."""
     scene, ref = reference
     out = tmp_path / "kill"
     proc = start(scene, out, "--set", "checkpoint.every=3")
@@ -108,6 +109,11 @@ def test_sigkill_then_restart_from_last_checkpoint(reference, tmp_path):
     with h5py.File(out / "checkpoint.h5", "r") as f:
         saved = int(f["stepper"].attrs["step"])
     assert saved % 3 == 0 and saved >= 9
+    # what a kill in mid-write leaves: a torn XDMF index and a torn last history line
+    xml = (out / "fields.xdmf").read_text()
+    (out / "fields.xdmf").write_text(xml[:len(xml) // 2])
+    with open(out / "history.csv", "a") as f:
+        f.write("99,1.5,0.")
     p = cli("run", "--restart", out)
     assert f"from the checkpoint at step {saved}" in p.stdout
     assert summary(out)["status"] == "completed"
