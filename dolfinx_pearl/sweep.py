@@ -192,14 +192,15 @@ def _number(v):
 
 
 def plot(out_dir, keys, rows):
-    """sweep.png: energy, pearls, smallest neck and wall time against the first key."""
+    """sweep.png: energy, pearls, smallest neck, drifts and wall time against the first key."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     key, second = keys[0], (keys[1] if len(keys) > 1 else None)
     panels = [("energy_helfrich", "final Helfrich energy"), ("n_pearls", "pearls"),
-              ("min_neck", "smallest neck radius"), ("wall_s", "wall time (s)")]
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+              ("min_neck", "smallest neck radius"), ("area_drift", "area drift"),
+              ("volume_drift", "volume drift"), ("wall_s", "wall time (s)")]
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7), sharex=True)
     groups = sorted({r[second] for r in rows}) if second else [None]
     for g in groups:
         sel = [r for r in rows if g is None or r[second] == g]
@@ -207,14 +208,17 @@ def plot(out_dir, keys, rows):
         for ax, (col, label) in zip(axes.flat, panels):
             pts = [(xi, float(r[col]), r["status"]) for xi, r in zip(x, sel)
                    if xi is not None and r.get(col) not in ("", None)]
+            ax.set_ylabel(label)
             if not pts:
+                ax.text(0.5, 0.5, "not reported by these runs", ha="center", va="center",
+                        transform=ax.transAxes, color="0.5")
                 continue
             pts.sort()
             ax.plot([p[0] for p in pts], [p[1] for p in pts], "-", lw=1,
                     label=f"{second}={g}" if second else None)
             for xi, yi, st in pts:
                 ax.plot(xi, yi, "o" if st == "completed" else "x", color="k" if st == "completed" else "r")
-            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
     for ax in axes[1]:
         ax.set_xlabel(key)
     if second:

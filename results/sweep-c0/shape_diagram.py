@@ -103,7 +103,7 @@ def plot(rows, shapes):
     n = len(shapes)
     nrow = (n + 1) // 2
     fig = plt.figure(figsize=(13, 1.9 * nrow + 3.6))
-    grid = fig.add_gridspec(nrow + 1, 2, height_ratios=[1.0] * nrow + [1.9], hspace=0.35, wspace=0.05)
+    grid = fig.add_gridspec(nrow + 1, 2, height_ratios=[1.0] * nrow + [1.9], hspace=0.35, wspace=0.05, top=0.95)
     for k, (c0l, shape, pts, phi, pa) in enumerate(shapes):
         ax = fig.add_subplot(grid[k % nrow, k // nrow])
         z, r = pts[:, 0], pts[:, 1]
@@ -117,7 +117,7 @@ def plot(rows, shapes):
         ax.set_ylim(-30, 30)
         ax.set_yticks([])
         ax.tick_params(labelsize=7)
-        ax.set_title(f"C0 lambda = {c0l:.1f}: {shape}", fontsize=9, loc="left", color=COLOURS[shape])
+        ax.set_title(f"C0 lambda = {c0l:g}: {shape}", fontsize=9, loc="left", color=COLOURS[shape])
     ax = fig.add_subplot(grid[nrow, :])
     done = [r for r in rows if r["shape"] != "n/a"]
     x = [r["c0_lambda"] for r in done]
