@@ -75,9 +75,6 @@ def test_sigterm_then_restart_matches_uninterrupted_run(reference, tmp_path):
     out = tmp_path / "term"
     proc = start(scene, out)
     wait_rows(out, 8, proc)
-    # a second run into the folder while it is in use is refused
-    p = cli("run", scene, "--out", out, "--overwrite", "--set", "time.t_end=0", check=False)
-    assert p.returncode == 2 and "in use by another run" in p.stderr
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 1, err
@@ -156,6 +153,20 @@ def test_restart_on_other_rank_counts_and_sigterm_under_mpirun(reference, tmp_pa
         assert set(f["Mesh"]) == {"mesh", "mesh_1"}  # the 2-rank steps have their own mesh block
     # steps 16 ... on 2 ranks (phi and mu each) point at it, the rest at the serial mesh
     assert (out / "fields.xdmf").read_text().count("Grid[@Name='mesh_1']") == 2 * on_two_ranks
+
+
+def test_folder_in_use_is_refused(reference, tmp_path):
+    scene, _ = reference
+    out = tmp_path / "busy"
+    proc = start(scene, out, "--set", "time.t_end=1e9")
+    try:
+        wait_rows(out, 2, proc)
+        p = cli("run", scene, "--out", out, "--overwrite", "--set", "time.t_end=0", check=False)
+        assert p.returncode == 2 and "in use by another run" in p.stderr
+        assert proc.poll() is None  # the running run was not disturbed
+    finally:
+        proc.kill()
+        proc.communicate()
 
 
 def test_restart_refusals(reference, tmp_path):
