@@ -7,6 +7,7 @@
 #   ./run.sh bench           benchmark of the default run -> results/benchmark/
 #   ./run.sh py ARGS...      python -m dolfinx_pearl ARGS... (serial)
 #   ./run.sh mpi N ARGS...   mpirun -n N python -m dolfinx_pearl ARGS...
+#   ./run.sh sweep SCENE KEY V1 V2 ... [--grid KEY2 W1 ...] [--ranks N] [--jobs J] [-- RUN OPTIONS]
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 cd "$here"
@@ -32,6 +33,10 @@ ensure_env() {
   export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
   # two ranks on two cores: no oversubscription noise, no hyperthread binding
   export OMPI_MCA_rmaps_base_oversubscribe=1 OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
+  # mpirun on SIGTERM/SIGINT: SIGCONT to the ranks, wait this many seconds, SIGTERM, wait as
+  # long again, SIGKILL.  The default 1 s is too short for the ranks to finish the step and
+  # write the checkpoint and summary.
+  export OMPI_MCA_odls_base_sigkill_timeout="${OMPI_MCA_odls_base_sigkill_timeout:-10}"
   # form-compiler cache inside the tree, so concurrent users do not share a stale one
   export XDG_CACHE_HOME="${XDG_CACHE_HOME:-$here/.cache}"
 }
@@ -61,6 +66,7 @@ case "$cmd" in
     ;;
   bench) exec python results/benchmark/benchmark.py "$@" ;;
   py)    exec python -m dolfinx_pearl "$@" ;;
+  sweep) exec python -m dolfinx_pearl.sweep "$@" ;;
   mpi)   n="$1"; shift; exec mpirun -n "$n" python -m dolfinx_pearl "$@" ;;
-  *)     echo "run.sh: unknown command '$cmd' (main | test | bench | py | mpi N)" >&2; exit 2 ;;
+  *)     echo "run.sh: unknown command '$cmd' (main | test | bench | py | mpi N | sweep)" >&2; exit 2 ;;
 esac

@@ -104,6 +104,10 @@ PDE_SCHEMA = {
         "pearls": Key(True, bool, doc="tubes: find pearls and necks every step (history, summary, "
                                       "figures)"),
     },
+    "checkpoint": {
+        "every": Key(1, int, nonneg, "write checkpoint.h5 every N accepted steps (0: never by steps)"),
+        "minutes": Key(0.0, float, nonneg, "also every M minutes of wall time (0: never by time)"),
+    },
 }
 
 ENERGETICS_SCHEMA = {
