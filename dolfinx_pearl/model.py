@@ -23,6 +23,9 @@ Phi and the chemical potential mu = dF_eff/dphi are ufl.derivative's of one func
     (mu, v) = dE_eff/dphi [v]          (chemical potential; no hand-derived mu)
     (phi - phi_n, q) + dt M (grad mu, grad q) = 0      (conserved dynamics, backward Euler)
 
+(time.scheme = "bdf2": phi - phi_n becomes a0 phi + a1 phi_n + a2 phi_{n-1}, variable-step BDF2
+with the coefficients as fem.Constants; see timeint.py)
+
 with E_eff = E + \int sigma a[phi], a[phi] = 3/(2 sqrt 2) eps |grad phi|^2.  The Jacobian is
 ufl.derivative of the residual.  (The paper prints +2 eps C0 phi in the derivative of f; the
 derivative of (phi^2-1)(phi-eps C0) is 3 phi^2 - 1 - 2 eps C0 phi: ufl.derivative is the truth.)
@@ -53,7 +56,7 @@ import ufl
 from dolfinx import fem
 from petsc4py import PETSc
 
-from . import compat
+from . import compat, timeint
 from .domain import domains
 
 SQRT2 = math.sqrt(2.0)
@@ -81,6 +84,13 @@ class MembraneModel:
         self.W = compat.mixed_space(mesh, m["degree"], len(self.field_names))
         self.u = fem.Function(self.W)      # current iterate / state at t_{n+1}
         self.u_n = fem.Function(self.W)    # state at t_n
+        # Older states exist only when the scheme or the error estimate needs them:
+        # BDF2 uses phi_{n-1}; the error estimate extrapolates from order + 1 past states.
+        tp = p["time"]
+        self.scheme = tp["scheme"]
+        n_old = max(1 if self.scheme == "bdf2" else 0,
+                    timeint.history_needed(self.scheme) if tp["adaptive"] == "error" else 0)
+        self.u_old = [fem.Function(self.W) for _ in range(n_old)]  # [u_{n-1}, u_{n-2}]
         fields = ufl.split(self.u)
         phi, Phi, mu = fields[0], fields[1], fields[2]
         phi_n = ufl.split(self.u_n)[0]
@@ -90,6 +100,8 @@ class MembraneModel:
         # Constants a sweep or the stepper may change without recompiling.
         c = lambda v: fem.Constant(mesh, PETSc.ScalarType(v))  # noqa: E731
         self.dt = c(0.0)
+        # BDF coefficients of the dynamics row (timeint.bdf_coefficients); BE: phi - phi_n.
+        self.bdf = [c(1.0), c(-1.0), c(0.0)] if self.scheme == "bdf2" else None
         self.mobility = c(m["mobility"])
         eps = c(self.eps)
 
@@ -146,7 +158,7 @@ class MembraneModel:
                     + mu * q_phi * wL * dxL - ufl.derivative(E_eff, phi, q_phi)
                     # dynamics, multiplied through by dt: dt = 0 gives phi = phi_n, which is how
                     # the initial Phi and mu are computed from an initial phi.
-                    + (phi - phi_n) * q_mu * wL * dxL
+                    + self._phi_increment(phi, phi_n) * q_mu * wL * dxL
                     + self.dt * self.mobility * ufl.inner(ufl.grad(mu), ufl.grad(q_mu)) * w * dx)
         if self.constraint == "local":
             self.local_rate = c(m["local_rate"])
@@ -168,6 +180,38 @@ class MembraneModel:
 
         self.bcs = self._boundary_conditions(facet_tags, b)
         self.sub_maps = [self.W.sub(i).collapse() for i in range(len(self.field_names))]
+
+    def _phi_increment(self, phi, phi_n):
+        """dt * (d phi/dt) of the scheme: phi - phi_n (BE) or a0 phi + a1 phi_n + a2 phi_{n-1}."""
+        if self.bdf is None:
+            return phi - phi_n
+        a0, a1, a2 = self.bdf
+        return a0 * phi + a1 * phi_n + a2 * ufl.split(self.u_old[0])[0]
+
+    def set_time_step(self, dt, dt_prev=None):
+        """dt of the next solve and, for BDF2, its coefficients (BE when dt_prev is None)."""
+        self.dt.value = dt
+        if self.bdf is not None:
+            for const, a in zip(self.bdf, timeint.bdf_coefficients(self.scheme, dt, dt_prev)):
+                const.value = a
+
+    def jacobian_key(self):
+        """The scalars the Jacobian depends on besides the state (a reused factor needs them equal)."""
+        return (float(self.dt.value),) + (tuple(float(a.value) for a in self.bdf) if self.bdf else ())
+
+    def accept_step(self):
+        """Shift the history after an accepted step: u_{n-2} <- u_{n-1} <- u_n <- u."""
+        for newer, older in reversed(list(zip([self.u_n] + self.u_old[:-1], self.u_old))):
+            older.x.array[:] = newer.x.array
+        self.u_n.x.array[:] = self.u.x.array
+
+    def state_functions(self):
+        """The Functions that define the state (for checkpoints): the current state u (phi, Phi,
+        mu[, sigma]), u_n and the older states the scheme / error estimate keep.  The global
+        multiplier is a Constant: it is in TimeStepper.state_dict()."""
+        out = {"u": self.u, "u_n": self.u_n}
+        out.update({f"u_nm{k + 1}": f for k, f in enumerate(self.u_old)})
+        return out
 
     # -- boundary conditions -------------------------------------------------------------
     def _boundary_conditions(self, facet_tags, b):
@@ -203,6 +247,8 @@ class MembraneModel:
             self.rho.interpolate(rho)
         self.u.x.scatter_forward()
         self.u_n.x.array[:] = self.u.x.array
+        for f in self.u_old:
+            f.x.array[:] = self.u.x.array
 
     def field(self, name):
         """View of one field's dof values in the mixed vector (local, with ghosts)."""

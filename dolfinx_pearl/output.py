@@ -16,7 +16,7 @@ from . import compat
 
 HISTORY_COLUMNS = ["step", "t", "dt", "newton_its", "linear_its", "wall_s", "energy_helfrich",
                    "area", "volume", "area_drift", "volume_drift", "sigma", "snes_fnorm",
-                   "rejected_steps"]
+                   "rejected_steps", "error_estimate", "jacobian_builds"]
 
 
 class OutputError(RuntimeError):

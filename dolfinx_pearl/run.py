@@ -12,7 +12,7 @@ import time
 import numpy as np
 from mpi4py import MPI
 
-from . import output, scenes
+from . import output, profiling, scenes
 
 
 def log(comm, msg):
@@ -111,6 +111,7 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD):
     model = MembraneModel(mesh, facet_tags, p)
     model.set_initial(initial_phi(p), density_function(p) if model.rho is not None else None)
     fem_problem = S.FEMProblem(model)
+    profile = profiling.Profile(fem_problem)  # times the callbacks; before a solver attaches them
     initial_solver = S.NewtonSolver(fem_problem, p["solver"])
     dofs = model.unknowns_per_field()
     summary["unknowns"] = dofs
@@ -178,6 +179,9 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD):
         rejected_steps=stepper.rejected if stepper else 0,
         newton_its_total=int(sum(r.get("newton_its", 0) for r in rows)),
         final_snes_residual=last.get("snes_fnorm"),
+        newton_its_per_step=sum(r.get("newton_its", 0) for r in rows) / max(last.get("step", 0), 1),
+        **(stepper.report() if stepper else {}),
+        timing=profile.report(last.get("step", 0)),
         energy_monotone=bool(all(b["energy_helfrich"] <= a["energy_helfrich"] * (1 + 1e-9) + 1e-12
                                  for a, b in zip(rows, rows[1:]))),
     )

@@ -17,7 +17,7 @@ from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from . import compat
+from . import compat, reuse, timeint
 
 DEFAULT_PETSC = {
     "snes_type": "newtonls",
@@ -38,6 +38,7 @@ class FEMProblem:
         self.b = fem_petsc.create_vector(model.residual)
         self.A = fem_petsc.create_matrix(model.jacobian)
         self.x = compat.vector(model.u)
+        self.reuse = None  # a reuse.JacobianReuse, set by NewtonSolver
 
     def F(self, snes, x, b):
         x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
@@ -52,6 +53,8 @@ class FEMProblem:
         fem_petsc.set_bc(b, self.model.bcs, x, -1.0)
 
     def J(self, snes, x, A, P):
+        if self.reuse is not None and not self.reuse.needs_assembly(snes):
+            return  # matrix untouched: PCSetUp keeps its factor (see reuse.py)
         A.zeroEntries()
         fem_petsc.assemble_matrix(A, self.model.jacobian, bcs=self.model.bcs)
         A.assemble()
@@ -190,6 +193,11 @@ class NewtonSolver:
         for key, value in merged.items():
             if not opts.hasName(key):
                 opts[key] = value
+        fem = problem.fem if isinstance(problem, BorderedProblem) else problem
+        if fem.reuse is None:
+            fem.reuse = reuse.JacobianReuse(problem.model, solver_params["jacobian_reuse"],
+                                            solver_params["reuse_contraction"])
+        self.reuse = fem.reuse
         self.snes = PETSc.SNES().create(problem.model.mesh.comm)
         self.snes.setTolerances(rtol=solver_params["rtol"], atol=solver_params["atol"],
                                 stol=0.0, max_it=solver_params["max_it"])
@@ -214,27 +222,60 @@ class StepFailed(RuntimeError):
 
 def compute_initial_state(model, initial_solver):
     """Phi and mu of the initial phi: one solve with dt = 0 (then phi = phi_n exactly)."""
-    model.dt.value = 0.0
+    model.set_time_step(0.0)
     ok, _, _, _ = initial_solver.solve()
     if not ok:
         raise StepFailed("the initial state could not be computed (SNES diverged at dt = 0)")
-    model.u_n.x.array[:] = model.u.x.array
+    for f in [model.u_n] + model.u_old:
+        f.x.array[:] = model.u.x.array
 
 
 class TimeStepper:
-    """Adaptive backward Euler: grow dt on easy convergence, reject and retry on failure.
+    """Adaptive time stepping with backward Euler or variable-step BDF2 (``time.scheme``).
 
-    A step counts only if SNES converged and the new state is finite; otherwise the state is
-    restored and dt is cut, down to dt_min, below which the run stops with StepFailed.
+    ``time.adaptive`` chooses the next dt:
+
+    * ``newton`` -- x grow when Newton needed <= grow_below_its iterations, x shrink at
+      >= shrink_above_its (cheap, but blind to the time error);
+    * ``error``  -- from the local error estimate of timeint.py against ``time.tol``; a step whose
+      estimate exceeds the tolerance is rejected and retried with a smaller dt;
+    * ``fixed``  -- dt stays (rejections on SNES failure still halve it).
+
+    In every mode a step counts only if SNES converged and the new state is finite; otherwise
+    the state is restored and dt is cut, down to dt_min, below which the run stops with
+    StepFailed.  BDF2 starts with one BE step and keeps dt_n / dt_{n-1} <= timeint.OMEGA_MAX.
     """
 
     def __init__(self, model, solver, time_params, area_target):
         self.model, self.solver = model, solver
         self.tp, self.area_target = time_params, area_target
+        self.scheme, self.adaptive = time_params["scheme"], time_params["adaptive"]
+        self.order = timeint.ORDER[self.scheme]
         self.t, self.step, self.dt = 0.0, 0, time_params["dt"]
-        self.rejected = 0
+        self.dt_history = []      # dt of the last accepted steps, newest first (<= len(u_old))
+        self.rejected = 0         # all rejected steps (SNES failure or error above tol)
+        self.rejected_error = 0   # of which: local error estimate above time.tol
+        self.error_total = 0.0    # sum of the accepted steps' local error estimates
         self.stop_requested = False
         self._sigma_n = None
+
+    # -- checkpoint support: everything besides model.state_functions() ------------------
+    def state_dict(self):
+        m = self.model
+        return dict(t=self.t, step=self.step, dt=self.dt, dt_history=list(self.dt_history),
+                    rejected=self.rejected, rejected_error=self.rejected_error,
+                    error_total=self.error_total, scheme=self.scheme,
+                    sigma=float(m.sigma.value) if m.sigma is not None else None)
+
+    def load_state_dict(self, d):
+        if d["scheme"] != self.scheme:
+            raise ValueError(f"state of a {d['scheme']} run cannot continue with scheme {self.scheme}")
+        self.t, self.step, self.dt = float(d["t"]), int(d["step"]), float(d["dt"])
+        self.dt_history = [float(v) for v in d["dt_history"]][:len(self.model.u_old)]
+        self.rejected, self.rejected_error = int(d["rejected"]), int(d["rejected_error"])
+        self.error_total = float(d["error_total"])
+        if self.model.sigma is not None and d.get("sigma") is not None:
+            self.model.sigma.value = d["sigma"]
 
     def targets(self):
         out = sorted(t for t in self.tp["output_times"] if 0 < t < self.tp["t_end"])
@@ -245,43 +286,96 @@ class TimeStepper:
         tp, model = self.tp, self.model
         targets = self.targets()
         arrays = model.u.x.array
+        builds_before = self.solver.reuse.assemblies  # Jacobian builds per accepted step (+ its rejections)
         while self.t < tp["t_end"] * (1 - 1e-14) and not self.stop_requested:
             if tp["max_steps"] and self.step >= tp["max_steps"]:
                 break
             next_target = next(t for t in targets if t > self.t * (1 + 1e-14))
             dt = min(self.dt, next_target - self.t)
+            if self.scheme == "bdf2" and self.dt_history:
+                dt = min(dt, timeint.OMEGA_MAX * self.dt_history[0])
             # do not leave a sliver: stretch to the target if within 1% of dt
             if next_target - (self.t + dt) < 0.01 * dt:
                 dt = next_target - self.t
-            model.dt.value = dt
+            clipped = dt < self.dt * (1 - 1e-12)
+            model.set_time_step(dt, self.dt_history[0] if self.dt_history else None)
             self.before_step()
             t0 = time.perf_counter()
             converged, its, lin_its, fnorm = self.solver.solve()
             wall = time.perf_counter() - t0
             finite = model.mesh.comm.allreduce(bool(np.all(np.isfinite(arrays))), op=MPI.LAND)
             if not (converged and finite):
-                self.rejected += 1
-                arrays[:] = model.u_n.x.array
-                self.restore_multiplier()
-                self.dt = dt * tp["shrink"]
-                if on_progress:
-                    on_progress(f"step {self.step + 1} rejected at dt={dt:.3g} "
-                                f"({'not finite' if not finite else 'SNES diverged'}); retry "
-                                f"with dt={self.dt:.3g}")
-                if self.dt < tp["dt_min"]:
-                    raise StepFailed(f"SNES failed at dt={dt:.3g} <= dt_min={tp['dt_min']:.3g} "
-                                     f"(t={self.t:.6g}, step {self.step + 1})")
+                self._reject(dt, tp["shrink"], on_progress,
+                             "not finite" if not finite else "SNES diverged")
+                continue
+            error = self.local_error(dt)
+            if error is not None and error > tp["tol"]:
+                self.rejected_error += 1
+                self._reject(dt, timeint.step_factor(error, tp["tol"], self.order), on_progress,
+                             f"error estimate {error:.2e} > tol {tp['tol']:.2e}")
                 continue
             self.t = next_target if abs(self.t + dt - next_target) < 1e-12 * next_target else self.t + dt
             self.step += 1
-            model.u_n.x.array[:] = arrays
+            model.accept_step()
+            self.dt_history = ([dt] + self.dt_history)[:len(model.u_old)]
+            if error is not None:
+                self.error_total += error
             on_step(dict(step=self.step, t=self.t, dt=dt, newton_its=its, linear_its=lin_its,
-                         snes_fnorm=fnorm, solve_s=wall, rejected=self.rejected))
-            # dt proposal for the next step (from the unclipped proposal of this one)
+                         snes_fnorm=fnorm, solve_s=wall, rejected=self.rejected,
+                         error_estimate=error if error is not None else "",
+                         jacobian_builds=self.solver.reuse.assemblies - builds_before))
+            builds_before = self.solver.reuse.assemblies
+            self.dt = self.propose(dt, clipped, its, error)
+
+    def propose(self, dt, clipped, its, error):
+        """The next dt (before clipping to output times)."""
+        tp = self.tp
+        if self.adaptive == "fixed":
+            return self.dt
+        if self.adaptive == "newton":  # from the unclipped proposal of this step
             if its <= tp["grow_below_its"]:
-                self.dt = min(self.dt * tp["grow"], tp["dt_max"])
-            elif its >= tp["shrink_above_its"]:
-                self.dt = max(self.dt * tp["shrink"], tp["dt_min"])
+                return min(self.dt * tp["grow"], tp["dt_max"])
+            if its >= tp["shrink_above_its"]:
+                return max(self.dt * tp["shrink"], tp["dt_min"])
+            return self.dt
+        if error is None:  # not enough history for an estimate yet: keep dt
+            return self.dt
+        factor = timeint.step_factor(error, tp["tol"], self.order)
+        if its >= tp["shrink_above_its"]:
+            factor = min(factor, 1.0)  # Newton is struggling: do not grow
+        # Hysteresis: an accepted step is within tol, so dt stays unless it may grow by at least
+        # time.grow.  dt (and with it the Jacobian, see reuse.py) then stays fixed for stretches.
+        if factor < tp["grow"]:
+            return self.dt
+        new = factor * dt if not clipped else min(self.dt, factor * dt)
+        return min(max(new, tp["dt_min"]), tp["dt_max"])
+
+    def local_error(self, dt):
+        """Max-norm local error estimate of phi for the step just solved (None: too little
+        history, or not adaptive by error)."""
+        if self.adaptive != "error" or len(self.dt_history) < self.order:
+            return None
+        m = self.model
+        dts = [dt] + self.dt_history[:self.order]
+        weights = timeint.predictor_weights(dts)
+        dofs = m.sub_maps[0][1][:compat.owned_size(m.sub_maps[0][0])]
+        states = [m.u_n] + m.u_old
+        predicted = sum(w * f.x.array[dofs] for w, f in zip(weights, states))
+        local = float(np.max(np.abs(m.u.x.array[dofs] - predicted))) if len(dofs) else 0.0
+        return timeint.milne_constant(self.scheme, dts) * m.mesh.comm.allreduce(local, op=MPI.MAX)
+
+    def _reject(self, dt, factor, on_progress, why):
+        self.rejected += 1
+        self.model.u.x.array[:] = self.model.u_n.x.array
+        self.restore_multiplier()
+        self.solver.reuse.invalidate()
+        self.dt = dt * factor
+        if on_progress:
+            on_progress(f"step {self.step + 1} rejected at dt={dt:.3g} ({why}); retry with "
+                        f"dt={self.dt:.3g}")
+        if self.dt < self.tp["dt_min"]:
+            raise StepFailed(f"step rejected at dt={dt:.3g} ({why}) and dt={self.dt:.3g} < "
+                             f"dt_min={self.tp['dt_min']:.3g} (t={self.t:.6g}, step {self.step + 1})")
 
     # multiplier bookkeeping (global: sigma is part of the solve; local: the ratio A_0/A_n)
     def before_step(self):
@@ -293,3 +387,12 @@ class TimeStepper:
     def restore_multiplier(self):
         if self._sigma_n is not None:
             self.model.sigma.value = self._sigma_n
+
+    def report(self):
+        """Error indicators and stepping counters for summary.json."""
+        out = dict(scheme=self.scheme, adaptive=self.adaptive, rejected_error_steps=self.rejected_error,
+                   jacobian_assemblies=self.solver.reuse.assemblies,
+                   jacobian_reused_iterations=self.solver.reuse.reused)
+        if self.adaptive == "error":
+            out.update(error_estimate_total=self.error_total, tol=self.tp["tol"])
+        return out

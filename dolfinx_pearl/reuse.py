@@ -1,0 +1,46 @@
+"""When to rebuild the Newton matrix (and so its LU factor), ``solver.jacobian_reuse``:
+
+* ``never``   -- assemble J and factorise it at every Newton iteration (full Newton; the
+  dolfinx Cahn-Hilliard demo's way).
+* ``step``    -- assemble and factorise once at the start of every solve, then reuse the factor
+  within the solve (a chord / modified Newton iteration).
+* ``dt``      -- keep the factor across solves as long as the scalars the Jacobian depends on
+  (dt and the BDF coefficient, ``model.jacobian_key()``) are unchanged.
+
+In every reusing mode the matrix is rebuilt as soon as the residual stops falling fast
+(||F_k|| > ``contraction`` ||F_{k-1}||), after a rejected step, and whenever the key changes.
+The residual is always exact, so reuse changes the cost of a solve, never its solution (to
+the Newton tolerance).  Skipping the assembly leaves the matrix' PETSc state unchanged, and
+PCSetUp then keeps the existing factor: that is how PETSc is told to reuse it.  The bordered
+(global multiplier) system reuses the factor of J the same way; its border vectors are cheap
+and are rebuilt at every iteration.
+"""
+
+
+class JacobianReuse:
+    def __init__(self, model, mode, contraction=0.25):
+        self.model, self.mode, self.contraction = model, mode, contraction
+        self.key = None          # jacobian_key() of the current matrix; None: no valid matrix
+        self.last_norm = None
+        self.assemblies = 0      # Jacobian assemblies (= numeric factorisations with LU)
+        self.reused = 0          # Newton iterations that reused the matrix
+
+    def invalidate(self):
+        """Force a rebuild at the next Newton iteration (after a rejected step)."""
+        self.key = None
+
+    def needs_assembly(self, snes):
+        """Called from the Jacobian callback: True if J must be assembled now."""
+        k, fnorm = snes.getIterationNumber(), snes.getFunctionNorm()
+        key = self.model.jacobian_key()
+        rebuild = (self.mode == "never" or self.key != key
+                   or (k == 0 and self.mode == "step")
+                   or (k > 0 and self.last_norm is not None
+                       and fnorm > self.contraction * self.last_norm))
+        self.last_norm = fnorm
+        if rebuild:
+            self.key = key
+            self.assemblies += 1
+        else:
+            self.reused += 1
+        return rebuild

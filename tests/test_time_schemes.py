@@ -1,0 +1,120 @@
+"""Time schemes on a tiny problem (in-process, seconds): observed order of backward Euler and
+BDF2 against a fine-dt reference, energy decay at large dt, the local error estimate, and
+the stepper's state_dict round trip."""
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from dolfinx_pearl import domain, scenes, stepper as S, timeint
+from dolfinx_pearl.model import MembraneModel
+from dolfinx_pearl.run import initial_phi
+
+T_END = 50.0  # the perturbed tube relaxes: phi changes by ~0.4 over [0, T_END]
+
+
+def tiny_tube(scheme, adaptive="fixed", **time):
+    """An open tube segment with a two-mode radius perturbation on a structured mesh (~900 dofs)."""
+    data = {"geometry": dict(shape="tube", radius=3.0, length=12.0, cap=False, domain_length=12.0,
+                             domain_radius=7.0),
+            "mesh": dict(h=1.0, h_far=1.0, structured=True), "model": dict(eps=1.0, c0=0.0),
+            "initial": dict(perturbation=0.15, modes=2, seed=3),
+            "time": dict(dict(t_end=T_END, dt=1.0, dt_min=1e-9, dt_max=1e6), scheme=scheme,
+                         adaptive=adaptive, **time),
+            "output": dict(progress=False)}
+    p = scenes.resolve(data)
+    mesh, facet_tags = domain.build_mesh(MPI.COMM_SELF, p)
+    model = MembraneModel(mesh, facet_tags, p)
+    model.set_initial(initial_phi(p))
+    solver = S.NewtonSolver(S.FEMProblem(model), p["solver"])
+    S.compute_initial_state(model, solver)
+    return p, model, solver
+
+
+def run_to_end(p, model, solver, u0, **time):
+    for f in [model.u, model.u_n] + model.u_old:
+        f.x.array[:] = u0
+    stepper = S.TimeStepper(model, solver, dict(p["time"], **time), area_target=None)
+    energies = [model.helfrich_energy()]
+    stepper.run(lambda info: energies.append(model.helfrich_energy()))
+    return stepper, np.array(energies)
+
+
+@pytest.fixture(scope="module")
+def final_phi():
+    """phi(T_END) for each scheme at dt = T/8, T/16, T/32, and a BDF2 reference at T/512."""
+    out = {}
+    for scheme in ("be", "bdf2"):
+        p, model, solver = tiny_tube(scheme)
+        u0 = model.u.x.array.copy()
+        dofs = model.sub_maps[0][1]
+        for n in (8, 16, 32) + ((512,) if scheme == "bdf2" else ()):
+            stepper, _ = run_to_end(p, model, solver, u0, dt=T_END / n)
+            assert stepper.step == n and stepper.rejected == 0
+            out[scheme, n] = model.u.x.array[dofs].copy()
+    return out
+
+
+@pytest.mark.parametrize("scheme, order", [("be", 1), ("bdf2", 2)])
+def test_observed_order(final_phi, scheme, order):
+    ref = final_phi["bdf2", 512]
+    ns = np.array([8, 16, 32])
+    errors = np.array([np.max(np.abs(final_phi[scheme, n] - ref)) for n in ns])
+    slope = np.polyfit(np.log(T_END / ns), np.log(errors), 1)[0]  # error ~ dt^slope
+    assert abs(slope - order) < 0.2, (scheme, errors, slope)
+
+
+@pytest.mark.parametrize("scheme", ["be", "bdf2"])
+def test_energy_never_increases_at_large_dt(scheme):
+    # dt = 100: ten steps cover the whole relaxation (E falls by 37 %); the largest dt whose
+    # Newton solve still converges from the initial state in one go on this problem
+    p, model, solver = tiny_tube(scheme, t_end=1000.0)
+    stepper, e = run_to_end(p, model, solver, model.u.x.array.copy(), dt=100.0)
+    assert stepper.step == 10 and stepper.rejected == 0
+    assert np.all(np.diff(e) <= 1e-10 * e[0]), np.diff(e) / e[0]
+    assert e[-1] < 0.7 * e[0]
+
+
+@pytest.mark.parametrize("scheme", ["be", "bdf2"])
+def test_error_control_meets_tolerance_and_saves_steps(scheme):
+    p, model, solver = tiny_tube(scheme, adaptive="error", tol=1e-3)
+    u0 = model.u.x.array.copy()
+    stepper, e = run_to_end(p, model, solver, u0)
+    assert stepper.t == pytest.approx(T_END) and stepper.error_total > 0
+    assert np.all(np.diff(e) <= 1e-10 * e[0])  # dt grows with ratios up to 2: still monotone
+    # the estimate is honest: the final error vs a fine reference is of the order of the
+    # accumulated estimate (not orders of magnitude above it)
+    dofs = model.sub_maps[0][1]
+    phi = model.u.x.array[dofs].copy()
+    run_to_end(p, model, solver, u0, adaptive="fixed", dt=T_END / 512)
+    err = np.max(np.abs(phi - model.u.x.array[dofs]))
+    assert err < 3 * stepper.error_total, (err, stepper.error_total)
+    assert stepper.step < 50  # fewer steps than fixed dt = 1 would need
+
+
+def test_bdf2_coefficients_and_milne_constants():
+    # constant steps: the textbook values
+    assert timeint.bdf_coefficients("bdf2", 1.0, 1.0) == pytest.approx((1.5, -2.0, 0.5))
+    assert timeint.bdf_coefficients("bdf2", 1.0, None) == (1.0, -1.0, 0.0)  # first step: BE
+    assert timeint.milne_constant("be", (1.0, 1.0)) == pytest.approx(1 / 3)
+    assert timeint.milne_constant("bdf2", (1.0, 1.0, 1.0)) == pytest.approx(2 / 11)
+    # the predictor extrapolates polynomials of its degree exactly, on uneven steps
+    dts = (0.7, 1.3, 0.4)
+    nodes = -np.cumsum(dts)
+    w = timeint.predictor_weights(dts)
+    assert sum(wk * (3 - 2 * t + 5 * t * t) for wk, t in zip(w, nodes)) == pytest.approx(3.0)
+    # and BDF2 differentiates quadratics exactly: sum a_k y(t_k) = dt y'(t_{n+1})
+    a = timeint.bdf_coefficients("bdf2", 0.7, 1.3)
+    t = np.array([0.0, -0.7, -2.0])
+    assert sum(ak * (1 + t_ + t_ ** 2) for ak, t_ in zip(a, t)) == pytest.approx(0.7 * 1.0)
+
+
+def test_state_dict_round_trip():
+    p, model, solver = tiny_tube("bdf2", adaptive="error", t_end=5.0)
+    stepper, _ = run_to_end(p, model, solver, model.u.x.array.copy())
+    state = stepper.state_dict()
+    assert set(model.state_functions()) == {"u", "u_n", "u_nm1", "u_nm2"}
+    again = S.TimeStepper(model, solver, p["time"], area_target=None)
+    again.load_state_dict(state)
+    assert again.state_dict() == state and again.t == pytest.approx(5.0)
+    _, be_model, _ = tiny_tube("be", t_end=0.0)
+    assert set(be_model.state_functions()) == {"u", "u_n"}  # BE keeps no older state
