@@ -196,8 +196,10 @@ class MembraneModel:
                 const.value = a
 
     def jacobian_key(self):
-        """The scalars the Jacobian depends on besides the state (a reused factor needs them equal)."""
-        return (float(self.dt.value),) + (tuple(float(a.value) for a in self.bdf) if self.bdf else ())
+        """What a reused Jacobian must have been built with: dt.  (The BDF2 coefficient a0 also
+        enters J, but only as a0 x the mass matrix, and it changes only in the step after a dt
+        change; a reused factor whose a0 is off shows as slow contraction, which rebuilds it.)"""
+        return float(self.dt.value)
 
     def accept_step(self):
         """Shift the history after an accepted step: u_{n-2} <- u_{n-1} <- u_n <- u."""

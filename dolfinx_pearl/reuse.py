@@ -8,7 +8,8 @@
   (dt and the BDF coefficient, ``model.jacobian_key()``) are unchanged.
 
 In every reusing mode the matrix is rebuilt as soon as the residual stops falling fast
-(||F_k|| > ``contraction`` ||F_{k-1}||), after a rejected step, and whenever the key changes.
+(||F_k|| > ``contraction`` ||F_{k-1}||), after a rejected step, and whenever the key changes;
+a solve that fails with a reused matrix is retried once with full Newton (stepper.NewtonSolver).
 The residual is always exact, so reuse changes the cost of a solve, never its solution (to
 the Newton tolerance).  Skipping the assembly leaves the matrix' PETSc state unchanged, and
 PCSetUp then keeps the existing factor: that is how PETSc is told to reuse it.  The bordered
@@ -18,10 +19,12 @@ and are rebuilt at every iteration.
 
 
 class JacobianReuse:
-    def __init__(self, model, mode, contraction=0.25):
+    def __init__(self, model, mode, contraction=0.25, dt_ratio=1.0):
         self.model, self.mode, self.contraction = model, mode, contraction
+        self.dt_ratio = dt_ratio  # "dt": a J built at dt_J serves dt within [dt_J/r, dt_J r]
         self.key = None          # jacobian_key() of the current matrix; None: no valid matrix
         self.last_norm = None
+        self.full_newton = False  # set by the solver for a retry: rebuild at every iteration
         self.assemblies = 0      # Jacobian assemblies (= numeric factorisations with LU)
         self.reused = 0          # Newton iterations that reused the matrix
 
@@ -29,11 +32,18 @@ class JacobianReuse:
         """Force a rebuild at the next Newton iteration (after a rejected step)."""
         self.key = None
 
+    def _close(self, key):
+        if self.key is None:
+            return False
+        if self.dt_ratio == 1.0 or self.key == 0.0:
+            return key == self.key
+        return 1.0 / self.dt_ratio <= key / self.key <= self.dt_ratio * (1 + 1e-12)
+
     def needs_assembly(self, snes):
         """Called from the Jacobian callback: True if J must be assembled now."""
         k, fnorm = snes.getIterationNumber(), snes.getFunctionNorm()
         key = self.model.jacobian_key()
-        rebuild = (self.mode == "never" or self.key != key
+        rebuild = (self.mode == "never" or self.full_newton or not self._close(key)
                    or (k == 0 and self.mode == "step")
                    or (k > 0 and self.last_norm is not None
                        and fnorm > self.contraction * self.last_norm))

@@ -27,6 +27,9 @@ DEFAULT_PETSC = {
     "pc_factor_mat_solver_type": "mumps",
     # MUMPS' workspace estimate is too small for these indefinite saddle systems (INFOG(1)=-9)
     "mat_mumps_icntl_14": 200,
+    # METIS fill-reducing ordering: factorisations ~1.5x faster than MUMPS' automatic choice
+    # on the default scene (results/step-cost/linear_solvers.csv)
+    "mat_mumps_icntl_7": 5,
 }
 
 
@@ -196,7 +199,8 @@ class NewtonSolver:
         fem = problem.fem if isinstance(problem, BorderedProblem) else problem
         if fem.reuse is None:
             fem.reuse = reuse.JacobianReuse(problem.model, solver_params["jacobian_reuse"],
-                                            solver_params["reuse_contraction"])
+                                            solver_params["reuse_contraction"],
+                                            solver_params["reuse_dt_ratio"])
         self.reuse = fem.reuse
         self.snes = PETSc.SNES().create(problem.model.mesh.comm)
         self.snes.setTolerances(rtol=solver_params["rtol"], atol=solver_params["atol"],
@@ -209,11 +213,28 @@ class NewtonSolver:
         x = self.problem.solution_vector()
         if isinstance(self.problem, BorderedProblem):
             self.problem.write_state()
+        x0 = x.copy()
+        reused_before = self.reuse.reused
         self.snes.solve(None, x)
+        its, lin_its = self.snes.getIterationNumber(), self.snes.getLinearSolveIterations()
+        if self.snes.getConvergedReason() <= 0 and self.reuse.reused > reused_before:
+            # a stale Jacobian can give a direction the line search rejects: retry once from
+            # the same initial guess with full Newton before the stepper rejects the step
+            x0.copy(x)
+            self.reuse.full_newton = True
+            try:
+                self.snes.solve(None, x)
+            finally:
+                self.reuse.full_newton = False
+            its += self.snes.getIterationNumber()
+            lin_its += self.snes.getLinearSolveIterations()
+        x0.destroy()
         self.problem.after_solve(x)
         reason = self.snes.getConvergedReason()
-        return (reason > 0, self.snes.getIterationNumber(), self.snes.getLinearSolveIterations(),
-                self.snes.getFunctionNorm())
+        return reason > 0, its, lin_its, self.snes.getFunctionNorm()
+
+
+ENERGY_SLACK = 1e-9  # relative energy rise accepted as round-off / Newton tolerance
 
 
 class StepFailed(RuntimeError):
@@ -256,6 +277,11 @@ class TimeStepper:
         self.rejected = 0         # all rejected steps (SNES failure or error above tol)
         self.rejected_error = 0   # of which: local error estimate above time.tol
         self.error_total = 0.0    # sum of the accepted steps' local error estimates
+        # a gradient flow never gains energy: reject a step that does (BDF2 can overshoot near
+        # equilibrium).  Not with the local multiplier, whose dynamics are no gradient flow of E.
+        self.energy_guard = time_params["energy_guard"] and model.constraint != "local"
+        self.energy_n = model.helfrich_energy() if self.energy_guard else None
+        self.rejected_energy = 0
         self.stop_requested = False
         self._sigma_n = None
 
@@ -264,6 +290,7 @@ class TimeStepper:
         m = self.model
         return dict(t=self.t, step=self.step, dt=self.dt, dt_history=list(self.dt_history),
                     rejected=self.rejected, rejected_error=self.rejected_error,
+                    rejected_energy=self.rejected_energy, energy_n=self.energy_n,
                     error_total=self.error_total, scheme=self.scheme,
                     sigma=float(m.sigma.value) if m.sigma is not None else None)
 
@@ -274,6 +301,9 @@ class TimeStepper:
         self.dt_history = [float(v) for v in d["dt_history"]][:len(self.model.u_old)]
         self.rejected, self.rejected_error = int(d["rejected"]), int(d["rejected_error"])
         self.error_total = float(d["error_total"])
+        self.rejected_energy = int(d.get("rejected_energy", 0))
+        if self.energy_guard:
+            self.energy_n = self.model.helfrich_energy()  # of the restored state
         if self.model.sigma is not None and d.get("sigma") is not None:
             self.model.sigma.value = d["sigma"]
 
@@ -300,6 +330,8 @@ class TimeStepper:
             clipped = dt < self.dt * (1 - 1e-12)
             model.set_time_step(dt, self.dt_history[0] if self.dt_history else None)
             self.before_step()
+            if tp["predictor"]:
+                self.predict(dt)
             t0 = time.perf_counter()
             converged, its, lin_its, fnorm = self.solver.solve()
             wall = time.perf_counter() - t0
@@ -314,6 +346,14 @@ class TimeStepper:
                 self._reject(dt, timeint.step_factor(error, tp["tol"], self.order), on_progress,
                              f"error estimate {error:.2e} > tol {tp['tol']:.2e}")
                 continue
+            if self.energy_guard:
+                energy = model.helfrich_energy()
+                if energy > self.energy_n + ENERGY_SLACK * abs(self.energy_n):
+                    self.rejected_energy += 1
+                    self._reject(dt, tp["shrink"], on_progress,
+                                 f"energy rose by {(energy - self.energy_n) / abs(self.energy_n):.1e}")
+                    continue
+                self.energy_n = energy
             self.t = next_target if abs(self.t + dt - next_target) < 1e-12 * next_target else self.t + dt
             self.step += 1
             model.accept_step()
@@ -340,15 +380,25 @@ class TimeStepper:
             return self.dt
         if error is None:  # not enough history for an estimate yet: keep dt
             return self.dt
+        # (Newton iteration counts do not enter: with a reused Jacobian they measure its age,
+        # not the difficulty of the step; a failing Newton shows as a rejection.)
         factor = timeint.step_factor(error, tp["tol"], self.order)
-        if its >= tp["shrink_above_its"]:
-            factor = min(factor, 1.0)  # Newton is struggling: do not grow
         # Hysteresis: an accepted step is within tol, so dt stays unless it may grow by at least
         # time.grow.  dt (and with it the Jacobian, see reuse.py) then stays fixed for stretches.
         if factor < tp["grow"]:
             return self.dt
         new = factor * dt if not clipped else min(self.dt, factor * dt)
         return min(max(new, tp["dt_min"]), tp["dt_max"])
+
+    def predict(self, dt):
+        """Newton's initial guess: the state extrapolated from the accepted past states (linear for
+        BE, quadratic for BDF2, as far as the history goes) instead of u_n."""
+        m = self.model
+        k = min(self.order, len(self.dt_history), len(m.u_old))
+        if k == 0:
+            return
+        weights = timeint.predictor_weights([dt] + self.dt_history[:k])
+        m.u.x.array[:] = sum(w * f.x.array for w, f in zip(weights, [m.u_n] + m.u_old))
 
     def local_error(self, dt):
         """Max-norm local error estimate of phi for the step just solved (None: too little
@@ -391,6 +441,7 @@ class TimeStepper:
     def report(self):
         """Error indicators and stepping counters for summary.json."""
         out = dict(scheme=self.scheme, adaptive=self.adaptive, rejected_error_steps=self.rejected_error,
+                   rejected_energy_steps=self.rejected_energy,
                    jacobian_assemblies=self.solver.reuse.assemblies,
                    jacobian_reused_iterations=self.solver.reuse.reused)
         if self.adaptive == "error":

@@ -67,7 +67,7 @@ def test_observed_order(final_phi, scheme, order):
 def test_energy_never_increases_at_large_dt(scheme):
     # dt = 100: ten steps cover the whole relaxation (E falls by 37 %); the largest dt whose
     # Newton solve still converges from the initial state in one go on this problem
-    p, model, solver = tiny_tube(scheme, t_end=1000.0)
+    p, model, solver = tiny_tube(scheme, t_end=1000.0, energy_guard=False)  # the scheme's own
     stepper, e = run_to_end(p, model, solver, model.u.x.array.copy(), dt=100.0)
     assert stepper.step == 10 and stepper.rejected == 0
     assert np.all(np.diff(e) <= 1e-10 * e[0]), np.diff(e) / e[0]
@@ -76,7 +76,7 @@ def test_energy_never_increases_at_large_dt(scheme):
 
 @pytest.mark.parametrize("scheme", ["be", "bdf2"])
 def test_error_control_meets_tolerance_and_saves_steps(scheme):
-    p, model, solver = tiny_tube(scheme, adaptive="error", tol=1e-3)
+    p, model, solver = tiny_tube(scheme, adaptive="error", tol=1e-3, energy_guard=False)
     u0 = model.u.x.array.copy()
     stepper, e = run_to_end(p, model, solver, u0)
     assert stepper.t == pytest.approx(T_END) and stepper.error_total > 0
