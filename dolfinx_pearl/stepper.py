@@ -1,4 +1,4 @@
-"""PETSc SNES set-up, the Newton callbacks, and adaptive backward-Euler time stepping.
+"""PETSc SNES set-up, the Newton callbacks, and adaptive BE / BDF2 time stepping.
 
 Two problem types share one SNES driver:
 

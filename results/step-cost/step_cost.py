@@ -58,6 +58,7 @@ CONFIGS = {
     "A": ("baseline (old default): BE, dt by Newton counts, fresh LU every iteration, MUMPS auto ordering", OLD, "REF"),
     "N": ("new default: BDF2, dt by error (tol 3e-2), predictor, LU reused while dt is unchanged, METIS", NEW, "REF"),
     "N-tol1e-2": ("as N with tol 1e-2", new(time__tol=1e-2), "REF"),
+    "N-tol1e-1": ("as N with tol 1e-1", new(time__tol=1e-1), "REF"),
     "N-auto": ("as N with MUMPS auto ordering (icntl_7=7)", NEW[:-2] + ordering(7), "REF"),
     "N-pord": ("as N with MUMPS PORD ordering (icntl_7=4)", NEW[:-2] + ordering(4), "REF"),
     "N-step": ("as N, LU reused only within a step", new(solver__jacobian_reuse="step"), "REF"),
