@@ -262,9 +262,13 @@ class TimeStepper:
       estimate exceeds the tolerance is rejected and retried with a smaller dt;
     * ``fixed``  -- dt stays (rejections on SNES failure still halve it).
 
-    In every mode a step counts only if SNES converged and the new state is finite; otherwise
-    the state is restored and dt is cut, down to dt_min, below which the run stops with
-    StepFailed.  BDF2 starts with one BE step and keeps dt_n / dt_{n-1} <= timeint.OMEGA_MAX.
+    In every mode a step counts only if SNES converged, the new state is finite and (with
+    ``time.energy_guard``) the energy did not rise; otherwise the state is restored and dt is
+    cut, down to dt_min, below which the run stops with StepFailed.  BDF2 starts with one BE
+    step and keeps dt_n / dt_{n-1} <= timeint.OMEGA_MAX.
+
+    Checkpoints: state_dict() / load_state_dict() carry the stepper's scalars; the Functions are
+    model.state_functions().  Restore those first: load_state_dict() re-evaluates the energy.
     """
 
     def __init__(self, model, solver, time_params, area_target):
@@ -274,7 +278,7 @@ class TimeStepper:
         self.order = timeint.ORDER[self.scheme]
         self.t, self.step, self.dt = 0.0, 0, time_params["dt"]
         self.dt_history = []      # dt of the last accepted steps, newest first (<= len(u_old))
-        self.rejected = 0         # all rejected steps (SNES failure or error above tol)
+        self.rejected = 0         # all rejected steps (SNES failure, error above tol, energy rise)
         self.rejected_error = 0   # of which: local error estimate above time.tol
         self.error_total = 0.0    # sum of the accepted steps' local error estimates
         # a gradient flow never gains energy: reject a step that does (BDF2 can overshoot near
