@@ -118,3 +118,24 @@ def test_state_dict_round_trip():
     assert again.state_dict() == state and again.t == pytest.approx(5.0)
     _, be_model, _ = tiny_tube("be", t_end=0.0)
     assert set(be_model.state_functions()) == {"u", "u_n"}  # BE keeps no older state
+
+
+def test_every_run_reports_its_error_indicators(sphere_scene, tmp_path):
+    from conftest import cli, history, summary
+    out = tmp_path / "o"
+    cli("run", sphere_scene, "--out", out)  # the defaults: BDF2, adaptive by error
+    s, rows = summary(out), history(out)
+    for key in ("area_drift", "volume_drift", "final_snes_residual", "newton_its_per_step",
+                "jacobian_assemblies", "error_estimate_total", "rejected_error_steps", "timing"):
+        assert key in s, key
+    estimates = [float(r["error_estimate"]) for r in rows if r["error_estimate"] != ""]
+    assert estimates and max(estimates) <= s["tol"]
+    assert s["error_estimate_total"] == pytest.approx(sum(estimates), rel=1e-6)
+    assert s["final_snes_residual"] == pytest.approx(float(rows[-1]["snes_fnorm"]))
+    assert sum(int(r["jacobian_builds"]) for r in rows[1:]) <= s["jacobian_assemblies"]
+    assert s["timing"]["calls"]["lu_numeric"] == s["jacobian_assemblies"]  # one LU per build
+    # BE with dt from Newton counts has no estimate to report
+    cli("run", sphere_scene, "--out", tmp_path / "be", "--set", "time.scheme=be",
+        "--set", "time.adaptive=newton")
+    assert "error_estimate_total" not in summary(tmp_path / "be")
+    assert all(r["error_estimate"] == "" for r in history(tmp_path / "be"))
