@@ -15,7 +15,7 @@ import numpy as np
 
 HISTORY_COLUMNS = ["step", "t", "dt", "newton_its", "linear_its", "wall_s", "energy_helfrich",
                    "area", "volume", "area_drift", "volume_drift", "sigma", "snes_fnorm",
-                   "rejected_steps"]
+                   "rejected_steps", "error_estimate", "jacobian_builds"]
 PEARL_COLUMNS = ["n_pearls", "min_neck", "connected"]  # when the scene tracks pearls
 
 
