@@ -245,6 +245,11 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
                 energy_helfrich_initial=summary["energy_helfrich_initial"],
                 restarts=summary.get("restarts", 0)), files=["fields.xdmf"])
             policy.written(stepper.step)
+            # A restart cannot restore an LU factor: the continued run starts with a fresh
+            # Jacobian, so the uninterrupted one does too after every checkpoint, and both take
+            # the same Newton path (exact restarts; with checkpoint.every = 1 the factor is
+            # reused within a step only -- see README "Long runs").
+            stepper.solver.reuse.invalidate()
             cost["checkpoints"] += 1
             cost["checkpoint_s"] += time.perf_counter() - t0
             summary.update(cost)  # this run's checkpoints (not those before a restart)

@@ -95,8 +95,11 @@ def test_sigterm_then_restart_matches_uninterrupted_run(reference, tmp_path):
 
 def test_sigkill_then_restart_from_last_checkpoint(reference, tmp_path):
     """Checkpoint every 3 steps: a kill leaves rows and XDMF steps past it, which are dropped,
-    and possibly torn files, which are put back from the checkpoint."""
-    scene, ref = reference
+    and possibly torn files, which are put back from the checkpoint.  Compared with an
+    uninterrupted run on the same checkpoint schedule (a checkpoint ends Jacobian reuse)."""
+    scene, _ = reference
+    ref = tmp_path / "ref3"
+    cli("run", scene, "--out", ref, *LONG, "--set", "checkpoint.every=3")
     out = tmp_path / "kill"
     proc = start(scene, out, "--set", "checkpoint.every=3")
     wait_rows(out, 12, proc)
