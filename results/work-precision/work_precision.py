@@ -46,15 +46,17 @@ REFERENCE = dict(name="reference", h=0.125, dt=1.0)
 
 # name, kind, grid of (h, dt) or h only, extra scene keys, keys that must exist in the schema
 METHODS = [
+    # backward Euler as it was measured: fresh LU every Newton iteration (the old default)
     dict(name="fem-be-fixed", kind="fem", h=[1.0, 0.5, 0.25], dt=[50.0, 20.0, 10.0, 5.0, 2.0, 1.0],
-         sets={}),
+         sets={"time.scheme": "be", "time.adaptive": "fixed", "solver.jacobian_reuse": "never"}),
     dict(name="fem-be-adaptive", kind="fem", h=[1.0, 0.5, 0.25], dt=[None],
-         sets={"time.dt": 0.1, "time.dt_min": 1e-6, "time.dt_max": 100.0}),
-    # second-order time stepping (another branch): added automatically once the keys exist
+         sets={"time.scheme": "be", "time.adaptive": "newton", "solver.jacobian_reuse": "never",
+               "time.dt": 0.1, "time.dt_min": 1e-6, "time.dt_max": 100.0}),
+    # second-order: variable-step BDF2, fixed dt and with the error-controlled dt (the default)
     dict(name="fem-bdf2-fixed", kind="fem", h=[1.0, 0.5, 0.25], dt=[50.0, 20.0, 10.0, 5.0, 2.0, 1.0],
-         sets={"time.scheme": "bdf2"}, requires=["time.scheme"]),
+         sets={"time.scheme": "bdf2", "time.adaptive": "fixed"}, requires=["time.scheme"]),
     dict(name="fem-bdf2-adaptive", kind="fem", h=[1.0, 0.5, 0.25], dt=[None],
-         sets={"time.scheme": "bdf2", "time.adaptive": True, "time.tol": 1e-3, "time.dt": 0.1,
+         sets={"time.scheme": "bdf2", "time.adaptive": "error", "time.tol": 1e-3, "time.dt": 0.1,
                "time.dt_max": 100.0},
          requires=["time.scheme", "time.adaptive", "time.tol"]),
     # the paper's scheme, at 0.95 x its stability limit measured by bisection on this problem
@@ -178,7 +180,7 @@ def main():
 
     p = scenes.load(str(SCENE))
     log(f"reference: FEM h={REFERENCE['h']} dt={REFERENCE['dt']} to T={T_END}")
-    out, w = fem_run("reference", REFERENCE["h"], REFERENCE["dt"], {}, a.reuse)
+    out, w = fem_run("reference", REFERENCE["h"], REFERENCE["dt"], METHODS[0]["sets"], a.reuse)
     ref = as_reference(fem_record(out, w))
     rows, records = [], {}
     for m in METHODS:
