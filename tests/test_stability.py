@@ -1,0 +1,105 @@
+"""Fixed-dt stability at the ends of the dt range (results/stability/ has the whole matrix).
+
+* At the largest dt of the matrix (1e5) backward Euler cannot take the first step on a pearling
+  tube (the BE solution branch through phi_n folds near dt ~ 1e3, see results/stability/README):
+  the run must stop cleanly (exit 1, status failed), keep the initial state, and write no NaN.
+* At the largest dt where BE does complete on this tube, every accepted step lowers the energy
+  (no energy increase) and nothing written is NaN.
+The second-order scheme (time.scheme = "bdf2", another branch) is checked the same way once the
+key exists in this checkout.
+"""
+import math
+
+import h5py
+import numpy as np
+import pytest
+
+from dolfinx_pearl import scenes
+
+from conftest import cli, history, summary
+
+# the stability base case at h = eps (a second per run)
+TUBE = """
+[scene]
+name = "stability-tube"
+[geometry]
+shape = "tube"
+radius = 5.0
+length = 20.0
+domain_length = 30.0
+domain_radius = 12.0
+[mesh]
+h = 1.0
+h_far = 1.0
+structured = true
+[model]
+eps = 1.0
+c0 = "0.68/lambda"
+[output]
+progress = false
+"""
+
+SCHEMES = ["be"] + (["bdf2"] if "scheme" in scenes.PDE_SCHEMA["time"] else [])
+LARGEST_DT = 1e5
+LARGEST_COMPLETING_DT = 1e2
+
+
+def fixed_dt_run(tmp_path, scheme, dt, steps):
+    scene = tmp_path / "tube.toml"
+    scene.write_text(TUBE)
+    keys = [f"time.dt={dt}", f"time.dt_min={dt}", f"time.dt_max={dt}", f"time.t_end={steps * dt}"]
+    if "scheme" in scenes.PDE_SCHEMA["time"]:
+        keys.append(f'time.scheme="{scheme}"')
+    if "adaptive" in scenes.PDE_SCHEMA["time"]:
+        keys.append('time.adaptive="fixed"')
+    out = tmp_path / "run"
+    args = ["run", scene, "--out", out]
+    for k in keys:
+        args += ["--set", k]
+    return cli(*args, check=False), out
+
+
+def assert_no_nan_written(out):
+    for row in history(out):
+        for key, value in row.items():
+            try:
+                x = float(value)
+            except ValueError:
+                continue
+            assert math.isfinite(x), f"history.csv {key} = {value}"
+    text = (out / "summary.json").read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    with h5py.File(out / "fields.h5", "r") as f:
+        stored = [f["Function/phi"][k][:] for k in f["Function/phi"]]
+    assert stored, "no phi stored"
+    assert all(np.all(np.isfinite(v)) for v in stored)
+
+
+def assert_energy_non_increasing(out):
+    e = [float(r["energy_helfrich"]) for r in history(out)]
+    rises = [(b - a) / abs(a) for a, b in zip(e, e[1:])]
+    assert max(rises, default=0.0) <= 1e-9, rises
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_largest_dt_stops_cleanly_without_nan(tmp_path, scheme):
+    proc, out = fixed_dt_run(tmp_path, scheme, LARGEST_DT, steps=3)
+    s = summary(out)
+    if s["status"] == "completed":       # a scheme that does take these steps: must not gain energy
+        assert proc.returncode == 0 and s["steps"] == 3
+    else:
+        assert proc.returncode == 1 and s["status"] == "failed", proc.stderr[-2000:]
+        assert "dt_min" in s["message"] and "Traceback" not in proc.stderr
+    assert_energy_non_increasing(out)
+    assert_no_nan_written(out)
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_largest_completing_dt_has_no_energy_increase(tmp_path, scheme):
+    proc, out = fixed_dt_run(tmp_path, scheme, LARGEST_COMPLETING_DT, steps=5)
+    assert proc.returncode == 0, proc.stdout[-2000:]
+    s = summary(out)
+    assert s["status"] == "completed" and s["steps"] == 5 and s["rejected_steps"] == 0
+    assert s["energy_helfrich"] < s["energy_helfrich_initial"]
+    assert_energy_non_increasing(out)
+    assert_no_nan_written(out)
