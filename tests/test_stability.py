@@ -1,10 +1,10 @@
-"""Fixed-dt stability at the ends of the dt range (results/stability/ has the whole matrix).
+"""Fixed-dt stability at the largest dt of the matrix, 1e5 (results/stability/ has the rest).
 
-* At the largest dt of the matrix (1e5) backward Euler cannot take the first step on a pearling
-  tube (the BE solution branch through phi_n folds near dt ~ 1e3, see results/stability/README):
-  the run must stop cleanly (exit 1, status failed), keep the initial state, and write no NaN.
-* At the largest dt where BE does complete on this tube, every accepted step lowers the energy
-  (no energy increase) and nothing written is NaN.
+* h = eps: backward Euler takes 1e5 steps on the pearling tube; no step may raise the energy and
+  nothing written may be NaN.
+* h = eps/2 (the matrix's base case): BE cannot take the first 1e5 step (the solution branch
+  through phi_n folds near dt ~ 1e3, results/stability/README); the run must stop cleanly
+  (exit 1, status failed, the initial state kept) and write no NaN.
 The second-order scheme (time.scheme = "bdf2", another branch) is checked the same way once the
 key exists in this checkout.
 """
@@ -29,8 +29,8 @@ length = 20.0
 domain_length = 30.0
 domain_radius = 12.0
 [mesh]
-h = 1.0
-h_far = 1.0
+h = {h}
+h_far = {h}
 structured = true
 [model]
 eps = 1.0
@@ -41,12 +41,11 @@ progress = false
 
 SCHEMES = ["be"] + (["bdf2"] if "scheme" in scenes.PDE_SCHEMA["time"] else [])
 LARGEST_DT = 1e5
-LARGEST_COMPLETING_DT = 1e2
 
 
-def fixed_dt_run(tmp_path, scheme, dt, steps):
+def fixed_dt_run(tmp_path, scheme, dt, steps, h):
     scene = tmp_path / "tube.toml"
-    scene.write_text(TUBE)
+    scene.write_text(TUBE.replace("{h}", str(h)))
     keys = [f"time.dt={dt}", f"time.dt_min={dt}", f"time.dt_max={dt}", f"time.t_end={steps * dt}"]
     if "scheme" in scenes.PDE_SCHEMA["time"]:
         keys.append(f'time.scheme="{scheme}"')
@@ -82,24 +81,25 @@ def assert_energy_non_increasing(out):
 
 
 @pytest.mark.parametrize("scheme", SCHEMES)
-def test_largest_dt_stops_cleanly_without_nan(tmp_path, scheme):
-    proc, out = fixed_dt_run(tmp_path, scheme, LARGEST_DT, steps=3)
+def test_no_energy_increase_at_the_largest_dt(tmp_path, scheme):
+    proc, out = fixed_dt_run(tmp_path, scheme, LARGEST_DT, steps=3, h=1.0)
+    assert proc.returncode == 0, proc.stdout[-2000:]
     s = summary(out)
-    if s["status"] == "completed":       # a scheme that does take these steps: must not gain energy
-        assert proc.returncode == 0 and s["steps"] == 3
-    else:
-        assert proc.returncode == 1 and s["status"] == "failed", proc.stderr[-2000:]
-        assert "dt_min" in s["message"] and "Traceback" not in proc.stderr
+    assert s["status"] == "completed" and s["steps"] == 3 and s["rejected_steps"] == 0
+    assert s["energy_helfrich"] < s["energy_helfrich_initial"]
     assert_energy_non_increasing(out)
     assert_no_nan_written(out)
 
 
 @pytest.mark.parametrize("scheme", SCHEMES)
-def test_largest_completing_dt_has_no_energy_increase(tmp_path, scheme):
-    proc, out = fixed_dt_run(tmp_path, scheme, LARGEST_COMPLETING_DT, steps=5)
-    assert proc.returncode == 0, proc.stdout[-2000:]
+def test_unreachable_step_at_the_largest_dt_stops_cleanly_without_nan(tmp_path, scheme):
+    proc, out = fixed_dt_run(tmp_path, scheme, LARGEST_DT, steps=3, h=0.5)
     s = summary(out)
-    assert s["status"] == "completed" and s["steps"] == 5 and s["rejected_steps"] == 0
-    assert s["energy_helfrich"] < s["energy_helfrich_initial"]
+    if s["status"] == "completed":   # a scheme that does take these steps must not gain energy
+        assert proc.returncode == 0 and s["steps"] == 3
+    else:
+        assert proc.returncode == 1 and s["status"] == "failed", proc.stderr[-2000:]
+        assert "dt_min" in s["message"] and "Traceback" not in proc.stderr
+        assert [int(r["step"]) for r in history(out)] == [0]   # the initial state is kept
     assert_energy_non_increasing(out)
     assert_no_nan_written(out)
