@@ -103,3 +103,14 @@ def test_unreachable_step_at_the_largest_dt_stops_cleanly_without_nan(tmp_path, 
         assert [int(r["step"]) for r in history(out)] == [0]   # the initial state is kept
     assert_energy_non_increasing(out)
     assert_no_nan_written(out)
+
+
+@pytest.mark.parametrize("keys", [['model.c0="4/lambda"'], ["model.c0=1.0"],
+                                  ["model.c0=0.5", "model.c0_polymer=0.3", "model.density_value=2.0"]])
+def test_unresolved_spontaneous_curvature_is_refused(keys):
+    # eps |C0| >= 1 dissolves the membrane (results/stability/, case c0-4): refused up front
+    base = ["geometry.radius=5.0", "geometry.length=20.0", "geometry.domain_length=30.0",
+            "geometry.domain_radius=12.0"]
+    with pytest.raises(scenes.SceneError, match="must be < 1"):
+        scenes.load("tip-pearling", base + keys)
+    scenes.load("tip-pearling", base + ['model.c0="2/lambda"'])   # eps C0 = 0.8 is fine
