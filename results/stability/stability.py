@@ -63,9 +63,18 @@ def _cases():
         for dt in FIXED_DTS:
             cases.append(dict(name=f"dt-{dt:.0e}-{scheme}", group="fixed dt", scheme=scheme,
                               fixed_dt=dt, sets={"time.t_end": FIXED_STEPS * dt}))
+    # the same fixed dts at h = eps (there BE takes dt = 1e5)
+    for dt in [1e3, 1e4, 1e5]:
+        cases.append(dict(name=f"dt-{dt:.0e}-be-h1", group="fixed dt, h = eps", scheme="be",
+                          fixed_dt=dt, sets={"time.t_end": FIXED_STEPS * dt, "mesh.h": 1.0,
+                                             "mesh.h_far": 1.0}))
     for c0l in [-0.5, 0.0, 0.48, 0.68, 1.1, 2.0, 4.0]:
         cases.append(dict(name=f"c0-{c0l:g}", group="C0 lambda",
                           sets={"model.c0": f"{c0l:g}/lambda"}))
+    # C0 lambda = 4 is eps C0 = 1.6 on r0 = 5 (refused); on r0 = 10 it is eps C0 = 0.8
+    cases.append(dict(name="c0-4-r0-10", group="C0 lambda",
+                      sets={"model.c0": "4/lambda", "geometry.radius": 10.0,
+                            "geometry.domain_radius": 16.0}))
     for ratio, h in [(0.5, 2.0), (1, 1.0), (2, 0.5)]:
         cases.append(dict(name=f"eps-h-{ratio:g}", group="eps/h",
                           sets={"mesh.h": h, "mesh.h_far": h}))
@@ -84,12 +93,15 @@ def _cases():
         # a tube seeded right at pinch-off: a neck of 0.24 r0 = 1.2 eps at z = 10.8
         dict(name="pinch-seeded-0.8", group="pinch-off",
              sets={"initial.perturbation": 0.8, "initial.modes": 4, "initial.seed": 4}),
+        # a neck of 0.33 r0 = 1.7 eps
+        dict(name="pinch-seeded-0.7", group="pinch-off",
+             sets={"initial.perturbation": 0.7, "initial.modes": 4, "initial.seed": 4}),
         # a high-C0 tube with a reservoir that pinches near the base
         dict(name="pinch-reservoir-c0-1.1", group="pinch-off",
-             sets={"geometry.radius": 10.0, "geometry.length": 50.0,
-                   "geometry.domain_length": 60.0, "geometry.domain_radius": 25.0,
+             sets={"geometry.radius": 10.0, "geometry.length": 100.0,
+                   "geometry.domain_length": 120.0, "geometry.domain_radius": 25.0,
                    "mesh.h": 1.0, "mesh.h_far": 1.0, "model.c0": "1.1/lambda",
-                   "boundary.base": "reservoir", "time.t_end": 4e4}),
+                   "boundary.base": "reservoir", "time.t_end": 6e4}),
     ]
     return cases
 
@@ -178,6 +190,11 @@ def record(case, out, proc):
     row = dict(name=case["name"], group=case["group"], scheme=case.get("scheme", "be"),
                dt_fixed=case.get("fixed_dt", ""), keys=" ".join(
                    f"{k}={v}" for k, v in case["sets"].items()))
+    if proc["returncode"] == 2:
+        # bad input: the CLI's one-line refusal, nothing run
+        err = (proc["stderr_tail"].strip().splitlines() or ["?"])[-1]
+        return dict(row, status="refused", message=err.replace("dolfinx_pearl: error: ", ""),
+                    nan_written=False)
     if proc["returncode"] not in (0, 1):
         # not a clean stop: an exception, bad input or a crash (this is a bug to diagnose)
         err = (proc["stderr_tail"].strip().splitlines() or ["?"])[-1]
@@ -238,8 +255,9 @@ def write_outputs(rows):
           "max\\|dV/V\\| | max\\|dA/A\\| | failures/recovered | smallest dt (tried) | wall s | NaN |",
           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        if r["status"].startswith(("skipped", "crashed")):
-            md.append(f"| {r['name']} | {r['scheme']} | {r['status']} |" + " |" * 9)
+        if r["status"].startswith(("skipped", "crashed", "refused")):
+            md.append(f"| {r['name']} | {r['scheme']} | {r['status']} | {r.get('message', '')} |"
+                      + " |" * 8)
             continue
         md.append(f"| {r['name']} | {r['scheme']} | {r['status']} | {fmt(r['t_reached'])} | "
                   f"{'yes' if r['energy_monotone'] else 'no'} ({fmt(r['max_energy_rise'])}) | "
@@ -255,33 +273,43 @@ def plot(rows):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    ran = [r for r in rows if not r["status"].startswith(("skipped", "crashed"))]
-    # 1) the matrix: one row per case, a cell per check, green = fine, red = not
-    checks = [("completed", lambda r: r["status"] == "completed"),
-              ("E monotone", lambda r: r["energy_monotone"]),
-              ("|phi| <= 1.05", lambda r: r["phi_overshoot"] == "" or r["phi_overshoot"] <= 0.05),
-              ("|dV/V| < 1e-8", lambda r: r["max_volume_drift"] < 1e-8),
-              ("no rejection", lambda r: r["failures"] == 0),
-              ("no NaN", lambda r: not r["nan_written"])]
-    grid = np.array([[1.0 if ok(r) else 0.0 for _, ok in checks] for r in ran])
+    ran = [r for r in rows if not r["status"].startswith(("skipped", "crashed", "refused"))]
+    # 1) the matrix: one row per case, a cell per check: green fine, amber expected or
+    #    recovered (reservoir volume exchange, local-multiplier energy, rejected-and-retried
+    #    steps), red not
+    def grade(ok, amber=False):
+        return 1.0 if ok else (0.5 if amber else 0.0)
+    reservoir = lambda r: "reservoir" in r["keys"]  # noqa: E731
+    checks = [("completed", lambda r: grade(r["status"] == "completed")),
+              ("E monotone", lambda r: grade(r["energy_monotone"], "local" in r["keys"])),
+              ("|phi| <= 1.05", lambda r: grade(r["phi_overshoot"] == ""
+                                                 or r["phi_overshoot"] <= 0.05)),
+              ("|dV/V| < 1e-8", lambda r: grade(r["max_volume_drift"] < 1e-8, reservoir(r))),
+              ("|dA/A| < 5%", lambda r: grade(r["max_area_drift"] < 0.05,
+                                             "global" not in r["keys"])),
+              ("no rejection", lambda r: grade(r["failures"] == 0,
+                                               r["failures"] == r["recoveries"])),
+              ("no NaN", lambda r: grade(not r["nan_written"]))]
+    grid = np.array([[ok(r) for _, ok in checks] for r in ran])
     fig, ax = plt.subplots(figsize=(8, 0.28 * len(ran) + 1.5))
     ax.imshow(grid, cmap="RdYlGn", vmin=-0.3, vmax=1.3, aspect="auto")
     ax.set_xticks(range(len(checks)), [c for c, _ in checks], rotation=20, ha="right")
     ax.set_yticks(range(len(ran)), [f"{r['name']} ({r['group']})" for r in ran], fontsize=7)
     for i, r in enumerate(ran):
         for j, txt in enumerate([r["status"], fmt(r["max_energy_rise"]), fmt(r["phi_overshoot"]),
-                                 fmt(r["max_volume_drift"]), f"{r['failures']}/{r['recoveries']}",
+                                 fmt(r["max_volume_drift"]), fmt(r["max_area_drift"]),
+                                 f"{r['failures']}/{r['recoveries']}",
                                  "NaN" if r["nan_written"] else ""]):
             ax.text(j, i, txt, ha="center", va="center", fontsize=6)
     ax.set_title("stability matrix (cell text: status, max energy rise, max|phi|-1, "
-                 "max|dV/V|, rejected/recovered)", fontsize=8)
+                 "max|dV/V|, max|dA/A|, rejected/recovered)", fontsize=7)
     fig.tight_layout()
     fig.savefig(HERE / "stability.png", dpi=130)
     plt.close(fig)
     # 2) fixed dt: energy after each of the 10 steps, per dt and scheme
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for r in ran:
-        if r["group"] != "fixed dt":
+        if not r["group"].startswith("fixed dt"):
             continue
         with open(RUNS / r["name"] / "history.csv") as f:
             h = list(csv.DictReader(f))
@@ -289,8 +317,15 @@ def plot(rows):
         e = [float(x["energy_helfrich"]) for x in h]
         t[0] = r["dt_fixed"] * 0.3  # row 0 (t = 0) shown left of the first step
         ax.semilogx(t, e, "o-" if r["scheme"] == "be" else "s--", ms=3,
-                    label=f"dt={r['dt_fixed']:.0e} {r['scheme']}"
+                    label=f"dt={r['dt_fixed']:.0e} {r['scheme']}{' h=1' if 'h1' in r['name'] else ''}"
                           + ("" if r["status"] == "completed" else f" ({r['status']})"))
+    # the adaptive runs of the same tube (h = eps/2: c0-0.68, h = eps: eps-h-1) for reference
+    for name, style in [("c0-0.68", "k-"), ("eps-h-1", "k:")]:
+        if (RUNS / name / "history.csv").exists() and any(r["name"] == name for r in ran):
+            with open(RUNS / name / "history.csv") as f:
+                h = list(csv.DictReader(f))[1:]
+            ax.semilogx([float(x["t"]) for x in h], [float(x["energy_helfrich"]) for x in h],
+                        style, lw=1.5, label=f"adaptive ({name})")
     ax.set_xlabel("t (first point: t = 0)")
     ax.set_ylabel("Helfrich energy")
     ax.set_title(f"fixed dt, {FIXED_STEPS} steps each, dt = 1e-3 ... 1e5")
