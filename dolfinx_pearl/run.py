@@ -75,6 +75,13 @@ def relax_profile(model, solver, p, log):
         f"E {e0:.6g} -> {model.helfrich_energy():.6g}")
 
 
+def membrane_dissolved(model):
+    """True when the inside phase is gone: phi >= 0 everywhere.  With eps C0 close to the mean
+    of phi, the uniform mixture phi = mean has less phase-field energy than any membrane, and
+    the run relaxes into it (results/stability/, high C0): a state with no membrane left."""
+    return model.mesh.comm.allreduce(float(np.min(model.field("phi"))), op=MPI.MIN) >= 0.0
+
+
 def density_function(p):
     m, g = p["model"], p["geometry"]
     return lambda x: m["density_value"] * np.exp(-np.abs(g["length"] - x[0]) / m["density_length"])
@@ -179,6 +186,10 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD):
             history.append(row)
             if info["step"] % p["output"]["every"] == 0 or info.get("final"):
                 writer.write(info["t"])
+            if info["step"] > 0 and membrane_dissolved(model):
+                raise S.StepFailed(f"the membrane dissolved at t={info['t']:.6g}: no phi < 0 is "
+                                   f"left (E = {e:.4g}, area {row['area_drift']:+.1%}); eps C0 is "
+                                   "too large for the interface (results/stability/)")
             if p["output"]["progress"] and info["step"] > 0:
                 log(comm, f"step {info['step']:5d}  t={info['t']:.5g}  dt={info['dt']:.3g}  "
                           f"newton={info['newton_its']}  E={e:.6g}  dA/A={row['area_drift']:+.2e}  "

@@ -268,15 +268,6 @@ def _check_pde(p):
     # derived values: recomputed on every load, ignored when read back from a file
     p["derived"] = {"lambda": lam, "c0": c0_lambda / lam if isinstance(c0, str) else c0,
                     "c0_lambda": c0_lambda}
-    # With |eps C0| >= 1 the root eps C0 of f = (phi^2 - 1)(phi - eps C0) leaves (-1, 1): the
-    # interface can no longer make Phi vanish and the run dissolves the membrane (area -> 0,
-    # results/stability/).  The curvature 1/C0 must be resolved by the interface width.
-    c0_rho = p["derived"]["c0"] + m["c0_polymer"] * m["density_value"]  # at the largest rho
-    c0_max = abs(c0_rho) if m["density"] == "uniform" else max(abs(p["derived"]["c0"]), abs(c0_rho))
-    if m["eps"] * c0_max >= 1.0:
-        raise SceneError(f"model.eps * |C0| = {m['eps'] * c0_max:.3g} must be < 1 (C0 = "
-                         f"{p['derived']['c0']:.4g}, C0 lambda = {c0_lambda:.4g}): the spontaneous "
-                         "curvature radius 1/C0 must exceed the interface width eps")
     if not t["dt_min"] <= t["dt"] <= t["dt_max"]:
         raise SceneError(f"time.dt={t['dt']:g} must lie in [dt_min={t['dt_min']:g}, dt_max={t['dt_max']:g}]")
     if t["grow_below_its"] >= t["shrink_above_its"]:

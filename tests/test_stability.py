@@ -105,12 +105,20 @@ def test_unreachable_step_at_the_largest_dt_stops_cleanly_without_nan(tmp_path, 
     assert_no_nan_written(out)
 
 
-@pytest.mark.parametrize("keys", [['model.c0="4/lambda"'], ["model.c0=1.0"],
-                                  ["model.c0=0.5", "model.c0_polymer=0.3", "model.density_value=2.0"]])
-def test_unresolved_spontaneous_curvature_is_refused(keys):
-    # eps |C0| >= 1 dissolves the membrane (results/stability/, case c0-4): refused up front
-    base = ["geometry.radius=5.0", "geometry.length=20.0", "geometry.domain_length=30.0",
-            "geometry.domain_radius=12.0"]
-    with pytest.raises(scenes.SceneError, match="must be < 1"):
-        scenes.load("tip-pearling", base + keys)
-    scenes.load("tip-pearling", base + ['model.c0="2/lambda"'])   # eps C0 = 0.8 is fine
+
+DISSOLVING = ['model.c0="4/lambda"', "time.t_end=3000", "time.dt_max=300"]
+
+
+def test_dissolving_membrane_stops_with_status_failed(tmp_path):
+    # eps C0 = 1.6 on this tube: the uniform mixture phi = mean(phi) has less energy than the
+    # membrane, and the inside phase disappears (results/stability/, case c0-4)
+    scene = tmp_path / "tube.toml"
+    scene.write_text(TUBE.replace("{h}", "1.0"))
+    args = ["run", scene, "--out", tmp_path / "run"]
+    for k in DISSOLVING:
+        args += ["--set", k]
+    proc = cli(*args, check=False)
+    s = summary(tmp_path / "run")
+    assert proc.returncode == 1 and s["status"] == "failed", proc.stdout[-2000:]
+    assert "dissolved" in s["message"] and s["t"] < 3000
+    assert_no_nan_written(tmp_path / "run")

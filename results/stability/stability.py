@@ -68,10 +68,10 @@ def _cases():
         cases.append(dict(name=f"dt-{dt:.0e}-be-h1", group="fixed dt, h = eps", scheme="be",
                           fixed_dt=dt, sets={"time.t_end": FIXED_STEPS * dt, "mesh.h": 1.0,
                                              "mesh.h_far": 1.0}))
-    for c0l in [-0.5, 0.0, 0.48, 0.68, 1.1, 2.0, 4.0]:
+    for c0l in [-0.5, 0.0, 0.48, 0.68, 1.1, 2.0, 2.5, 4.0]:
         cases.append(dict(name=f"c0-{c0l:g}", group="C0 lambda",
                           sets={"model.c0": f"{c0l:g}/lambda"}))
-    # C0 lambda = 4 is eps C0 = 1.6 on r0 = 5 (refused); on r0 = 10 it is eps C0 = 0.8
+    # C0 lambda = 4 is eps C0 = 1.6 on r0 = 5 (it dissolves the membrane); on r0 = 10 it is 0.8
     cases.append(dict(name="c0-4-r0-10", group="C0 lambda",
                       sets={"model.c0": "4/lambda", "geometry.radius": 10.0,
                             "geometry.domain_radius": 16.0}))
