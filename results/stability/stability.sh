@@ -1,7 +1,12 @@
 #!/usr/bin/env bash
-# Regenerates results/stability/ (serial runs, one at a time; ~15 min on the 2-core machine).
+# Regenerates results/stability/: the matrix (stability.py: serial runs, one at a time, ~15 min on
+# the 2-core machine; --reuse keeps finished runs) and the fold of the first BE step (fold.py,
+# h = eps/2 and h = eps, a few minutes each).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ./run.sh py list >/dev/null          # creates the venv on a fresh machine
 export PYTHONPATH="$PWD" OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
-exec .venv/bin/python results/stability/stability.py "$@"
+.venv/bin/python results/stability/stability.py "$@"
+.venv/bin/python results/stability/fold.py --out results/stability/fold.csv
+.venv/bin/python results/stability/fold.py --set mesh.h=1.0 --set mesh.h_far=1.0 \
+    --out results/stability/fold_h1.csv
