@@ -124,6 +124,8 @@ def scheme_keys(case):
             keys["time.adaptive"] = "fixed"
     elif has_key("time.adaptive"):
         keys["time.adaptive"] = "newton"   # the dt control main has had all along
+    if has_key("time.energy_guard"):
+        keys["time.energy_guard"] = False  # measure the scheme, not the guard that rejects rises
     return keys
 
 
