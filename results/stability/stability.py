@@ -246,13 +246,13 @@ def fmt(v):
     return "" if v is None else str(v)
 
 
-def write_outputs(rows):
-    with open(HERE / "stability.csv", "w", newline="") as f:
+def write_outputs(rows, tag=""):
+    with open(HERE / f"stability{tag}.csv", "w", newline="") as f:
         w = csv.DictWriter(f, COLUMNS, extrasaction="ignore")
         w.writeheader()
         for r in rows:
             w.writerow({k: fmt(r.get(k, "")) for k in COLUMNS})
-    (HERE / "stability.json").write_text(json.dumps(rows, indent=1, default=str))
+    (HERE / f"stability{tag}.json").write_text(json.dumps(rows, indent=1, default=str))
     md = ["| case | scheme | status | t reached | E monotone (max rise) | max\\|phi\\|-1 | "
           "max\\|dV/V\\| | max\\|dA/A\\| | failures/recovered | smallest dt (tried) | wall s | NaN |",
           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -267,11 +267,11 @@ def write_outputs(rows):
                   f"{fmt(r['max_area_drift'])} | {r['failures']}/{r['recoveries']} | "
                   f"{fmt(r['dt_min_reached'])} ({fmt(r['dt_min_tried'])}) | {fmt(r['wall_s'])} | "
                   f"{'YES' if r['nan_written'] else 'no'} |")
-    (HERE / "stability.md").write_text("\n".join(md) + "\n")
-    plot(rows)
+    (HERE / f"stability{tag}.md").write_text("\n".join(md) + "\n")
+    plot(rows, tag)
 
 
-def plot(rows):
+def plot(rows, tag=""):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -306,7 +306,7 @@ def plot(rows):
     ax.set_title("stability matrix (cell text: status, max energy rise, max|phi|-1, "
                  "max|dV/V|, max|dA/A|, rejected/recovered)", fontsize=7)
     fig.tight_layout()
-    fig.savefig(HERE / "stability.png", dpi=130)
+    fig.savefig(HERE / f"stability{tag}.png", dpi=130)
     plt.close(fig)
     # 2) fixed dt: energy after each of the 10 steps, per dt and scheme
     fig, ax = plt.subplots(figsize=(7, 4.5))
@@ -333,7 +333,7 @@ def plot(rows):
     ax.set_title(f"fixed dt, {FIXED_STEPS} steps each, dt = 1e-3 ... 1e5")
     ax.legend(fontsize=6, ncol=2)
     fig.tight_layout()
-    fig.savefig(HERE / "fixed_dt_energy.png", dpi=130)
+    fig.savefig(HERE / f"fixed_dt_energy{tag}.png", dpi=130)
     plt.close(fig)
 
 
@@ -342,6 +342,8 @@ def main(argv=None):
     ap.add_argument("--reuse", action="store_true", help="keep finished runs with the same keys")
     ap.add_argument("--only", nargs="*", help="case names to (re)run; others are reused")
     ap.add_argument("--list", action="store_true", help="print the case names and exit")
+    ap.add_argument("--groups", nargs="*", help="only the cases whose group starts with one of these")
+    ap.add_argument("--tag", default="", help="suffix of the output files (stability<tag>.csv ...)")
     a = ap.parse_args(argv)
     if a.list:
         for c in CASES:
@@ -349,6 +351,8 @@ def main(argv=None):
         return
     rows = []
     for case in CASES:
+        if a.groups and not any(case["group"].startswith(g) for g in a.groups):
+            continue
         if scheme_keys(case) is None:
             rows.append(dict(name=case["name"], group=case["group"], scheme=case["scheme"],
                              dt_fixed=case.get("fixed_dt", ""),
@@ -363,7 +367,7 @@ def main(argv=None):
               f"fail={row.get('failures')}/{row.get('recoveries')} "
               f"dtmin={fmt(row.get('dt_min_tried'))} wall={fmt(row.get('wall_s'))} "
               f"nan={row.get('nan_written')}", flush=True)
-    write_outputs(rows)
+    write_outputs(rows, a.tag)
 
 
 if __name__ == "__main__":

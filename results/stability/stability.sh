@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Regenerates results/stability/: the matrix (stability.py: serial runs, one at a time, ~15 min on
-# the 2-core machine; --reuse keeps finished runs) and the fold of the first BE step (fold.py,
-# h = eps/2 and h = eps, a few minutes each).
+# Regenerates results/stability/ with the code as it is now: the matrix (stability.py: serial
+# runs, one at a time; --reuse keeps finished runs) and the fold of the first BE step (fold.py,
+# h = eps/2 and h = eps).  Extra arguments go to stability.py, e.g.
+#   results/stability/stability.sh --groups "fixed dt" --tag _steppers
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ./run.sh py list >/dev/null          # creates the venv on a fresh machine
