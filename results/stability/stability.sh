@@ -7,6 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 ./run.sh py list >/dev/null          # creates the venv on a fresh machine
 export PYTHONPATH="$PWD" OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
+export XDG_CACHE_HOME="${XDG_CACHE_HOME:-$PWD/.cache}"   # the tree's own form cache, as run.sh
 .venv/bin/python results/stability/stability.py "$@"
 .venv/bin/python results/stability/fold.py --out results/stability/fold.csv
 .venv/bin/python results/stability/fold.py --set mesh.h=1.0 --set mesh.h_far=1.0 \
