@@ -90,9 +90,12 @@ PDE_SCHEMA = {
         "grow_below_its": Key(4, int, nonneg, "grow dt when Newton needed at most this many its"),
         "shrink_above_its": Key(8, int, positive_int, "shrink dt when Newton needed at least this many"),
         "output_times": Key([], list, doc="times the stepper must hit exactly"),
-        "scheme": Key("bdf2", str, choices=["be", "bdf2"],
+        # defaults: what ran the main job fastest and with fewest rejections, measured side by
+        # side (README "Measured"); bdf2 + error + jacobian_reuse = "dt" is 2.3x faster on its
+        # first 10 % (results/step-cost/) but rejects more steps once the pearls form
+        "scheme": Key("be", str, choices=["be", "bdf2"],
                       doc="be: backward Euler (order 1); bdf2: variable-step BDF2 (order 2, first step BE)"),
-        "adaptive": Key("error", str, choices=["newton", "error", "fixed"],
+        "adaptive": Key("newton", str, choices=["newton", "error", "fixed"],
                         doc="dt from Newton iteration counts, from a local error estimate vs time.tol, or fixed"),
         "predictor": Key(True, bool, doc="start Newton from the state extrapolated from past steps (needs adaptive=error or scheme=bdf2)"),
         "energy_guard": Key(True, bool, doc="reject (and halve) a step whose energy rises (not with area_constraint=local)"),
@@ -103,7 +106,7 @@ PDE_SCHEMA = {
         "rtol": Key(1e-9, float, pos),
         "atol": Key(1e-10, float, pos),
         "max_it": Key(25, int, positive_int, "Newton iterations per step (a reused Jacobian converges linearly)"),
-        "jacobian_reuse": Key("dt", str, choices=["never", "step", "dt"],
+        "jacobian_reuse": Key("never", str, choices=["never", "step", "dt"],
                               doc="rebuild J every Newton iteration, once per step, or only when dt changes"),
         "reuse_contraction": Key(0.25, float, (lambda v: 0 < v < 1, "must be in (0, 1)"),
                                  "rebuild a reused J when ||F|| falls by less than this factor"),

@@ -123,7 +123,8 @@ def test_state_dict_round_trip():
 def test_every_run_reports_its_error_indicators(sphere_scene, tmp_path):
     from conftest import cli, history, summary
     out = tmp_path / "o"
-    cli("run", sphere_scene, "--out", out)  # the defaults: BDF2, adaptive by error
+    cli("run", sphere_scene, "--out", out, "--set", "time.scheme=bdf2", "--set", "time.adaptive=error",
+        "--set", "solver.jacobian_reuse=dt")
     s, rows = summary(out), history(out)
     for key in ("area_drift", "volume_drift", "final_snes_residual", "newton_its_per_step",
                 "jacobian_assemblies", "error_estimate_total", "rejected_error_steps", "timing"):
