@@ -16,7 +16,7 @@ class PearlTracker:
         self.history = []                      # PearlAnalysis per accepted step (rank 0)
         self.snapshot_times = list(np.linspace(0.0, t_end, snapshots + 1)) if t_end > 0 else [0.0]
         self.snapshots = []                    # (t, contour segments)
-        self.last = None
+        self.last_profile = None
 
     def __call__(self, t):
         """Analyse the current state; the history columns (blank on ranks > 0)."""
@@ -25,10 +25,12 @@ class PearlTracker:
             return {}
         profile, pa = analysis.analyse(points, phi, cells=cells, t=t)
         self.history.append(pa)
-        self.last = (profile, pa)
-        if self.snapshot_times and t >= self.snapshot_times[0] * (1 - 1e-12):
-            while self.snapshot_times and t >= self.snapshot_times[0] * (1 - 1e-12):
-                self.snapshot_times.pop(0)
+        self.last_profile = profile
+        due = False
+        while self.snapshot_times and t >= self.snapshot_times[0] * (1 - 1e-12):
+            self.snapshot_times.pop(0)  # several snapshot times may fall in one long step
+            due = True
+        if due:
             self.snapshots.append((t, profile.segments))
         return dict(n_pearls=pa.n_pearls,
                     min_neck=pa.min_neck_radius if pa.min_neck_radius is not None else "",
@@ -39,7 +41,7 @@ class PearlTracker:
         if not self.history:
             return {}
         if not self.snapshots or self.snapshots[-1][0] < t:
-            self.snapshots.append((t, self.last[0].segments))
+            self.snapshots.append((t, self.last_profile.segments))
         pa = self.history[-1]
         order = analysis.pearl_order(self.history)
         return {

@@ -211,7 +211,7 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
             have_state = True
         else:
             S.compute_initial_state(model, initial_solver)
-            have_state = True
+            have_state = True  # from here on the state is a good one, even if relaxing fails
             relax_profile(model, initial_solver, p, log=lambda m: log(comm, m))
             area0 = model.assemble(model.area_form)
             volume0 = model.assemble(model.volume_form)
