@@ -28,7 +28,7 @@ base of a reservoir: on a closed domain it is conserved to round-off.
 Boundaries, as in the FEM: no flux on the walls and the axis for phi, Phi and mu (mirror
 ghosts).  A reservoir base (z = 0) holds phi at the initial tube profile and mu = 0 on the face
 (ghosts 2 g - u_0 and -mu_0); Phi keeps its natural (no-flux) condition there, as the FEM's
-Phi row does.
+Phi row does.  An open base holds mu = 0 only (phi keeps its mirror ghost).
 
 Linearised stability (von Neumann about phi = +-1, where Phi = 0): a Fourier mode with
 -L -> lambda grows by g = 1 - 2 dt M lambda (a + eps^2 lambda)^2, a = f'(+-1) = 2 -+ 2 eps C0,
@@ -87,7 +87,9 @@ class FDExplicit:
         self.r_face = np.arange(1, self.nr) * h          # interior r-faces r_{j+1/2}
         self.mass = 2 * math.pi * self.r[None, :] * h * h * np.ones((self.nz, 1))
         self.inv_rh2 = 1.0 / (self.r * h * h)             # divergence -> Laplacian
+        # reservoir: phi and mu held on the base face; open: mu = 0 held only
         self.reservoir = p["boundary"]["base"] == "reservoir"
+        self.mu_held = p["boundary"]["base"] in ("reservoir", "open")
 
         # the FEM's units and initial condition (run.initial_phi at the cell centres)
         from . import model as fem_model, run as fem_run
@@ -141,7 +143,7 @@ class FDExplicit:
 
     def advance(self, dt):
         _, mu = self.fields()
-        self.phi += (dt * self.mobility) * self.laplacian(mu, 0.0 if self.reservoir else None)
+        self.phi += (dt * self.mobility) * self.laplacian(mu, 0.0 if self.mu_held else None)
         self.t += dt
         self.step += 1
 
@@ -187,7 +189,7 @@ class FDExplicit:
         h2 = self.h ** 2
         dz = np.full(self.nz, 2.0) / h2
         dz[-1] = 1.0 / h2
-        dz[0] = 3.0 / h2 if self.reservoir else 1.0 / h2
+        dz[0] = 3.0 / h2 if self.mu_held else 1.0 / h2   # the held mu face: the larger one
         lz = top(dz, np.full(self.nz - 1, -1.0 / h2))
         # -(1/r_j)[r_{j+1/2}(u_{j+1}-u_j) - r_{j-1/2}(u_j-u_{j-1})]/h^2, similar to a symmetric
         # matrix by sqrt(r_j): off-diagonal -r_{j+1/2} / (h^2 sqrt(r_j r_{j+1}))

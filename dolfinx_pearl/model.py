@@ -217,14 +217,16 @@ class MembraneModel:
 
     # -- boundary conditions -------------------------------------------------------------
     def _boundary_conditions(self, facet_tags, b):
-        """No flux everywhere is natural.  A reservoir end holds the tube profile and mu = 0."""
+        """No flux everywhere is natural.  A reservoir end holds the tube profile and mu = 0; an
+        open end holds mu = 0 only (phi and Phi keep their natural no-flux conditions there)."""
         self.reservoir_profile = None
-        if b["base"] != "reservoir":
+        if b["base"] == "closed":
             return []
         fdim = self.mesh.topology.dim - 1
         facets = facet_tags.indices[facet_tags.values == domains.BASE]
         bcs = []
-        for i, name in ((0, "phi"), (2, "mu")):
+        held = ((0, "phi"), (2, "mu")) if b["base"] == "reservoir" else ((2, "mu"),)
+        for i, name in held:
             Vi, _ = self.W.sub(i).collapse()
             g = fem.Function(Vi)
             dofs = fem.locate_dofs_topological((self.W.sub(i), Vi), fdim, facets)

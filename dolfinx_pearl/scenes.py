@@ -68,8 +68,10 @@ PDE_SCHEMA = {
         "degree": Key(1, int, positive_int, "Lagrange degree of every field"),
     },
     "boundary": {
-        "base": Key("closed", str, choices=["closed", "reservoir"],
-                    doc="tube base z=0: closed (no flux) or a lipid reservoir (tube profile, mu=0)"),
+        "base": Key("closed", str, choices=["closed", "reservoir", "open"],
+                    doc="tube base z=0: closed (no flux), a lipid reservoir holding the tube "
+                        "profile (phi fixed, mu=0), or open (mu=0 only: lipid and volume flow "
+                        "through it, the membrane meets it at a right angle, radius free)"),
     },
     "initial": {
         "perturbation": Key(0.0, float, nonneg, "relative amplitude of a radius perturbation"),
@@ -279,8 +281,8 @@ def _check_pde(p):
         if g["radius"] + room > min(g["domain_radius"], g["domain_length"] / 2):
             raise SceneError(f"geometry.radius={g['radius']:g} does not fit: radius + 3 eps must be "
                              f"<= domain_radius and <= domain_length/2")
-        if p["boundary"]["base"] == "reservoir":
-            raise SceneError("boundary.base=reservoir needs geometry.shape=tube")
+        if p["boundary"]["base"] != "closed":
+            raise SceneError(f"boundary.base={p['boundary']['base']} needs geometry.shape=tube")
         lam = g["radius"] / 3.0
     if h["h"] > h["h_far"]:
         raise SceneError(f"mesh.h={h['h']:g} must be <= mesh.h_far={h['h_far']:g}")
