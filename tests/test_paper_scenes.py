@@ -37,3 +37,18 @@ def test_onset_first_pearl_at_the_tip_with_a_neck(tmp_path):
     assert z_first > 0.6 * 60                          # the tip-most pearl is at the tip end
     assert s["first_pearl_neck_ratio"] > 1.5           # a real neck, not a ripple
     assert s["pearl_order"]["appeared"][0][1] == pytest.approx(max(a[1] for a in s["pearl_order"]["appeared"]))
+
+
+def test_inhomogeneous_tip_pearl_grows_largest(tmp_path):
+    """C0 lambda = 1.1 on a shorter r0 = 10 tube at h = eps (t = 5e4, before the tip neck
+    closes at ~5.8e4 here): a chain whose tip pearl has outgrown the others."""
+    out = tmp_path / "inhomogeneous"
+    cli("run", "inhomogeneous", "--out", out, "--set", "geometry.length=100",
+        "--set", "geometry.domain_length=110", "--set", "geometry.domain_radius=30",
+        "--set", "mesh.h=1", "--set", "time.t_end=5e4")
+    s = summary(out)
+    assert s["status"] == "completed" and s["connected"]
+    assert s["n_pearls"] >= 2
+    radii = [r for _, r in s["pearls"]]                # tip first
+    assert radii[0] == max(radii)
+    assert s["pearl_size_ratio"] > 1.15
