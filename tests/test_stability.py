@@ -129,3 +129,21 @@ def test_dissolving_membrane_stops_with_status_failed(tmp_path):
     assert proc.returncode == 1 and s["status"] == "failed", proc.stdout[-2000:]
     assert "dissolved" in s["message"] and s["t"] < 3000
     assert_no_nan_written(tmp_path / "run")
+
+
+def test_failed_profile_relaxation_stops_cleanly_on_a_tube(tmp_path):
+    # one Newton iteration per step cannot converge, so relaxing the initial profile fails
+    # before any state is recorded; a tube run then has no pearl snapshots to plot (this
+    # crashed with a traceback and left summary.json "running")
+    scene = tmp_path / "tube.toml"
+    scene.write_text(TUBE.replace("{h}", "1.0"))
+    out = tmp_path / "run"
+    proc = cli("run", scene, "--out", out, "--set", "solver.max_it=1", check=False)
+    assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
+    s = summary(out)
+    assert proc.returncode == 1 and s["status"] == "failed"
+    assert "relaxing the initial profile failed" in s["message"] and s["steps"] == 0
+    with h5py.File(out / "fields.h5", "r") as f:   # the last good state is kept
+        stored = [f["Function/phi"][k][:] for k in f["Function/phi"]]
+    assert len(stored) == 1 and np.all(np.isfinite(stored[0]))
+    assert "NaN" not in (out / "summary.json").read_text()
