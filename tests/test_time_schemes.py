@@ -7,7 +7,7 @@ from mpi4py import MPI
 
 from dolfinx_pearl import domain, scenes, stepper as S, timeint
 from dolfinx_pearl.model import MembraneModel
-from dolfinx_pearl.run import initial_phi
+from dolfinx_pearl.run import initial_phi, relax_profile
 
 T_END = 50.0  # the perturbed tube relaxes: phi changes by ~0.4 over [0, T_END]
 
@@ -140,3 +140,16 @@ def test_every_run_reports_its_error_indicators(sphere_scene, tmp_path):
         "--set", "time.adaptive=newton")
     assert "error_estimate_total" not in summary(tmp_path / "be")
     assert all(r["error_estimate"] == "" for r in history(tmp_path / "be"))
+
+
+def test_profile_relaxation_takes_be_steps_whatever_the_scheme():
+    # run.relax_profile runs a BE stepper on the scene's model; on a BDF2 model it took BDF2
+    # steps after the first (the model's scheme set the coefficients), so a BDF2 run started
+    # from another state than a BE run (here 8e-3 apart in max|u|; E 10.999 against 11.012)
+    relaxed = {}
+    for scheme in ("be", "bdf2"):
+        p, model, solver = tiny_tube(scheme)
+        relax_profile(model, solver, p, log=lambda message: None)
+        relaxed[scheme] = model.u.x.array.copy()
+    # equal up to Newton's tolerance (the BDF2 model keeps u_{n-1}, so BE gets a predictor)
+    assert np.max(np.abs(relaxed["bdf2"] - relaxed["be"])) < 1e-8
