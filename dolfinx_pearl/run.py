@@ -317,7 +317,7 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
             f", E = {summary['energy_helfrich']:.4g}" if rows else " (no state computed)")
         output.plot_shape(out_dir / "shape.png", points, phi, title)
         output.plot_energy(out_dir / "energy.png", rows, name)
-        if tracker and rows:  # no rows: relaxing the profile failed, nothing was tracked
+        if tracker and rows:  # no rows: the initial state or its relaxation failed
             output.plot_strip(out_dir / "strip.png", tracker.snapshots, f"{name}: membrane over time")
             output.plot_pearls(out_dir / "pearls.png", rows, name)
         output.write_json_atomic(out_dir / "summary.json", summary)

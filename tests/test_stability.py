@@ -1,7 +1,8 @@
 """Fixed-dt stability at the largest dt of the matrix, 1e5 (results/stability/ has the rest).
 
 * h = eps: backward Euler takes 1e5 steps on the pearling tube; no step may raise the energy and
-  nothing written may be NaN.  (BDF2 cannot take the first one: it must stop cleanly.)
+  nothing written may be NaN.  (BDF2 takes its first step, a BE one, but not its first BDF2
+  step: it must stop cleanly, without an energy rise.)
 * h = eps/2 (the matrix's base case): BE cannot take the first 1e5 step (the solution branch
   through phi_n folds near dt ~ 1e3, results/stability/README); the run must stop cleanly
   (exit 1, status failed, the initial state kept) and write no NaN.
@@ -92,7 +93,7 @@ def test_no_energy_increase_at_the_largest_dt(tmp_path, scheme):
         assert s["status"] == "completed" and s["steps"] == 3 and s["rejected_steps"] == 0
         assert s["energy_helfrich"] < s["energy_helfrich_initial"]
     else:
-        # bdf2 cannot take the first 1e5 step here (results/stability/): a clean stop
+        # bdf2 takes the BE first step, not the BDF2 second one (results/stability/): a clean stop
         assert proc.returncode == 1 and s["status"] == "failed" and "dt_min" in s["message"]
     assert_energy_non_increasing(out)
     assert_no_nan_written(out)
@@ -134,7 +135,7 @@ def test_dissolving_membrane_stops_with_status_failed(tmp_path):
 def test_failed_profile_relaxation_stops_cleanly_on_a_tube(tmp_path):
     # one Newton iteration per step cannot converge, so relaxing the initial profile fails
     # before any state is recorded; a tube run then has no pearl snapshots to plot (this
-    # crashed with a traceback and left summary.json "running")
+    # crashed with a traceback and left summary.json "running"; so did a failed initial solve)
     scene = tmp_path / "tube.toml"
     scene.write_text(TUBE.replace("{h}", "1.0"))
     out = tmp_path / "run"

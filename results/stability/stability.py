@@ -64,10 +64,12 @@ def _cases():
             cases.append(dict(name=f"dt-{dt:.0e}-{scheme}", group="fixed dt", scheme=scheme,
                               fixed_dt=dt, sets={"time.t_end": FIXED_STEPS * dt}))
     # the same fixed dts at h = eps (there BE takes dt = 1e5)
-    for dt in [1e3, 1e4, 1e5]:
-        cases.append(dict(name=f"dt-{dt:.0e}-be-h1", group="fixed dt, h = eps", scheme="be",
-                          fixed_dt=dt, sets={"time.t_end": FIXED_STEPS * dt, "mesh.h": 1.0,
-                                             "mesh.h_far": 1.0}))
+    for scheme in SCHEMES:
+        for dt in [1e3, 1e4, 1e5]:
+            cases.append(dict(name=f"dt-{dt:.0e}-{scheme}-h1", group="fixed dt, h = eps",
+                              scheme=scheme, fixed_dt=dt,
+                              sets={"time.t_end": FIXED_STEPS * dt, "mesh.h": 1.0,
+                                    "mesh.h_far": 1.0}))
     for c0l in [-0.5, 0.0, 0.48, 0.68, 1.1, 2.0, 2.5, 4.0]:
         cases.append(dict(name=f"c0-{c0l:g}", group="C0 lambda",
                           sets={"model.c0": f"{c0l:g}/lambda"}))
