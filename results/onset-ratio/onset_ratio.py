@@ -3,7 +3,7 @@
     ./run.sh py list >/dev/null && .venv/bin/python results/onset-ratio/onset_ratio.py
 
 The onset scene (C0 lambda = 0.48, reservoir base) on tubes of radius r0 in {6, 10, 15} eps at
-h = eps and h = eps/2, domain 200 x 40 scaled with r0/15, run to t_end = 3e6 (r0/15)^4 (the
+h = eps and h = eps/2 (and h = eps/4 for r0 = 6), domain 200 x 40 scaled with r0/15, run to t_end = 3e6 (r0/15)^4 (the
 shape-relaxation time grows like r0^4 at fixed eps).  Writes onset_ratio.csv, onset_ratio.png.
 """
 import csv
@@ -35,8 +35,8 @@ def run(r0, h):
 
 def main():
     rows = []
-    for r0 in (6.0, 10.0, 15.0):
-        for h in (1.0, 0.5):
+    for r0, hs in ((6.0, (1.0, 0.5, 0.25)), (10.0, (1.0, 0.5)), (15.0, (1.0, 0.5))):
+        for h in hs:
             s = run(r0, h)
             rows.append(dict(r0_over_eps=r0, h_over_eps=h, t_end=s["t"], n_pearls=s["n_pearls"],
                              first_pearl_radius=s["pearls"][0][1] if s["pearls"] else None,
@@ -52,7 +52,7 @@ def main():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(5, 4))
-    for h, m in ((1.0, "o-"), (0.5, "s--")):
+    for h, m in ((1.0, "o-"), (0.5, "s--"), (0.25, "^:")):
         sel = [r for r in rows if r["h_over_eps"] == h and r["ratio"]]
         ax.plot([r["r0_over_eps"] for r in sel], [r["ratio"] for r in sel], m, label=f"h = {h:g} eps")
     ax.axhspan(2.5, 3.5, color="0.9", label="paper / experiment: about 3")
