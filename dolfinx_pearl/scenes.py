@@ -112,6 +112,9 @@ PDE_SCHEMA = {
                                  "rebuild a reused J when ||F|| falls by less than this factor"),
         "reuse_dt_ratio": Key(1.0, float, (lambda v: v >= 1, "must be >= 1"),
                               "jacobian_reuse=dt: a J built at dt_J serves dt in [dt_J/r, r dt_J] (1: equal dt only)"),
+        "linear": Key("lu", str, choices=["lu", "gmres-block"],
+                      doc="Newton's linear solver: MUMPS LU, or GMRES with the block preconditioner "
+                          "of block_pc.py (AMG inner solves; fields phi, Phi, mu with P1)"),
         "petsc": Key({}, dict, doc="PETSc options without the leading '-'"),
     },
     "output": {
@@ -302,6 +305,9 @@ def _check_pde(p):
                          f"(known: {', '.join(sorted(OUTPUT_FIELDS))})")
     if "sigma" in p["output"]["fields"] and m["area_constraint"] != "local":
         raise SceneError("output.fields: 'sigma' is a field only with model.area_constraint=local")
+    if p["solver"]["linear"] == "gmres-block" and (m["area_constraint"] == "local" or m["degree"] != 1):
+        raise SceneError("solver.linear=gmres-block needs model.degree=1 and model.area_constraint "
+                         "none or global (not local)")
     if "rho" in p["output"]["fields"] and m["density"] == "uniform":
         raise SceneError("output.fields: 'rho' is a field only with model.density=tip")
 

@@ -17,7 +17,7 @@ from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from . import compat, reuse, timeint
+from . import block_pc, compat, reuse, timeint
 
 DEFAULT_PETSC = {
     "snes_type": "newtonls",
@@ -191,7 +191,8 @@ class NewtonSolver:
     def __init__(self, problem, solver_params):
         self.problem = problem
         opts = PETSc.Options()
-        merged = dict(DEFAULT_PETSC)
+        linear = solver_params.get("linear", "lu")
+        merged = dict(DEFAULT_PETSC if linear == "lu" else block_pc.DEFAULT_PETSC)
         merged.update({str(k): v for k, v in solver_params.get("petsc", {}).items()})
         for key, value in merged.items():
             if not opts.hasName(key):
@@ -207,6 +208,10 @@ class NewtonSolver:
                                 stol=0.0, max_it=solver_params["max_it"])
         problem.attach(self.snes)
         self.snes.setFromOptions()
+        self.block_pc = None  # gmres-block: the preconditioner acts on J (the inner solve if bordered)
+        if linear == "gmres-block":
+            ksp = problem.inner_ksp if isinstance(problem, BorderedProblem) else self.snes.getKSP()
+            self.block_pc = block_pc.attach(ksp, problem.model)
 
     def solve(self):
         """Returns (converged, newton iterations, linear iterations, final residual norm)."""

@@ -1,0 +1,238 @@
+r"""An iterative linear solver for the Newton matrix: GMRES with a block preconditioner
+(``solver.linear = "gmres-block"``) whose only inner solves are AMG V-cycles on
+(K + r M)-type operators, which is what scales to 3D where LU does not.
+
+The Newton matrix (rows = test functions, columns = unknowns, fields phi, Phi, mu; P1,
+mass-lumped, so M is diagonal; K the stiffness; both carry the 2 pi r weight):
+
+    [ A00  A01  A02 ]   [ -2 D      -2 L    M        ]     L = eps^2 K + M f'(phi)
+    [ A10  A11   0  ] = [  2 L      -2 M    0        ]     D = M Phi f''(phi)
+    [ A20   0   A22 ]   [ a0 M       0      dt Mob K ]     (+ 2 sigma a'' in A00 with global)
+
+A11 and A02 are diagonal, so Phi and mu eliminate exactly (y1 = A11^-1 (x1 - A10 y0) and
+y2 = A02^-1 (x0 - A00 y0 - A01 y1)), leaving the Schur complement for phi
+
+    S = A20 - A22 A02^-1 (A00 - A01 A11^-1 A10) = a0 M + 2 dt Mob K M^-1 (L M^-1 L + D),
+
+a sixth-order operator.  The preconditioner is that elimination done exactly (diagonal scalings
+and sparse products with blocks of J itself) with S^-1 replaced by the inverse of
+
+    S_P = a0 M + tau K M^-1 L_c M^-1 L_c,   L_c = eps^2 K + c M,   tau = 2 dt Mob,
+
+i.e. f'(phi) frozen to its bulk value c = 2 (f'(+-1) = 2 -+ 2 eps C0 with the paper's C0) and
+D (Phi f'', small) dropped.  With the frozen coefficient S_P is a cubic polynomial in M^-1 K:
+M^-1 S_P = p(M^-1 K), p(x) = a0 + tau x (eps^2 x + c)^2, whose roots are real and negative
+for tau >= 27 eps^2 / (4 c^3) (dt >= 0.42 here): then, with -r1, -r2, -r3 the roots,
+
+    S_P = tau eps^4 (K + r1 M) M^-1 (K + r2 M) M^-1 (K + r3 M)          (exact factorisation)
+
+and S_P^-1 is three SPD solves with K + r_i M, one AMG V-cycle each (hypre BoomerAMG by
+default; options prefix ``blockpc_``, e.g. -blockpc_pc_type gamg).  For smaller tau two roots
+are a complex pair z, conj(z); it is replaced by the double real factor (K + |z| M)^2, which
+overestimates x^2 + b x + |z|^2 by at most 4/(2 + b/|z|) on x >= 0.  (The brief's cube-root
+guess (M + a K) M^-1 (M + a K) M^-1 (M + a K) is the c = 0 case: it misses the
+2 dt Mob c^2 K term, the whole operator at low wave numbers when dt is large.)
+
+Where f' is not c (the interface, f' ~ -1 at phi = 0) S_P is only spectrally close to S; GMRES
+takes care of the difference.  Dirichlet dofs (reservoir base: phi and mu) are rows and columns
+of the identity in J (dolfinx zeroes both), so they split off exactly and the blocks above are
+taken on the free dofs only.  Works in parallel (global index sets, parallel AMG).
+"""
+import numpy as np
+from petsc4py import PETSc
+
+# PETSc options of the outer Krylov solve (scene [solver.petsc] and the command line beat them).
+# Right preconditioning: GMRES then minimises the true residual, so ksp_rtol is ||J x - F|| / ||F||.
+DEFAULT_PETSC = {
+    "snes_type": "newtonls",
+    "snes_linesearch_type": "bt",
+    "ksp_type": "gmres",
+    "ksp_pc_side": "right",
+    "ksp_rtol": 1e-8,
+    "ksp_gmres_restart": 200,
+    "ksp_max_it": 400,
+}
+BULK_FPRIME = 2.0  # f'(+-1) of f = (phi^2 - 1)(phi - eps C0) for eps C0 -> 0
+AMG_PREFIX = "blockpc_"
+
+
+class UnsupportedSystem(ValueError):
+    pass
+
+
+def schur_factors(tau, eps, c, a0=1.0):
+    """r_i of S_P = tau eps^4 prod_i (K + r_i M) M^-1 ... (see the module docstring), and the
+    scale tau eps^4; (None, a0) when tau = 0 (then S_P = a0 M)."""
+    if tau <= 0.0:
+        return None, a0
+    roots = np.roots([tau * eps ** 4, 2 * tau * eps ** 2 * c, tau * c ** 2, a0])
+    real = sorted(-z.real for z in roots if abs(z.imag) <= 1e-12 * abs(z))
+    pair = [abs(z) for z in roots if abs(z.imag) > 1e-12 * abs(z)]
+    r = real + ([pair[0], pair[0]] if pair else [])  # conj pair -> (K + |z| M)^2
+    return r, tau * eps ** 4
+
+
+def field_index_sets(model):
+    """Global index sets of the owned dofs: (phi free, Phi, mu free, Dirichlet), phi free and
+    mu free node by node in the same order (so A02 and A20 are diagonal matrices)."""
+    if model.field_names != ["phi", "Phi", "mu"]:
+        raise UnsupportedSystem("solver.linear = gmres-block supports the fields (phi, Phi, mu) only "
+                                "(area_constraint none or global, not local)")
+    W = model.W
+    imap, bs = W.dofmap.index_map, W.dofmap.index_map_bs
+    n_own = imap.size_local * bs
+    start = imap.local_range[0] * bs
+    bc = np.zeros(n_own, dtype=bool)
+    for b in model.bcs:
+        dofs, first_ghost = b.dof_indices()
+        bc[np.asarray(dofs)[:first_ghost]] = True
+    (V0, d0), (_, d1), (V2, d2) = model.sub_maps[:3]
+    d0, d1, d2 = (np.asarray(d) for d in (d0, d1, d2))
+    # the collapsed phi and mu spaces come from identical sub-elements: dof k is one vertex
+    if not (d0.size == d2.size and np.array_equal(d0 < n_own, d2 < n_own)):
+        raise UnsupportedSystem("gmres-block: the phi and mu dofs do not pair up vertex by vertex")
+    own = d0 < n_own
+    p0, p2 = d0[own], d2[own]
+    if not np.array_equal(bc[p0], bc[p2]) or np.any(bc[d1[d1 < n_own]]):
+        raise UnsupportedSystem("gmres-block needs the Dirichlet conditions on phi and mu at the "
+                                "same vertices and none on Phi")
+    free = ~bc[p0]
+    comm = model.mesh.comm
+
+    def gis(local):
+        return PETSc.IS().createGeneral((start + local).astype(PETSc.IntType), comm=comm)
+    return gis(p0[free]), gis(d1[d1 < n_own]), gis(p2[free]), gis(np.flatnonzero(bc))
+
+
+class BlockSchurPC:
+    """petsc4py python PC context: the exact block elimination of Phi and mu with the Schur
+    complement of phi approximated by S_P (module docstring)."""
+
+    def __init__(self, model, c=BULK_FPRIME):
+        self.model, self.c = model, c
+        self.sets = field_index_sets(model)
+        self.blocks = None   # the sub-matrices of J, reused between set-ups
+        self.factors = []    # [(K + r_i M, its AMG KSP)]
+        self.work, self.y0 = None, None  # work vectors, made at the first application
+        self.setups = 0
+        self.applies = 0
+
+    # -- set-up: whenever J changed ----------------------------------------------------
+    def setUp(self, pc):
+        _, P = pc.getOperators()
+        i0, i1, i2, _ = self.sets
+        names = [("A00", i0, i0), ("A01", i0, i1), ("A02", i0, i2), ("A10", i1, i0),
+                 ("A11", i1, i1), ("A20", i2, i0), ("A22", i2, i2)]
+        old = self.blocks or {}
+        self.blocks = {k: P.createSubMatrix(r, c, submat=old.get(k)) for k, r, c in names}
+        B = self.blocks
+        if self.setups == 0:  # the structure the elimination relies on (checked once)
+            self._check_structure(P)
+        self.d11 = B["A11"].getDiagonal()      # -2 M (all vertices)
+        self.m02 = B["A02"].getDiagonal()      # M (free vertices), the pivot of the mu elimination
+        m = self.model
+        a0 = float(m.bdf[0].value) if m.bdf is not None else 1.0
+        dt_mob = float(m.dt.value) * float(m.mobility.value)
+        self.r, self.scale = schur_factors(2.0 * dt_mob, m.eps, self.c, a0)
+        if self.r is not None:
+            self._build_factors(B["A22"], 1.0 / dt_mob)
+        self.setups += 1
+
+    def _check_structure(self, P):
+        i0, i1, i2, _ = self.sets
+        B = self.blocks
+        for name in ("A11", "A02", "A20"):
+            off = B[name].copy()
+            off.setDiagonal(off.getDiagonal() * 0.0)
+            if off.norm() > 1e-12 * max(B[name].norm(), 1e-300):
+                raise UnsupportedSystem(f"gmres-block: block {name} is not diagonal "
+                                        "(needs P1 with mass lumping: model.degree = 1)")
+            off.destroy()
+        for r, c in ((i1, i2), (i2, i1)):
+            Z = P.createSubMatrix(r, c)
+            if Z.norm() > 0.0:
+                raise UnsupportedSystem("gmres-block: the Phi-mu coupling is not zero")
+            Z.destroy()
+
+    def _build_factors(self, A22, k_scale):
+        """F_i = K + r_i M with K = A22 / (dt Mob), each with an AMG preconditioner."""
+        while len(self.factors) < len(self.r):
+            ksp = PETSc.KSP().create(A22.getComm())
+            ksp.setOptionsPrefix(AMG_PREFIX)
+            ksp.setType("preonly")
+            ksp.getPC().setType("hypre")
+            ksp.getPC().setHYPREType("boomeramg")
+            ksp.setFromOptions()
+            self.factors.append([None, ksp])
+        for f, r in zip(self.factors, self.r):
+            if f[0] is None:
+                f[0] = A22.copy()
+            else:
+                A22.copy(f[0], structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+            f[0].scale(k_scale)
+            f[0].setDiagonal(self.m02 * r, addv=PETSc.InsertMode.ADD_VALUES)
+            f[1].setOperators(f[0])
+            f[1].setUp()
+
+    # -- application: y = P^-1 x -----------------------------------------------------------
+    def apply(self, pc, x, y):
+        B = self.blocks
+        xs = [x.getSubVector(s) for s in self.sets]
+        x0, x1, x2, xb = xs
+        if self.work is None:
+            self.work = {k: v.duplicate() for k, v in
+                         (("t1", x1), ("b0", x0), ("rhs", x2), ("y1", x1), ("y2", x0), ("w0", x0),
+                          ("w1", x1))}
+        t1, b0, rhs, y1, y2, w0, w1 = (self.work[k] for k in ("t1", "b0", "rhs", "y1", "y2", "w0", "w1"))
+        # right-hand side of the Schur system: x2 - A22 A02^-1 (x0 - A01 A11^-1 x1)
+        t1.pointwiseDivide(x1, self.d11)
+        B["A01"].mult(t1, b0)
+        b0.aypx(-1.0, x0)                              # b0 = x0 - A01 A11^-1 x1
+        w0.pointwiseDivide(b0, self.m02)
+        B["A22"].mult(w0, rhs)
+        rhs.aypx(-1.0, x2)
+        y0 = self.schur_solve(rhs)
+        # back-substitution with the rows of J themselves
+        B["A10"].mult(y0, w1)
+        y1.waxpy(-1.0, w1, x1)
+        y1.pointwiseDivide(y1, self.d11)               # y1 = A11^-1 (x1 - A10 y0)
+        B["A00"].mult(y0, y2)
+        B["A01"].multAdd(y1, y2, y2)
+        y2.aypx(-1.0, x0)
+        y2.pointwiseDivide(y2, self.m02)               # y2 = A02^-1 (x0 - A00 y0 - A01 y1)
+        for s, part in zip(self.sets, (y0, y1, y2, xb)):
+            ys = y.getSubVector(s)
+            part.copy(ys)
+            y.restoreSubVector(s, ys)
+        for s, sub in zip(self.sets, xs):
+            x.restoreSubVector(s, sub)
+        self.applies += 1
+
+    def schur_solve(self, rhs):
+        """S_P^-1 rhs = (1/scale) F3^-1 M F2^-1 M F1^-1 rhs (one V-cycle per factor)."""
+        if self.y0 is None:
+            self.y0, self.v0 = rhs.duplicate(), rhs.duplicate()
+        y, v = self.y0, self.v0
+        if self.r is None:  # dt = 0: S = a0 M exactly
+            y.pointwiseDivide(rhs, self.m02)
+        else:
+            rhs.copy(v)
+            for k, (F, ksp) in enumerate(self.factors):
+                if k:
+                    v.pointwiseMult(y, self.m02)
+                ksp.solve(v, y)
+        y.scale(1.0 / self.scale)
+        return y
+
+    def view(self, pc, viewer):
+        viewer.printfASCII(f"block Schur PC (phi | Phi, mu eliminated), c = {self.c}, "
+                           f"S_P factors r = {self.r}, scale = {self.scale}\n")
+
+
+def attach(ksp, model):
+    """Make ``ksp``'s preconditioner the block PC of ``model``; returns the context."""
+    ctx = BlockSchurPC(model)
+    pc = ksp.getPC()
+    pc.setType("python")
+    pc.setPythonContext(ctx)
+    return ctx
