@@ -51,26 +51,37 @@ def test_schur_factors_reproduce_the_cubic(tau, eps, c, a0):
         assert np.all(q >= p * (1 - 1e-12)) and np.all(q <= 4 * p)
 
 
-def _compare(tmp_path, scene_text, name):
+def _compare(tmp_path, scene_text, name, *extra, bordered=False):
     scene = tmp_path / f"{name}.toml"
     scene.write_text(scene_text)
     runs = {}
     for linear in ("lu", "gmres-block"):
         out = tmp_path / f"{name}-{linear}"
-        cli("run", scene, "--set", f"solver.linear={linear}", "--out", out)
+        cli("run", scene, "--set", f"solver.linear={linear}", *extra, "--out", out)
         runs[linear] = (history(out), summary(out))
     (h_lu, _), (h_it, s_it) = runs["lu"], runs["gmres-block"]
+    per_newton = (sum(int(r["linear_its"]) for r in h_it) / sum(int(r["newton_its"]) for r in h_it))
     assert s_it["status"] == "completed" and s_it["parameters"]["solver"]["linear"] == "gmres-block"
-    # the same steps (same Newton counts decide dt), GMRES really iterated
+    # the same steps (same Newton counts decide dt), GMRES really iterated (bordered: the
+    # GMRES solves are inside the block elimination; the outer solve counts one per Newton step)
     assert [r["dt"] for r in h_it] == [r["dt"] for r in h_lu]
-    assert sum(int(r["linear_its"]) for r in h_it) > 5 * sum(int(r["newton_its"]) for r in h_it)
+    if not bordered:
+        assert sum(int(r["linear_its"]) for r in h_it) > 5 * sum(int(r["newton_its"]) for r in h_it)
     for a, b in zip(h_lu, h_it):
         for key in ("energy_helfrich", "area", "volume"):
             assert float(b[key]) == pytest.approx(float(a[key]), rel=1e-7, abs=1e-12), key
+    return per_newton
 
 
 def test_gmres_block_matches_lu_on_the_sphere(tmp_path, sphere_scene):
-    _compare(tmp_path, sphere_scene.read_text(), "sphere")
+    # dt <= 6 here: the preconditioner keeps GMRES short (measured 43 per Newton iteration;
+    # a Schur model that misses the sixth-order term or the elimination takes 400+ or fails)
+    assert _compare(tmp_path, sphere_scene.read_text(), "sphere") < 80
+
+
+def test_gmres_block_matches_lu_with_the_global_multiplier(tmp_path, sphere_scene):
+    _compare(tmp_path, sphere_scene.read_text(), "sphere-global", "--set",
+             "model.area_constraint=global", bordered=True)
 
 
 def test_gmres_block_matches_lu_on_a_tube_with_reservoir(tmp_path):
@@ -83,3 +94,16 @@ def test_gmres_block_with_local_multiplier_is_a_clean_error(tmp_path, sphere_sce
     assert p.returncode == 2
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("dolfinx_pearl: error: solver.linear=gmres-block")
+
+
+def test_gmres_block_on_two_ranks_matches_serial_lu(tmp_path):
+    """Global index sets and parallel AMG: mpirun -n 2 gives the serial LU run."""
+    scene = tmp_path / "tube.toml"
+    scene.write_text(TUBE)
+    cli("run", scene, "--out", tmp_path / "lu")
+    cli("run", scene, "--set", "solver.linear=gmres-block", "--out", tmp_path / "it2", ranks=2)
+    h_lu, h_it = history(tmp_path / "lu"), history(tmp_path / "it2")
+    assert summary(tmp_path / "it2")["ranks"] == 2
+    assert [r["dt"] for r in h_it] == [r["dt"] for r in h_lu]
+    for a, b in zip(h_lu, h_it):
+        assert float(b["energy_helfrich"]) == pytest.approx(float(a["energy_helfrich"]), rel=1e-7)

@@ -15,7 +15,9 @@ residual F are assembled there and solved by
 * ``S-without-D``    diagnostic: exact L = eps^2 K + M f'(phi) but D = M Phi f'' dropped (LU)
 
 to ||J x - F|| / ||F|| <= 1e-8.  Writes iterative_solvers.csv (+ .png via --plot).
-Usage: python iterative_solvers.py [--h 1 0.5] [--dt 1 1e2 1e4 1e5] [--pearled RUN_DIR] [--plot]
+Usage: python iterative_solvers.py [--scene S] [--set K=V] [--h 1 0.5] [--dt 1 1e2 1e4 1e5]
+       [--states initial pearled] [--methods ...] [--pearled RUN_DIR] [--out CSV] [--plot]
+(``pearled`` is the default scene's state: with another --scene use --states initial.)
 """
 import argparse
 import csv
@@ -155,9 +157,9 @@ def measure(a):
     from dolfinx_pearl.model import MembraneModel
     comm = MPI.COMM_WORLD
     rows = []
-    pearled_dir = pearled_run(pathlib.Path(a.pearled))
+    pearled_dir = pearled_run(pathlib.Path(a.pearled)) if "pearled" in a.states else None
     for h in a.h:
-        p = scenes.load("tip-pearling", [f"mesh.h={h}"])
+        p = scenes.load(a.scene, [f"mesh.h={h}"] + a.set)
         mesh, tags = domain.build_mesh(comm, p)
         model = MembraneModel(mesh, tags, p)
         problem = S.FEMProblem(model)
@@ -199,42 +201,93 @@ def write(path, rows):
 
 
 def plot(path):
+    """Iterations vs dt for the shipped preconditioner and the exact-L diagnostic (one line per
+    state and h; x = no convergence in MAX_IT), and the shipped one's time against LU."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     with open(path) as f:
         rows = list(csv.DictReader(f))
-    methods = [m for m in dict.fromkeys(r["method"] for r in rows) if m != "lu"]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    styles = {"1.0": "-", "0.5": "--", "1": "-"}
-    for (state, marker) in (("initial", "o"), ("pearled", "s")):
-        for m in methods:
-            for h in dict.fromkeys(r["h"] for r in rows):
+    panels = [m for m in ("block", "S-without-D") if any(r["method"] == m for r in rows)]
+    fig, axes = plt.subplots(1, len(panels) + 1, figsize=(5 * (len(panels) + 1), 4.2))
+    titles = {"block": "GMRES + block PC (gmres-block)",
+              "S-without-D": "diagnostic: exact L, D dropped (S by LU)"}
+    hs = sorted({r["h"] for r in rows}, key=float, reverse=True)
+    states = list(dict.fromkeys(r["state"] for r in rows))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, m in zip(axes, panels):
+        for si, state in enumerate(states):
+            for hi, h in enumerate(hs):
                 sel = [r for r in rows if r["method"] == m and r["state"] == state and r["h"] == h]
                 if not sel:
                     continue
+                color = colors[(hi + len(hs) * si) % len(colors)]
                 dt = [float(r["dt"]) for r in sel]
-                its = [int(r["iterations"]) if int(r["reason"]) > 0 else np.nan for r in sel]
-                fail = [MAX_IT * 1.15 if int(r["reason"]) <= 0 else np.nan for r in sel]
-                line, = axes[0].loglog(dt, its, marker=marker, ls=styles.get(h, ":"),
-                                       label=f"{m}, {state}, h={h}")
-                axes[0].loglog(dt, fail, marker="x", ls="none", color=line.get_color())
-                lu = {r["dt"]: r for r in rows if r["method"] == "lu" and r["state"] == state and r["h"] == h}
-                ratio = [(float(r["setup_s"]) + float(r["solve_s"]))
-                         / (float(lu[r["dt"]]["setup_s"]) + float(lu[r["dt"]]["solve_s"])) for r in sel]
-                axes[1].loglog(dt, ratio, marker=marker, ls=styles.get(h, ":"), color=line.get_color())
-    axes[0].axhline(MAX_IT, color="k", lw=0.5)
-    axes[0].set(xlabel="dt", ylabel=f"GMRES iterations to {RTOL:g} (x: none in {MAX_IT})",
-                title="iterations")
-    axes[1].axhline(1.0, color="k", lw=0.5)
-    axes[1].set(xlabel="dt", ylabel="(set-up + solve) / MUMPS LU's", title="time vs LU (serial)")
-    axes[0].legend(fontsize=6)
+                ok = [int(r["reason"]) > 0 for r in sel]
+                its = [int(r["iterations"]) if o else np.nan for r, o in zip(sel, ok)]
+                ax.loglog(dt, its, marker="os"[si % 2], color=color, ls="-" if si == 0 else "--",
+                          label=f"{state}, h={float(h):g} ({sel[0]['unknowns']} unknowns)")
+                ax.loglog([d for d, o in zip(dt, ok) if not o], [MAX_IT * 1.25] * ok.count(False),
+                          marker="x", ls="none", color=color, ms=9)
+        ax.axhline(MAX_IT, color="k", lw=0.5)
+        ax.set(xlabel="dt", ylabel=f"GMRES iterations to {RTOL:g}", title=titles[m], ylim=(1, MAX_IT * 2))
+        ax.legend(fontsize=7, title=f"x: not converged in {MAX_IT}", title_fontsize=7)
+    ax = axes[-1]
+    for si, state in enumerate(states):
+        for hi, h in enumerate(hs):
+            sel = [r for r in rows if r["method"] == "block" and r["state"] == state and r["h"] == h]
+            lu = {r["dt"]: r for r in rows if r["method"] == "lu" and r["state"] == state and r["h"] == h}
+            if not sel:
+                continue
+            ratio = [(float(r["setup_s"]) + float(r["solve_s"]))
+                     / (float(lu[r["dt"]]["setup_s"]) + float(lu[r["dt"]]["solve_s"])) for r in sel]
+            ax.loglog([float(r["dt"]) for r in sel], ratio, marker="os"[si % 2],
+                      ls="-" if si == 0 else "--", color=colors[(hi + len(hs) * si) % len(colors)],
+                      label=f"{state}, h={float(h):g}")
+    ax.axhline(1.0, color="k", lw=0.5)
+    ax.set(xlabel="dt", ylabel="(set-up + solve) / MUMPS LU (factorisation + solve)",
+           title="gmres-block time vs LU, serial")
+    ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(pathlib.Path(path).with_suffix(".png"), dpi=130)
+    if len(hs) >= 3:
+        plot_refinement(path, rows)
+
+
+def plot_refinement(path, rows):
+    """Iterations against h, one line per dt and method (the mesh-independence question)."""
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    dts = sorted({float(r["dt"]) for r in rows})
+    for mi, (m, ls) in enumerate((("block", "-"), ("S-without-D", "--"))):
+        for di, dt in enumerate(dts):
+            sel = sorted((r for r in rows if r["method"] == m and float(r["dt"]) == dt),
+                         key=lambda r: float(r["h"]))
+            if not sel:
+                continue
+            h = [float(r["h"]) for r in sel]
+            its = [int(r["iterations"]) if int(r["reason"]) > 0 else np.nan for r in sel]
+            ax.loglog(h, its, ls=ls, marker="o", color=colors[di], label=f"{m}, dt={dt:g}")
+            bad = [hh for hh, r in zip(h, sel) if int(r["reason"]) <= 0]
+            ax.loglog(bad, [MAX_IT * (1.1 + 0.1 * di)] * len(bad), "x", color=colors[di], ms=9)
+    ax.axhline(MAX_IT, color="k", lw=0.5)
+    hs = sorted({float(r["h"]) for r in rows})
+    ax.set_xticks(hs)
+    ax.set_xticklabels([f"{v:g}" for v in hs])
+    ax.minorticks_off()
+    ax.invert_xaxis()
+    ax.set(xlabel="h (eps = 1)", ylabel=f"GMRES iterations to {RTOL:g} (x: none in {MAX_IT})",
+           title="mesh refinement (solid: gmres-block; dashed: exact-L diagnostic)")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(pathlib.Path(path).with_name(pathlib.Path(path).stem + "_vs_h.png"), dpi=130)
 
 
 def main():
     ap = argparse.ArgumentParser()
+    ap.add_argument("--scene", default="tip-pearling", help="scene name or TOML file")
+    ap.add_argument("--set", action="append", default=[], help="scene overrides KEY=VALUE")
     ap.add_argument("--h", nargs="+", type=float, default=[1.0, 0.5])
     ap.add_argument("--dt", nargs="+", type=float, default=[1.0, 1e2, 1e4, 1e5])
     ap.add_argument("--states", nargs="+", default=["initial", "pearled"])

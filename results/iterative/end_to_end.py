@@ -1,0 +1,44 @@
+"""End-to-end runs of the default scene with LU and with gmres-block: steps, rejections,
+Newton and linear iterations, wall time, final energy.  Reads finished (or interrupted) run
+folders and writes end_to_end.csv next to this file; run.sh makes the folders.
+Usage: python end_to_end.py LABEL=RUN_DIR ...
+"""
+import csv
+import json
+import pathlib
+import sys
+
+HERE = pathlib.Path(__file__).resolve().parent
+KEYS = ["label", "linear", "status", "t", "steps", "rejected_steps", "newton_its", "linear_its",
+        "linear_its_per_newton", "wall_s", "pc_setup_s", "ksp_solve_s", "jacobian_assembly_s",
+        "energy_final", "unknowns"]
+
+
+def row(label, run_dir):
+    s = json.loads((run_dir / "summary.json").read_text())
+    with open(run_dir / "history.csv") as f:
+        hist = list(csv.DictReader(f))[1:]  # row 0: the initial state; accepted steps only
+    newton = sum(int(r["newton_its"]) for r in hist)
+    linear = sum(int(r["linear_its"]) for r in hist)
+    return dict(label=label, linear=s["parameters"]["solver"]["linear"], status=s["status"],
+                t=s["t"], steps=s["steps"], rejected_steps=s["rejected_steps"], newton_its=newton,
+                linear_its=linear, linear_its_per_newton=linear / max(newton, 1), wall_s=s["wall_s"],
+                pc_setup_s=s["timing"]["seconds"]["pc_setup"],
+                ksp_solve_s=s["timing"]["seconds"]["ksp_solve"],
+                jacobian_assembly_s=s["timing"]["seconds"]["jacobian_assembly"],
+                energy_final=float(hist[-1]["energy_helfrich"]) if hist else "",
+                unknowns=s["unknowns_total"])
+
+
+def main():
+    rows = [row(*(lambda k, v: (k, pathlib.Path(v)))(*a.split("=", 1))) for a in sys.argv[1:]]
+    with open(HERE / "end_to_end.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, KEYS)
+        w.writeheader()
+        w.writerows(rows)
+    for r in rows:
+        print(r)
+
+
+if __name__ == "__main__":
+    main()
