@@ -112,7 +112,7 @@ class BlockSchurPC:
         self.model, self.c = model, c
         self.sets = field_index_sets(model)
         self.blocks = None   # the sub-matrices of J, reused between set-ups
-        self.factors = []    # [(K + r_i M, its AMG KSP)]
+        self.factors = []    # [[K + r_i M, its AMG KSP], ...], rebuilt in place at each set-up
         self.work, self.y0 = None, None  # work vectors, made at the first application
         self.setups = 0
         self.applies = 0
