@@ -2,12 +2,14 @@
 
 Runs the default scene into results/benchmark/run/ (not committed) and writes
 results/benchmark/benchmark.json and benchmark.md: wall time, steps, Newton iterations,
-rejected steps, peak memory, unknowns.  Usage: ./run.sh bench [--ranks N] [--set K=V ...]
+rejected steps, peak memory, unknowns; copies the run's figures (shape, energy, strip,
+pearls) here.  Usage: ./run.sh bench [--ranks N] [--set K=V ...]
 """
 import argparse
 import json
 import os
 import pathlib
+import shutil
 import subprocess
 import sys
 import time
@@ -43,6 +45,9 @@ def main():
     md = ["| quantity | value |", "|---|---|"] + [f"| {k} | {v:.4g} |" if isinstance(v, float)
                                                   else f"| {k} | {v} |" for k, v in result.items()]
     (HERE / "benchmark.md").write_text("\n".join(md) + "\n")
+    for fig in ("shape.png", "energy.png", "strip.png", "pearls.png"):   # the run's own figures
+        if (out / fig).exists():
+            shutil.copy(out / fig, HERE / fig)
     print("\n".join(md))
 
 
