@@ -55,7 +55,11 @@ class StoredRun:
     fields: List[str]           # every field in the file
 
     def phi(self, h5, k):
-        values = np.asarray(h5[self.datasets[k]][...], dtype=float).ravel()
+        try:
+            values = np.asarray(h5[self.datasets[k]][...], dtype=float).ravel()
+        except KeyError:  # listed by the XDMF and the group, but not (yet) a readable dataset
+            raise AnalysisError(f"{self.h5_path}: cannot open {self.datasets[k]} (is the run still "
+                                f"being written? analyze it once it has finished)") from None
         if values.shape[0] != self.points.shape[0]:
             raise AnalysisError(f"{self.h5_path}: {self.datasets[k]} has {values.shape[0]} values "
                                 f"for {self.points.shape[0]} mesh vertices")

@@ -173,12 +173,23 @@ def _xdmf_missing_dataset(run):
     (run / "fields.xdmf").write_text(text.replace("/Function/phi/0<", "/Function/phi/nope<"))
 
 
+def _dataset_not_yet_written(run):
+    """What a reader sees while the run is still writing: the XDMF and the HDF5 group list a
+    time step whose dataset cannot be opened (here: a dangling link in place of the last one)."""
+    with h5py.File(run / "fields.h5", "a") as h5:
+        g = h5["Function/phi"]
+        last = sorted(g, key=lambda n: float(n.replace("_", ".")))[-1]
+        del g[last]
+        g[last] = h5py.SoftLink("/Function/phi/not-written-yet")
+
+
 BREAKERS = {
     "no-phi": (_h5_without_phi, "has no phi field (fields stored: mu)"),
     "garbage-h5": (_garbage_h5, "cannot read"),
     "truncated-h5": (_truncated_h5, "cannot read"),
     "broken-xdmf": (_broken_xdmf, "cannot read"),
     "xdmf-missing-dataset": (_xdmf_missing_dataset, "does not have"),
+    "dataset-not-yet-written": (_dataset_not_yet_written, "still being written"),
 }
 
 
