@@ -36,8 +36,9 @@ class CheckpointError(RuntimeError):
 
 def _vertex_keys(V_sub, mesh):
     """(dof indices into the parent Function's array, input vertex index) of a P1 (sub)space."""
-    dofs = V_sub.dofmap.list.array
-    nodes = mesh.geometry.dofmap.array
+    from . import compat  # dolfinx: not at module level (cli reads checkpoints without a mesh)
+    dofs = compat.cell_dofs(V_sub).ravel()
+    nodes = compat.cell_nodes(mesh).ravel()
     if dofs.size != nodes.size:
         raise CheckpointError("checkpoints need P1 fields on a linear mesh")
     # P1 on a P1 geometry: the j-th dof of a cell sits on the cell's j-th geometry node

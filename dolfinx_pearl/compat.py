@@ -68,3 +68,34 @@ def cell_dofs(V):
     if LEGACY:  # an AdjacencyList
         return dofs.array.reshape(-1, V.dofmap.dof_layout.num_dofs)
     return dofs
+
+
+def cell_nodes(mesh):
+    """(cells, nodes per cell) array of the geometry nodes of each local cell."""
+    nodes = mesh.geometry.dofmap
+    if LEGACY:  # an AdjacencyList
+        return nodes.array.reshape(-1, nodes.links(0).size)
+    return nodes
+
+
+# The scaling keyword of the boundary-condition helpers: ``scale`` up to 0.7, ``alpha`` since 0.8.
+_BC_SCALE = "scale" if DOLFINX_VERSION < (0, 8) else "alpha"
+
+
+def apply_lifting(b, forms, bcs, x0, scale):
+    """b -= scale * A (g - x0), row by row of the Dirichlet conditions."""
+    from dolfinx.fem import petsc as fem_petsc
+    fem_petsc.apply_lifting(b, forms, bcs, x0=x0, **{_BC_SCALE: scale})
+
+
+def set_bc(b, bcs, x0=None, scale=1.0):
+    """b[bc rows] = scale * (g - x0)."""
+    from dolfinx.fem import petsc as fem_petsc
+    fem_petsc.set_bc(b, bcs, x0, **{_BC_SCALE: scale})
+
+
+def jit_cache_dir():
+    """The form compiler's cache folder (``jit.get_parameters`` was renamed ``get_options`` in 0.6)."""
+    from dolfinx import jit
+    options = jit.get_parameters() if DOLFINX_VERSION < (0, 6) else jit.get_options()
+    return options["cache_dir"]

@@ -20,8 +20,8 @@ import pathlib
 
 
 def cache_dir():
-    from dolfinx import jit
-    return pathlib.Path(jit.get_parameters()["cache_dir"])
+    from dolfinx_pearl import compat
+    return pathlib.Path(compat.jit_cache_dir())
 
 
 def stale_locks(directory):

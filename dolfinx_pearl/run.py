@@ -14,7 +14,7 @@ import time
 import numpy as np
 from mpi4py import MPI
 
-from . import output, profiling, scenes
+from . import output, profiling, scenes, sentinel
 from .pearls import PearlTracker
 
 
@@ -147,6 +147,7 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
         wall0 -= saved["run"]["wall_s"]  # wall time counts on from the checkpoint
     else:
         out_dir = output.prepare_dir(comm, out_dir, overwrite)
+    watch = sentinel.start(comm, out_dir)  # writes the status if mpirun or SIGKILL ends us first
     name = p["scene"]["name"]
     summary = {"status": "running", "scene": name, "ranks": comm.size,
                "parameters": p, "versions": library_versions()}
@@ -321,6 +322,7 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
             output.plot_strip(out_dir / "strip.png", tracker.snapshots, f"{name}: membrane over time")
             output.plot_pearls(out_dir / "pearls.png", rows, name)
         output.write_json_atomic(out_dir / "summary.json", summary)
+        watch.close()
     folder_lock.release()
     log(comm, f"{name}: {status}{' (' + message + ')' if message else ''}; {summary['steps']} steps, "
               f"t={summary['t']:.6g}, wall {summary['wall_s']:.1f} s -> {out_dir}")

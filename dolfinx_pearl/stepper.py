@@ -51,9 +51,9 @@ class FEMProblem:
         with b.localForm() as bl:
             bl.set(0.0)
         fem_petsc.assemble_vector(b, self.model.residual)
-        fem_petsc.apply_lifting(b, [self.model.jacobian], [self.model.bcs], x0=[x], scale=-1.0)
+        compat.apply_lifting(b, [self.model.jacobian], [self.model.bcs], x0=[x], scale=-1.0)
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        fem_petsc.set_bc(b, self.model.bcs, x, -1.0)
+        compat.set_bc(b, self.model.bcs, x, -1.0)
 
     def J(self, snes, x, A, P):
         if self.reuse is not None and not self.reuse.needs_assembly(snes):
@@ -128,7 +128,7 @@ class BorderedProblem:
         self.border_c.scale(1.0 / self.A0)
         self.dA.copy(self.border_b)
         self.border_b.scale(-1.0)
-        fem_petsc.set_bc(self.border_b, self.model.bcs, scale=0.0)
+        compat.set_bc(self.border_b, self.model.bcs, scale=0.0)
         self.inner_ksp.setOperators(self.fem.A)
 
     # shell matrix: y = [[J, b], [c^T, 0]] x
