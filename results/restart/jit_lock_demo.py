@@ -22,11 +22,12 @@ import sys, time
 from mpi4py import MPI
 import ufl
 from dolfinx import fem, mesh
+from dolfinx_pearl import compat
 m = mesh.create_unit_square(MPI.COMM_WORLD, 2, 2)
 
 
 def build():  # what JIT-compiles: the element of the space, then the form
-    V = fem.FunctionSpace(m, ("Lagrange", 1))
+    V = compat.scalar_space(m, 1)
     u, v = ufl.TrialFunction(V), ufl.TestFunction(V)
     fem.form(ufl.inner(ufl.grad(u), ufl.grad(v)) * ufl.dx)
 
