@@ -8,29 +8,16 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
 from conftest import ROOT, cli, history, summary
-from test_restart import wait_rows
+from test_restart import wait_final, wait_rows
 
 
 def open_mpi_version():
     out = subprocess.run(["mpirun", "--version"], capture_output=True, text=True).stdout
     return out.splitlines()[0] if out else "unknown"
-
-
-def wait_final(out, timeout=20):
-    """The status a reader sees once the launcher has gone (the watcher may write it a moment
-    after mpirun exits)."""
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        s = summary(out)
-        if s["status"] != "running":
-            return s
-        time.sleep(0.05)
-    return summary(out)
 
 
 @pytest.mark.parametrize("grace", ["10", "0"], ids=["grace-10s", "grace-0s"])

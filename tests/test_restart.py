@@ -34,6 +34,14 @@ def wait_rows(out, n, proc, timeout=120):
     raise AssertionError(f"run ended or stalled before {n} rows")
 
 
+def wait_final(out, timeout=20):
+    """The status once the run is gone: its watcher may write it a moment after the process ends."""
+    deadline = time.time() + timeout
+    while summary(out)["status"] == "running" and time.time() < deadline:
+        time.sleep(0.05)
+    return summary(out)
+
+
 def assert_same_history(a, b, rtol=1e-10):
     ra, rb = history(a), history(b)
     assert [r["step"] for r in ra] == [r["step"] for r in rb]
@@ -105,7 +113,8 @@ def test_sigkill_then_restart_from_last_checkpoint(reference, tmp_path):
     wait_rows(out, 12, proc)
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=60)
-    assert summary(out)["status"] == "running"  # what a killed run leaves
+    s = wait_final(out)  # the run's watcher writes what rank 0 could not (dolfinx_pearl/sentinel.py)
+    assert s["status"] == "interrupted" and "ended without finishing" in s["message"] and s["restartable"]
     with h5py.File(out / "checkpoint.h5", "r") as f:
         saved = int(f["stepper"].attrs["step"])
     assert saved % 3 == 0 and saved >= 9
