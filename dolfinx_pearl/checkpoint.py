@@ -133,12 +133,18 @@ def exists(run_dir):
     return (pathlib.Path(run_dir) / FILENAME).is_file()
 
 
+def check_exists(comm, run_dir):
+    """Collective: CheckpointError unless ``run_dir`` has a checkpoint (rank 0 looks)."""
+    missing = comm.bcast(not exists(run_dir) if comm.rank == 0 else None, root=0)
+    if missing:
+        raise CheckpointError(f"no checkpoint in '{run_dir}' (nothing to continue from)")
+
+
 def read(comm, run_dir):
     """The checkpoint's contents on every rank (rank 0 reads, then broadcasts: it is small)."""
+    check_exists(comm, run_dir)
     data, error = None, None
-    if comm.rank == 0 and not exists(run_dir):
-        error = f"no checkpoint in '{run_dir}' (nothing to continue from)"
-    elif comm.rank == 0:
+    if comm.rank == 0:
         import h5py
         try:
             with h5py.File(pathlib.Path(run_dir) / FILENAME, "r") as f:

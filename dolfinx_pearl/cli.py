@@ -47,27 +47,98 @@ def _parser():
 
 
 def _split_petsc(argv):
-    """(CLI args, PETSc args): unknown single-dash options and their values go to PETSc."""
+    """(CLI args, PETSc args): unknown single-dash options and their values go to PETSc.
+
+    A PETSc option's value is the word after it, unless that word could be the scene: while
+    ``run`` has no scene yet, a PETSc option followed by a shipped scene's name or a .toml file
+    is ambiguous (``run -snes_converged_reason onset``: flag and scene, or option and value?)
+    and refused, naming the fix."""
     known_flags = {"--set", "--out", "--overwrite", "--restart", "-h", "--help"}
+    takes_value = {"--set", "--out", "--restart"}
     cli, petsc, i = [], [], 0
+    positionals = []
     while i < len(argv):
         a = argv[i]
         if a.startswith("-") and not a.startswith("--") and a not in known_flags and len(a) > 2:
             petsc.append(a)
             if i + 1 < len(argv) and not argv[i + 1].startswith("-"):
-                petsc.append(argv[i + 1])
+                word = argv[i + 1]
+                scene_open = not positionals or positionals in (["run"], ["show"])
+                if scene_open and _names_a_scene(word):
+                    raise ArgumentError(f"PETSc option '{a}' is followed by the scene '{word}': "
+                                        f"give the scene first (run {word} {a} ...)")
+                petsc.append(word)
                 i += 1
         else:
             cli.append(a)
+            if a in takes_value and i + 1 < len(argv):
+                cli.append(argv[i + 1])
+                i += 1
+            elif not a.startswith("-"):
+                positionals.append(a)
         i += 1
     return cli, petsc
 
 
-def main(argv=None):
-    argv = list(sys.argv[1:] if argv is None else argv)
+def _names_a_scene(word):
+    from . import scenes
+    return word in scenes.available() or word.endswith(".toml") or pathlib.Path(word).is_file()
+
+
+def _rank():
+    """This process's MPI rank from the launcher's environment (MPI is not initialised yet)."""
+    for var in ("OMPI_COMM_WORLD_RANK", "PMIX_RANK", "PMI_RANK"):
+        if os.environ.get(var, "").isdigit():
+            return int(os.environ[var])
+    return 0
+
+
+def _refuse(message, rank):
+    if rank == 0:
+        print(f"dolfinx_pearl: error: {message}", file=sys.stderr, flush=True)
+    return 2
+
+
+def check_run_args(argv):
+    """Everything about a command line that needs no MPI, PETSc or dolfinx: parse it and
+    resolve and validate the scene.  Returns (args, params or None, PETSc args); raises
+    ArgumentError or scenes.SceneError.  The sweep checks each planned run with it."""
+    from . import scenes
     cli_args, petsc_args = _split_petsc(argv)
     if not cli_args or cli_args[0] not in ("run", "list", "show", "analyze", "-h", "--help"):
         cli_args = ["run"] + cli_args
+    args = _parser().parse_args(cli_args)
+    params = None
+    if args.command == "run" and args.restart:
+        if args.scene or args.out or args.overwrite:
+            raise ArgumentError("--restart RUN_DIR takes the scene and folder of that run: "
+                                "no SCENE, --out or --overwrite")
+        from . import resume
+        params = resume.restart_params(args.restart, args.set)
+    elif args.command in ("run", "show"):
+        params = scenes.load(args.scene or DEFAULT_SCENE, args.set)
+    return args, params, petsc_args
+
+
+def main(argv=None):
+    argv = list(sys.argv[1:] if argv is None else argv)
+    from . import scenes
+    rank = _rank()
+    # Bad input is refused here, before MPI, PETSc or dolfinx are imported (fast, and nothing
+    # is written); only the output folder is checked later, by rank 0 alone.
+    try:
+        args, params, petsc_args = check_run_args(argv)
+    except (ArgumentError, scenes.SceneError) as e:
+        return _refuse(e, rank)
+    if args.command == "list":
+        if rank == 0:
+            for name, desc in scenes.available().items():
+                print(f"{name:16s} {desc}")
+        return 0
+    if args.command == "show":
+        if rank == 0:
+            print(scenes.to_toml(params), end="")
+        return 0
     # The XDMF writer keeps its HDF5 file open for the whole run; without this HDF5 locks it
     # and nobody (h5py, ParaView) can look at a run that is still going.
     os.environ.setdefault("HDF5_USE_FILE_LOCKING", "FALSE")
@@ -75,37 +146,21 @@ def main(argv=None):
     petsc4py.init([sys.argv[0]] + petsc_args)  # before dolfinx imports PETSc
     from mpi4py import MPI
     comm = MPI.COMM_WORLD
-    from . import checkpoint, output, postprocess, scenes
+    from . import checkpoint, output, postprocess
     try:
-        args = _parser().parse_args(cli_args)
         if args.command == "analyze":
             report = postprocess.analyze_collective(comm, args.run_dir, args.out)
             if comm.rank == 0:
                 postprocess.print_report(report)
             return 0
-        if args.command == "list":
-            if comm.rank == 0:
-                for name, desc in scenes.available().items():
-                    print(f"{name:16s} {desc}")
-            return 0
-        if args.command == "run" and args.restart:
-            if args.scene or args.out or args.overwrite:
-                raise ArgumentError("--restart RUN_DIR takes the scene and folder of that run: "
-                                    "no SCENE, --out or --overwrite")
-            from . import resume
-            params = resume.restart_params(args.restart, args.set)
-        else:
-            params = scenes.load(args.scene or DEFAULT_SCENE, args.set)
-        if args.command == "show":
-            if comm.rank == 0:
-                print(scenes.to_toml(params), end="")
-            return 0
         out = pathlib.Path(args.restart or args.out or pathlib.Path("results/runs") / params["scene"]["name"])
+        if args.restart:
+            checkpoint.check_exists(comm, out)
+        else:
+            output.check_dir(comm, out, args.overwrite)
         from . import run
         summary = run.run(params, out, overwrite=args.overwrite, comm=comm, restart=bool(args.restart))
     except (ArgumentError, scenes.SceneError, output.OutputError, checkpoint.CheckpointError,
             postprocess.AnalysisError) as e:
-        if comm.rank == 0:
-            print(f"dolfinx_pearl: error: {e}", file=sys.stderr, flush=True)
-        return 2
+        return _refuse(e, comm.rank)
     return 0 if summary["status"] == "completed" else 1

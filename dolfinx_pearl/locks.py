@@ -12,14 +12,21 @@ from .output import LOCK_NAME, OutputError
 class FolderLock:
     def __init__(self, comm, folder):
         self.comm, self.folder, self.file = comm, pathlib.Path(folder), None
+        self.created = []  # folders and the lock file this lock made, outermost first
 
     def acquire(self):
         """Collective; raises OutputError if another run holds the folder."""
         busy = False
         if self.comm.rank == 0:
             try:
+                missing = [d for d in [self.folder, *self.folder.parents] if not d.exists()]
                 self.folder.mkdir(parents=True, exist_ok=True)
-                self.file = open(self.folder / LOCK_NAME, "a")
+                self.created = missing[::-1]
+                lock_path = self.folder / LOCK_NAME
+                new_lock = not lock_path.exists()
+                self.file = open(lock_path, "a")
+                if new_lock:
+                    self.created.append(lock_path)
             except OSError:
                 self.file = None  # unusable folder: prepare_dir reports it in its own words
             if self.file is not None:
@@ -30,6 +37,7 @@ class FolderLock:
                     self.file.close()
                     self.file = None
         if self.comm.bcast(busy, root=0):
+            self.abandon()
             raise OutputError(f"output folder '{self.folder}' is in use by another run")
         return self
 
@@ -38,3 +46,15 @@ class FolderLock:
             fcntl.flock(self.file, fcntl.LOCK_UN)
             self.file.close()
             self.file = None
+
+    def abandon(self):
+        """A refused run: release, and remove what acquire() created (the lock file, new
+        folders), so the file system is left as it was."""
+        self.release()
+        if self.comm.rank == 0:
+            for path in reversed(self.created):
+                try:
+                    path.unlink() if path.name == LOCK_NAME else path.rmdir()
+                except OSError:
+                    break  # no longer ours alone (something was written into it): keep it
+        self.created = []

@@ -26,24 +26,54 @@ class OutputError(RuntimeError):
     pass
 
 
+def _folder_problem(out_dir, overwrite):
+    """Why ``out_dir`` cannot take a run, or None; looks only, writes nothing."""
+    out_dir = pathlib.Path(out_dir)
+    if out_dir.exists():
+        if not out_dir.is_dir():
+            return f"cannot use output folder '{out_dir}': it is not a folder"
+        if not os.access(out_dir, os.W_OK | os.X_OK):
+            return f"no permission to write to output folder '{out_dir}'"
+        if any(c.name != LOCK_NAME for c in out_dir.iterdir()) and not overwrite:
+            return f"output folder '{out_dir}' is not empty (pass --overwrite to replace its run)"
+        return None
+    parent = next(a for a in out_dir.absolute().parents if a.exists())
+    if not parent.is_dir():
+        return f"cannot use output folder '{out_dir}': '{parent}' is not a folder"
+    if not os.access(parent, os.W_OK | os.X_OK):
+        return f"no permission to write to output folder '{out_dir}' (in '{parent}')"
+    return None
+
+
+def check_dir(comm, out_dir, overwrite):
+    """Collective: OutputError if the run could not use ``out_dir``; nothing is written, so a
+    refused run leaves the file system as it was."""
+    error = None
+    if comm.rank == 0:
+        try:
+            error = _folder_problem(out_dir, overwrite)
+        except OSError as e:
+            error = f"cannot use output folder '{out_dir}': {e.strerror}"
+    error = comm.bcast(error, root=0)
+    if error:
+        raise OutputError(error)
+
+
 def prepare_dir(comm, out_dir, overwrite):
     """Create the output folder; refuse a non-empty one unless ``overwrite``.  Collective."""
+    check_dir(comm, out_dir, overwrite)  # again: the folder may have changed since the CLI looked
     out_dir = pathlib.Path(out_dir)
     error = None
     if comm.rank == 0:
         try:
-            if out_dir.exists() and any(c.name != LOCK_NAME for c in out_dir.iterdir()):
-                if not overwrite:
-                    error = (f"output folder '{out_dir}' is not empty (pass --overwrite to replace "
-                             f"its run)")
-                else:
-                    for child in out_dir.iterdir():
-                        if child.name == LOCK_NAME:
-                            continue
-                        if child.is_dir():
-                            shutil.rmtree(child)
-                        else:
-                            child.unlink()
+            if overwrite and out_dir.exists():
+                for child in out_dir.iterdir():
+                    if child.name == LOCK_NAME:
+                        continue
+                    if child.is_dir():
+                        shutil.rmtree(child)
+                    else:
+                        child.unlink()
             out_dir.mkdir(parents=True, exist_ok=True)
             probe = out_dir / ".write-test"
             probe.write_text("")

@@ -141,12 +141,16 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
     from .model import MembraneModel
     wall0 = time.perf_counter()
     folder_lock = locks.FolderLock(comm, out_dir).acquire()
-    if restart:
-        out_dir = pathlib.Path(out_dir)
-        saved = checkpoint.read(comm, out_dir)
-        wall0 -= saved["run"]["wall_s"]  # wall time counts on from the checkpoint
-    else:
-        out_dir = output.prepare_dir(comm, out_dir, overwrite)
+    try:
+        if restart:
+            out_dir = pathlib.Path(out_dir)
+            saved = checkpoint.read(comm, out_dir)
+            wall0 -= saved["run"]["wall_s"]  # wall time counts on from the checkpoint
+        else:
+            out_dir = output.prepare_dir(comm, out_dir, overwrite)
+    except (output.OutputError, checkpoint.CheckpointError):
+        folder_lock.abandon()  # refused: leave no lock or folder behind
+        raise
     name = p["scene"]["name"]
     summary = {"status": "running", "scene": name, "ranks": comm.size,
                "parameters": p, "versions": library_versions()}

@@ -12,9 +12,11 @@ This module knows nothing of dolfinx.
 """
 import copy
 import math
+import os
 import pathlib
 import re
 import tomllib
+import unicodedata
 
 SCENE_DIR = pathlib.Path(__file__).resolve().parent / "scenes"
 
@@ -24,18 +26,24 @@ class SceneError(ValueError):
 
 
 class Key:
-    def __init__(self, default, kind, check=None, doc="", choices=None):
+    """kind: float, int, bool, str, list, dict or "c0"; ``item``: the kind of a list's items."""
+
+    def __init__(self, default, kind, check=None, doc="", choices=None, item=None):
         self.default, self.kind, self.check, self.doc, self.choices = default, kind, check, doc, choices
+        self.item = item
 
 
 pos = (lambda v: v > 0, "must be > 0")
 nonneg = (lambda v: v >= 0, "must be >= 0")
 positive_int = (lambda v: v >= 1, "must be >= 1")
+unique = (lambda v: len(set(v)) == len(v), "must not repeat an item")
+MAX_MODES = 1000  # initial.modes: a (nodes x modes) array is evaluated on every rank
 
 # section -> key -> Key.  kind: float, int, bool, str, list, dict, "c0" (number or "x/lambda")
 PDE_SCHEMA = {
     "scene": {
-        "name": Key("custom", str, doc="scene name (output folder)"),
+        "name": Key("custom", str, doc="scene name (output folder results/runs/<name>: no '/', "
+                                       "no '..', no control characters)"),
         "description": Key("", str),
         "kind": Key("pde", str, choices=["pde", "energetics"]),
     },
@@ -53,6 +61,9 @@ PDE_SCHEMA = {
         "h": Key(0.5, float, pos, "mesh size at the membrane"),
         "h_far": Key(2.0, float, pos, "mesh size away from it"),
         "structured": Key(False, bool, doc="uniform right-triangle mesh of size h everywhere"),
+        "max_memory_mb": Key(0.0, float, nonneg,
+                             "refuse a mesh whose estimated run memory exceeds this "
+                             "(0: this machine's physical memory); raise it to override the guard"),
     },
     "model": {
         "eps": Key(1.0, float, pos, "interface width epsilon"),
@@ -75,7 +86,8 @@ PDE_SCHEMA = {
     },
     "initial": {
         "perturbation": Key(0.0, float, nonneg, "relative amplitude of a radius perturbation"),
-        "modes": Key(8, int, positive_int, "number of random axial modes in it"),
+        "modes": Key(8, int, (lambda v: 1 <= v <= MAX_MODES, f"must lie in [1, {MAX_MODES}]"),
+                     "number of random axial modes in it"),
         "seed": Key(1, int, nonneg, "seed of the perturbation (independent of MPI ranks)"),
         "relax": Key(5.0, float, nonneg,
                      "evolve the sampled tanh profile for this time, in units of eps^2/M, "
@@ -91,7 +103,7 @@ PDE_SCHEMA = {
         "shrink": Key(0.5, float, (lambda v: 0 < v < 1, "must be in (0, 1)")),
         "grow_below_its": Key(4, int, nonneg, "grow dt when Newton needed at most this many its"),
         "shrink_above_its": Key(8, int, positive_int, "shrink dt when Newton needed at least this many"),
-        "output_times": Key([], list, doc="times the stepper must hit exactly"),
+        "output_times": Key([], list, item=float, doc="times in [0, t_end] the stepper must hit exactly"),
         # defaults: what ran the main job fastest and with fewest rejections, measured side by
         # side (README "Measured"); bdf2 + error + jacobian_reuse = "dt" is 2.3x faster on its
         # first 10 % (results/step-cost/) but rejects more steps once the pearls form
@@ -117,10 +129,11 @@ PDE_SCHEMA = {
         "linear": Key("lu", str, choices=["lu", "gmres-block"],
                       doc="Newton's linear solver: MUMPS LU, or GMRES with the block preconditioner "
                           "of block_pc.py (AMG inner solves; fields phi, Phi, mu with P1)"),
-        "petsc": Key({}, dict, doc="PETSc options without the leading '-'"),
+        "petsc": Key({}, dict, doc="PETSc options without the leading '-' (values: strings, numbers, "
+                                   "true/false)"),
     },
     "output": {
-        "fields": Key(["phi"], list, doc="fields written to XDMF: phi, Phi, mu, sigma, rho"),
+        "fields": Key(["phi"], list, unique, item=str, doc="fields written to XDMF: phi, Phi, mu, sigma, rho"),
         "every": Key(1, int, positive_int, "write XDMF every N accepted steps"),
         "progress": Key(True, bool, doc="one line per step on rank 0"),
         "pearls": Key(True, bool, doc="tubes: find pearls and necks every step (history, summary, "
@@ -137,8 +150,8 @@ ENERGETICS_SCHEMA = {
     "energetics": {
         "n_spheres": Key(8, int, positive_int, "spheres in the homogeneous chain"),
         "dc0_max": Key(0.5, float, pos, "largest C0 - 2/3 (units 1/lambda)"),
-        "n_points": Key(201, int, positive_int),
-        "n_range": Key([2, 64], list, doc="range of N for C0c against N"),
+        "n_points": Key(201, int, (lambda v: 2 <= v <= 100000, "must lie in [2, 100000]")),
+        "n_range": Key([2, 64], list, item=int, doc="range of N for C0c against N"),
     },
 }
 
@@ -199,36 +212,86 @@ def _apply_override(data, item):
     data[parts[0]][parts[1]] = value
 
 
-def _typed(name, key, value):
-    kind = key.kind
+_KIND_WORDS = {float: "a number", int: "an integer", bool: "true or false", str: "a string",
+               list: "a list", dict: "a table"}
+C0_LAMBDA = re.compile(r"\s*(\S+?)\s*/\s*lambda\s*")
+
+
+def _scalar(name, kind, value):
+    """``value`` as ``kind`` (float, int, bool, str), or SceneError; numbers must be finite.
+
+    Every key and every list item goes through here, so NaN, inf, a bool for a number or a
+    number for a string is refused at the door whatever the key."""
+    ok = isinstance(value, kind) and not (kind is not bool and isinstance(value, bool))
     if kind is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise SceneError(f"{name} must be a number, got {value!r}")
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if not ok:
+        raise SceneError(f"{name} must be {_KIND_WORDS[kind]}, got {value!r}")
+    if kind is float:
         value = float(value)
         if not math.isfinite(value):
             raise SceneError(f"{name} must be finite, got {value!r}")
-    elif kind is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise SceneError(f"{name} must be an integer, got {value!r}")
-    elif kind is bool:
-        if not isinstance(value, bool):
-            raise SceneError(f"{name} must be true or false, got {value!r}")
-    elif kind is str:
-        if not isinstance(value, str):
-            raise SceneError(f"{name} must be a string, got {value!r}")
+    if kind is str and any(unicodedata.category(c) == "Cc" for c in value):
+        raise SceneError(f"{name} must not contain control characters, got {value!r}")
+    return value
+
+
+def _c0(name, value):
+    """A number (1/length) or the string 'x/lambda' with x a finite number."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return _scalar(name, float, value)
+    match = C0_LAMBDA.fullmatch(value) if isinstance(value, str) else None
+    try:
+        x = float(match.group(1)) if match else None
+    except ValueError:
+        x = None
+    if x is None:
+        raise SceneError(f"{name} must be a number (1/length) or 'x/lambda' with x a number, "
+                         f"got {value!r}")
+    if not math.isfinite(x):
+        raise SceneError(f"{name} must be finite, got {value!r}")
+    return value
+
+
+def _petsc_table(name, value):
+    """[solver.petsc]: option names without the dash, scalar values (a nested table or a list
+    is no PETSc option value)."""
+    for k, v in value.items():
+        if not k or k.startswith("-") or any(c.isspace() for c in k):
+            raise SceneError(f"{name}: option name {k!r} must be non-empty, without the leading "
+                             "'-' and without spaces")
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            _scalar(f"{name}.{k}", float, v)
+        elif not isinstance(v, (str, bool)):
+            raise SceneError(f"{name}.{k} must be a string, a number or true/false, got {v!r}")
+        else:
+            _scalar(f"{name}.{k}", type(v), v)
+    return value
+
+
+def check_scene_name(name):
+    """A name is a folder under results/runs/: it must not escape it or hide."""
+    if not name.strip() or name in (".", "..") or "/" in name or "\\" in name or name.startswith("."):
+        raise SceneError(f"scene.name must be a plain folder name (not empty, no '/' or '\\', "
+                         f"not starting with '.'), got {name!r}")
+    return name
+
+
+def _typed(name, key, value):
+    kind = key.kind
+    if kind == "c0":
+        value = _c0(name, value)
     elif kind is list:
         if not isinstance(value, list):
             raise SceneError(f"{name} must be a list, got {value!r}")
-    elif kind is dict:
+        if key.item is not None:
+            value = [_scalar(f"{name}[{i}]", key.item, v) for i, v in enumerate(value)]
+    elif kind is dict:  # the one table key: solver.petsc
         if not isinstance(value, dict):
             raise SceneError(f"{name} must be a table, got {value!r}")
-    elif kind == "c0":
-        if isinstance(value, bool):
-            raise SceneError(f"{name} must be a number or 'x/lambda', got {value!r}")
-        if isinstance(value, (int, float)):
-            value = float(value)
-        elif not (isinstance(value, str) and re.fullmatch(r"\s*[-+]?[0-9.eE+-]+\s*/\s*lambda\s*", value)):
-            raise SceneError(f"{name} must be a number (1/length) or 'x/lambda', got {value!r}")
+        value = _petsc_table(name, value)
+    else:
+        value = _scalar(name, kind, value)
     if key.choices and value not in key.choices:
         raise SceneError(f"{name} must be one of {', '.join(key.choices)}; got {value!r}")
     if key.check and not key.check[0](value):
@@ -254,6 +317,7 @@ def resolve(data):
         given = data.get(section, {})
         params[section] = {k: _typed(f"{section}.{k}", key, given[k]) if k in given
                            else copy.deepcopy(key.default) for k, key in keys.items()}
+    check_scene_name(params["scene"]["name"])
     if kind == "pde":
         _check_pde(params)
     else:
@@ -298,9 +362,10 @@ def _check_pde(p):
         raise SceneError(f"time.dt={t['dt']:g} must lie in [dt_min={t['dt_min']:g}, dt_max={t['dt_max']:g}]")
     if t["grow_below_its"] >= t["shrink_above_its"]:
         raise SceneError("time.grow_below_its must be < time.shrink_above_its")
-    for v in t["output_times"]:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0:
-            raise SceneError(f"time.output_times must be non-negative numbers, got {v!r}")
+    outside = [v for v in t["output_times"] if not 0.0 <= v <= t["t_end"]]
+    if outside:
+        raise SceneError(f"time.output_times must lie in [0, time.t_end={t['t_end']:g}], got "
+                         f"{', '.join(f'{v:g}' for v in outside)}")
     bad = set(p["output"]["fields"]) - OUTPUT_FIELDS
     if bad:
         raise SceneError(f"output.fields: unknown field(s) {', '.join(sorted(bad))} "
@@ -312,6 +377,84 @@ def _check_pde(p):
                          "none or global (not local)")
     if "rho" in p["output"]["fields"] and m["density"] == "uniform":
         raise SceneError("output.fields: 'rho' is a field only with model.density=tip")
+    check_mesh(p)
+
+
+# -- mesh sizes that cannot work, found before gmsh runs ---------------------------------------
+# The interface (tanh over ~2 sqrt2 eps) must be resolved where the membrane starts: h <= 2 eps,
+# the coarsest set-up studied (results/stability/, case eps-h-0.5, completed).  Memory: the
+# node count from the areas of the fine box, its ramp and the rest (gmsh's Frontal-Delaunay
+# triangles of size s have 2/sqrt3 nodes per s^2), times the unknowns per node, times the
+# measured bytes per unknown (README "Mesh guard").
+MAX_H_OVER_EPS = 2.0
+NODES_PER_H2 = 2.0 / math.sqrt(3.0)
+MB_PER_UNKNOWN = 0.006  # peak memory per unknown, measured (LU fill included), conservative
+MB_PER_RANK = 150.0     # python + dolfinx + PETSc before any mesh
+
+
+def estimate_nodes(p):
+    """Mesh vertices gmsh will make for the scene (no gmsh needed; within a factor ~1.3)."""
+    g, m = p["geometry"], p["mesh"]
+    h, h_far = m["h"], m["h_far"]
+    if g["shape"] == "tube":
+        z_lo, z_hi, r_max = 0.0, g["domain_length"], g["domain_radius"]
+        box = (-1.0, min(g["domain_length"], g["length"] + g["fine_margin"]),
+               min(g["fine_radius"], r_max))
+    else:
+        half, w = g["domain_length"] / 2.0, g["radius"] + g["fine_margin"]
+        z_lo, z_hi, r_max = -half, half, g["domain_radius"]
+        box = (-w, w, w)
+    if m["structured"]:
+        return (round((z_hi - z_lo) / h) + 1) * (round(r_max / h) + 1)
+
+    def clipped_area(grow):
+        dz = max(0.0, min(z_hi, box[1] + grow) - max(z_lo, box[0] - grow))
+        return dz * max(0.0, min(r_max, box[2] + grow))
+    ramp = 4.0 * h_far  # domains.py: the Box field's Thickness
+    fine, with_ramp = clipped_area(0.0), clipped_area(ramp)
+    far = (z_hi - z_lo) * r_max - with_ramp
+    # across the ramp s grows linearly from h to h_far: the mean of 1/s^2 is 1/(h h_far)
+    return NODES_PER_H2 * (fine / h**2 + (with_ramp - fine) / (h * h_far) + far / h_far**2)
+
+
+def estimate_unknowns(p, nodes):
+    """Unknowns of the mixed system: phi, Phi, mu (+ sigma) with P_k: ~k^2 dofs per vertex."""
+    fields = 3 + (p["model"]["area_constraint"] == "local")
+    return fields * nodes * p["model"]["degree"] ** 2
+
+
+def machine_memory_mb():
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**20
+    except (ValueError, OSError, AttributeError):
+        return math.inf  # unknown: no guard
+
+
+def check_mesh(p):
+    g, m, eps = p["geometry"], p["mesh"], p["model"]["eps"]
+    h_max = MAX_H_OVER_EPS * eps
+    # the mesh size where the initial membrane (and eps of its interface either side) lies
+    if g["shape"] == "tube":
+        covered = g["fine_radius"] >= g["radius"] + eps and (
+            not g["cap"] or g["length"] + g["fine_margin"] >= min(g["length"] + eps, g["domain_length"]))
+    else:
+        covered = g["fine_margin"] >= eps
+    h_membrane = m["h"] if covered or m["structured"] else max(m["h"], m["h_far"])
+    if h_membrane > h_max:
+        which = "mesh.h" if h_membrane == m["h"] else (
+            "mesh.h_far (geometry.fine_radius / fine_margin leave the membrane outside the fine mesh)")
+        raise SceneError(f"{which}={h_membrane:g} cannot resolve the membrane: the interface needs "
+                         f"h <= {MAX_H_OVER_EPS:g} eps = {h_max:g} (model.eps={eps:g})")
+    nodes = estimate_nodes(p)
+    unknowns = estimate_unknowns(p, nodes)
+    need_mb = MB_PER_RANK + MB_PER_UNKNOWN * unknowns
+    limit_mb = m["max_memory_mb"] or machine_memory_mb()
+    if need_mb > limit_mb:
+        raise SceneError(f"mesh.h={m['h']:g}, mesh.h_far={m['h_far']:g}: ~{nodes:.3g} mesh nodes, "
+                         f"{unknowns:.3g} unknowns need ~{need_mb:.3g} MB, more than "
+                         + (f"mesh.max_memory_mb={limit_mb:g}" if m["max_memory_mb"]
+                            else f"this machine's {limit_mb:.0f} MB")
+                         + " (coarser h, or raise mesh.max_memory_mb to override)")
 
 
 def to_toml(params):

@@ -14,7 +14,9 @@ the run folders themselves, so re-running the same command
 * leaves failed runs alone unless ``--retry-failed`` (then runs them afresh),
 * skips runs another process is running (their folder lock is held).
 
-A failed run never stops the sweep.  ``DIR/sweep.csv`` (a row per run) is rewritten
+Every planned run is checked first, as ``run`` checks it: a bad key, value or option is one
+line and exit 2, before any run starts or anything is written.  A failed run never stops
+the sweep.  ``DIR/sweep.csv`` (a row per run) is rewritten
 atomically whenever a run ends, and ``DIR/sweep.png`` plots the outcomes against the key.
 SIGINT/SIGTERM: passed on to the running runs, to their MPI ranks directly (they stop at a
 step boundary with a checkpoint), then the table is written and the sweep exits 1.
@@ -257,15 +259,35 @@ def _parse(argv):
     return a, run_options
 
 
+def validate(planned):
+    """Check every planned run's command line exactly as ``run`` would (scene, keys, values,
+    options) before anything is launched or written; SweepError names the first bad run.
+    ``planned``: (run folder, command) pairs."""
+    from . import cli, scenes
+    for run_dir, cmd in planned:
+        try:
+            cli.check_run_args(cmd[cmd.index("run"):])
+        except (cli.ArgumentError, scenes.SceneError) as e:
+            raise SweepError(f"run {pathlib.Path(run_dir).name}: {e}") from None
+
+
 def main(argv=None):
     args, run_options = _parse(list(sys.argv[1:] if argv is None else argv))
+    forbidden = sorted({"--out", "--overwrite", "--restart"} & {o.split("=")[0] for o in run_options})
+    if forbidden:
+        raise SweepError(f"run options after -- cannot contain {', '.join(forbidden)}: the sweep "
+                         "chooses each run's folder (--out DIR before --)")
     keys = [args.key] + ([args.grid[0]] if args.grid else [])
     axes = [args.values] + ([args.grid[1:]] if args.grid else [])
     out_dir = pathlib.Path(args.out or ROOT / "results" / "sweeps" /
                            f"{pathlib.Path(args.scene).stem}-{args.key}")
-    (out_dir / "logs").mkdir(parents=True, exist_ok=True)
     points = [list(zip(keys, combo)) for combo in itertools.product(*axes)]
     dirs = [out_dir / folder_name(a) for a in points]
+    states = [run_state(d) for d in dirs]
+    actions = [plan(st, args.retry_failed, (d / "checkpoint.h5").is_file()) for st, d in zip(states, dirs)]
+    validate([(d, command(args.scene, a, d, action, args.ranks, run_options))
+              for a, d, action in zip(points, dirs, actions)])
+    (out_dir / "logs").mkdir(parents=True, exist_ok=True)
     exit_codes = _previous_exit_codes(out_dir, dirs)  # skipped runs keep theirs
     running = {}  # Popen -> (run folder, log file, start time)
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
@@ -289,9 +311,8 @@ def main(argv=None):
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     todo = []
-    for a, d in zip(points, dirs):
-        action = plan(run_state(d), args.retry_failed, (d / "checkpoint.h5").is_file())
-        print(f"sweep: {d.name}: {run_state(d)} -> {action}", flush=True)
+    for a, d, state, action in zip(points, dirs, states, actions):
+        print(f"sweep: {d.name}: {state} -> {action}", flush=True)
         if action != "skip":
             todo.append((a, d, action))
     table()
