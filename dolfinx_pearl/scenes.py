@@ -385,10 +385,12 @@ def _check_pde(p):
 # the coarsest set-up studied (results/stability/, case eps-h-0.5, completed).  Memory: the
 # node count from the areas of the fine box, its ramp and the rest (gmsh's Frontal-Delaunay
 # triangles of size s have 2/sqrt3 nodes per s^2), times the unknowns per node, times the
-# measured bytes per unknown (README "Mesh guard").
+# memory per unknown.  Measured (tip-pearling, serial, peak RSS with MUMPS LU): 21 501 unknowns
+# 219 MB, 73 611: 367 MB, 151 665: 619 MB, i.e. ~150 MB + 3 kB per unknown, growing slowly
+# with the LU fill; the guard takes twice that per unknown.
 MAX_H_OVER_EPS = 2.0
 NODES_PER_H2 = 2.0 / math.sqrt(3.0)
-MB_PER_UNKNOWN = 0.006  # peak memory per unknown, measured (LU fill included), conservative
+MB_PER_UNKNOWN = 0.006
 MB_PER_RANK = 150.0     # python + dolfinx + PETSc before any mesh
 
 
@@ -441,10 +443,11 @@ def check_mesh(p):
         covered = g["fine_margin"] >= eps
     h_membrane = m["h"] if covered or m["structured"] else max(m["h"], m["h_far"])
     if h_membrane > h_max:
-        which = "mesh.h" if h_membrane == m["h"] else (
-            "mesh.h_far (geometry.fine_radius / fine_margin leave the membrane outside the fine mesh)")
-        raise SceneError(f"{which}={h_membrane:g} cannot resolve the membrane: the interface needs "
-                         f"h <= {MAX_H_OVER_EPS:g} eps = {h_max:g} (model.eps={eps:g})")
+        where = "" if h_membrane == m["h"] else (
+            " at the membrane (geometry.fine_radius / fine_margin leave it outside the fine mesh)")
+        raise SceneError(f"{'mesh.h' if not where else 'mesh.h_far'}={h_membrane:g}{where} cannot "
+                         f"resolve the membrane: the interface needs h <= {MAX_H_OVER_EPS:g} eps = "
+                         f"{h_max:g} (model.eps={eps:g})")
     nodes = estimate_nodes(p)
     unknowns = estimate_unknowns(p, nodes)
     need_mb = MB_PER_RANK + MB_PER_UNKNOWN * unknowns
