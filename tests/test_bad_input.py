@@ -255,6 +255,18 @@ def test_bad_input_through_a_real_process(workdir, case):
     assert_refused(p.returncode, p.stderr, before, tree(workdir))
 
 
+@pytest.mark.parametrize("argv", [["run", S, "--set", "model.c0=nan"],       # before MPI
+                                  ["run", S, "--out", "{tmp}/a-file"]])       # by rank 0
+def test_bad_input_under_mpirun_is_one_line(tmp_path, argv):
+    """Two ranks refuse; only rank 0 prints (before MPI it knows its rank from mpirun's env)."""
+    (tmp_path / "a-file").write_text("x")
+    before = tree(tmp_path)
+    p = cli(*expand(argv, tmp_path), ranks=2, check=False)
+    ours = [line for line in p.stderr.splitlines() if line.startswith("dolfinx_pearl")]
+    assert p.returncode == 2 and len(ours) == 1 and ours[0].startswith("dolfinx_pearl: error: ")
+    assert "Traceback" not in p.stderr and tree(tmp_path) == before
+
+
 def test_refused_before_petsc_is_imported():
     code = ("import sys\nfrom dolfinx_pearl import cli\n"
             "rc = cli.main(['run', 'tip-pearling', '--set', 'model.c0=nan'])\n"
@@ -401,8 +413,11 @@ def sweep(*args, cwd):
     (["mesh.h", "1.0", "--grid", "model.eps", "1.0", "0"], "model.eps must be > 0"),
     (["mesh.h", "1.0", "--", "--set", "time.dt=-1"], "time.dt must be > 0"),
     (["mesh.h", "1.0", "--", "--out", "elsewhere"], "cannot contain --out"),
+    (["mesh.h", "1.0", "--", "stray-word"], "unrecognized arguments: stray-word"),
+    (["model.eps", "1.0", "--grid", "time.scheme", "be", "rk4"], "time.scheme must be one of"),
 ])
 def test_sweep_checks_every_planned_run_first(tmp_path, args, fragment):
+    """Before: an unknown key exited 1 with an empty stderr and rows marked pending."""
     out = tmp_path / "sweep"
     before = tree(tmp_path)
     p = sweep(S, "--out", out, *args, cwd=tmp_path)
