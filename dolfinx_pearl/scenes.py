@@ -38,6 +38,7 @@ nonneg = (lambda v: v >= 0, "must be >= 0")
 positive_int = (lambda v: v >= 1, "must be >= 1")
 unique = (lambda v: len(set(v)) == len(v), "must not repeat an item")
 MAX_MODES = 1000  # initial.modes: a (nodes x modes) array is evaluated on every rank
+MAX_INT = 2**31 - 1  # integers reach PETSc (max_it, ...) and C as 32-bit ints
 
 # section -> key -> Key.  kind: float, int, bool, str, list, dict, "c0" (number or "x/lambda")
 PDE_SCHEMA = {
@@ -231,6 +232,8 @@ def _scalar(name, kind, value):
         value = float(value)
         if not math.isfinite(value):
             raise SceneError(f"{name} must be finite, got {value!r}")
+    if kind is int and abs(value) > MAX_INT:
+        raise SceneError(f"{name} must lie within +-{MAX_INT} (PETSc's int), got {value!r}")
     if kind is str and any(unicodedata.category(c) == "Cc" for c in value):
         raise SceneError(f"{name} must not contain control characters, got {value!r}")
     return value
