@@ -16,11 +16,13 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 cd "$here"
 
 debs=(python3-dolfinx python3-petsc4py python3-mpi4py python3-gmsh python3-h5py
-      python3-matplotlib python3-pytest python3-venv openmpi-bin)
+      python3-matplotlib python3-pytest python3-venv python3-setuptools python3-wheel openmpi-bin)
 paraview_debs=(paraview python3-paraview xvfb xauth libgl1-mesa-dri)
 
 ensure_env() {
-  if ! /usr/bin/python3 -c "import dolfinx, petsc4py, mpi4py, gmsh, h5py, matplotlib, pytest" 2>/dev/null \
+  # setuptools builds the editable install below; before 70.1 it needs the wheel package for that
+  if ! /usr/bin/python3 -c "import dolfinx, petsc4py, mpi4py, gmsh, h5py, matplotlib, pytest, setuptools
+int(setuptools.__version__.split('.')[0]) >= 71 or __import__('wheel')" 2>/dev/null \
      || ! command -v mpirun >/dev/null; then
     echo "run.sh: installing Debian packages: ${debs[*]}" >&2
     export DEBIAN_FRONTEND=noninteractive
@@ -35,9 +37,16 @@ ensure_env() {
   if [ ! -x "$venv/bin/python" ]; then
     /usr/bin/python3 -m venv --system-site-packages "$venv" >&2
   fi
+  # The package itself, editable (this tree): once per venv, again when pyproject.toml changes.
+  # No dependencies (Debian's FEniCS is the system packages), no index, no network.
+  local pth
+  pth=$(compgen -G "$venv/lib/python3*/site-packages/__editable__.dolfinx_pearl-*.pth" | head -n 1 || true)
+  if [ -z "$pth" ] || [ pyproject.toml -nt "$pth" ]; then
+    "$venv/bin/python" -m pip install -q --no-deps --no-build-isolation --no-index \
+      --disable-pip-version-check -e "$here" >&2
+  fi
   # shellcheck disable=SC1091
   source "$venv/bin/activate"
-  export PYTHONPATH="$here${PYTHONPATH:+:$PYTHONPATH}"
   # Open MPI refuses root unless told; CI and containers run as root (4.1 and 5.0 alike).
   export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
   # More ranks than cores allowed: Open MPI 4 reads the first variable, 5 (PRRTE) the second.

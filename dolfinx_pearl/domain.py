@@ -1,12 +1,14 @@
 """Build the scene's domain with the gmsh scripts in the top-level ``geometry/`` folder.
 
-``geometry/`` sits beside the package (the user's layout); it is loaded by path so that a run
-works from any current directory, while each script there still runs on its own.
+``geometry/`` sits beside the package (the user's layout; an editable install keeps it there) or,
+in an installed wheel, inside it as ``dolfinx_pearl/geometry/`` (pyproject.toml).  It is loaded by
+path so that a run works from any current directory, while each script there still runs on its own.
 """
 import importlib.util
 import pathlib
 
-GEOMETRY_DIR = pathlib.Path(__file__).resolve().parent.parent / "geometry"
+_HERE = pathlib.Path(__file__).resolve().parent
+GEOMETRY_DIR = next(d for d in (_HERE / "geometry", _HERE.parent / "geometry") if d.is_dir())
 
 
 def _load(name):

@@ -290,7 +290,7 @@ def main(argv=None):
     (out_dir / "logs").mkdir(parents=True, exist_ok=True)
     exit_codes = _previous_exit_codes(out_dir, dirs)  # skipped runs keep theirs
     running = {}  # Popen -> (run folder, log file, start time)
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = dict(os.environ)
     env.setdefault("OMPI_MCA_odls_base_sigkill_timeout", "10")
 
     def table():

@@ -17,7 +17,7 @@ def pytest_configure(config):
 
 def cli(*args, ranks=1, check=True, timeout=600, cwd=None):
     """python -m dolfinx_pearl ARGS, returning the CompletedProcess."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OMPI_ALLOW_RUN_AS_ROOT="1",
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1",
                OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", OMP_NUM_THREADS="1")
     cmd = [sys.executable, "-m", "dolfinx_pearl", *map(str, args)]
     if ranks > 1:

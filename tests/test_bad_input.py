@@ -274,7 +274,7 @@ def test_refused_before_petsc_is_imported():
             "rc = cli.main(['run', 'tip-pearling', '--set', 'model.c0=nan'])\n"
             "assert rc == 2 and not {'petsc4py', 'mpi4py', 'dolfinx', 'gmsh'} & set(sys.modules)\n")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT,
-                   env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True)
+                   env=dict(os.environ), capture_output=True)
 
 
 # -- output folders: checked by rank 0 once MPI is up, still before anything is written ------
@@ -331,7 +331,7 @@ lock.abandon()
 assert not out.parent.exists()
 """
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT,
-                   env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True)
+                   env=dict(os.environ), capture_output=True)
     assert tree(tmp_path) == {}
 
 
@@ -403,7 +403,7 @@ def test_every_shipped_and_studied_setup_passes_the_guard():
 # -- the sweep ----------------------------------------------------------------------------
 
 def sweep(*args, cwd):
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env = dict(os.environ)
     return subprocess.run([sys.executable, "-m", "dolfinx_pearl.sweep", *map(str, args)],
                           capture_output=True, text=True, env=env, cwd=cwd, timeout=120)
 

@@ -23,7 +23,7 @@ def open_mpi_version():
 @pytest.mark.parametrize("grace", ["10", "0"], ids=["grace-10s", "grace-0s"])
 def test_sigterm_to_mpirun_interrupts_with_a_checkpoint(sphere_scene, tmp_path, grace):
     out = tmp_path / "run"
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
                OMPI_MCA_odls_base_sigkill_timeout=grace)
     proc = subprocess.Popen(["mpirun", "-n", "2", sys.executable, "-m", "dolfinx_pearl", "run", str(sphere_scene),
                              "--out", str(out), "--set", "time.t_end=1e6", "--set", "time.dt_max=0.5"],

@@ -19,7 +19,7 @@ WALL = "wall_s"
 
 
 def start(scene, out, *extra):
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env = dict(os.environ)
     return subprocess.Popen([sys.executable, "-m", "dolfinx_pearl", "run", str(scene), "--out", str(out),
                              *LONG, *extra], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -138,7 +138,7 @@ def test_restart_on_other_rank_counts_and_sigterm_under_mpirun(reference, tmp_pa
     scene, ref = reference
     out = tmp_path / "ranks"
     cli("run", scene, "--out", out, *LONG, "--set", "time.max_steps=15")
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
                OMPI_MCA_odls_base_sigkill_timeout="30")
     proc = subprocess.Popen(["mpirun", "-n", "2", "--oversubscribe", sys.executable, "-m", "dolfinx_pearl", "run",
                              "--restart", str(out), "--set", "time.max_steps=0"],

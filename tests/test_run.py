@@ -147,12 +147,10 @@ def test_sigterm_stops_at_a_step_boundary(sphere_scene, tmp_path):
     import subprocess
     import sys
     import time
-    from conftest import ROOT
     out = tmp_path / "term"
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-m", "dolfinx_pearl", "run", str(sphere_scene), "--out",
                              str(out), "--set", "time.t_end=1e9", "--set", "time.dt_max=0.5"],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while time.time() < deadline:
         if (out / "history.csv").exists() and len((out / "history.csv").read_text().splitlines()) > 4:

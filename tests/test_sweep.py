@@ -15,7 +15,7 @@ SHORT = ["--", "--set", "time.t_end=2", "--set", "output.progress=false"]
 
 
 def run_sweep(*args, check=None):
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
     p = subprocess.run([sys.executable, "-m", "dolfinx_pearl.sweep", *map(str, args)], capture_output=True,
                        text=True, env=env, cwd=ROOT, timeout=600)
     if check is not None:
@@ -66,7 +66,7 @@ def test_sigterm_to_the_sweep_interrupts_then_rerun_resumes(sphere_scene, tmp_pa
     out = tmp_path / "sw"
     args = [sphere_scene, "model.c0", "0.1", "--out", out, "--",
             "--set", "time.t_end=20", "--set", "time.dt_max=0.5"]
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env = dict(os.environ)
     proc = subprocess.Popen([sys.executable, "-m", "dolfinx_pearl.sweep", *map(str, args)], env=env, cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     hist = out / "model.c0=0.1" / "history.csv"
