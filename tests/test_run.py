@@ -142,7 +142,6 @@ def test_refuses_non_empty_output(sphere_scene, tmp_path):
 
 
 def test_sigterm_stops_at_a_step_boundary(sphere_scene, tmp_path):
-    import os
     import signal
     import subprocess
     import sys

@@ -20,17 +20,15 @@ import csv
 import json
 import os
 import pathlib
-import sys
 import time
 
 import numpy as np
 
+from dolfinx_pearl import scenes
+from dolfinx_pearl.fd_explicit import FDExplicit, bisect_dt_max
+
 HERE = pathlib.Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
-sys.path.insert(0, str(ROOT))
-
-from dolfinx_pearl import scenes  # noqa: E402
-from dolfinx_pearl.fd_explicit import FDExplicit, bisect_dt_max  # noqa: E402
 
 N_STEPS, RTOL = 3000, 0.01
 TUBE = ["geometry.radius=6", "geometry.length=30", "geometry.domain_length=40",

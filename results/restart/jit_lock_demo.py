@@ -16,7 +16,6 @@ import tempfile
 import time
 
 HERE = pathlib.Path(__file__).resolve().parent
-ROOT = HERE.parent.parent
 SNIPPET = """
 import sys, time
 from mpi4py import MPI
@@ -45,7 +44,7 @@ print("seconds", time.perf_counter() - t0)
 
 
 def attempt(cache, mode):
-    env = dict(os.environ, XDG_CACHE_HOME=str(cache), PYTHONPATH=str(ROOT))
+    env = dict(os.environ, XDG_CACHE_HOME=str(cache))
     t0 = time.perf_counter()
     p = subprocess.run([sys.executable, "-c", SNIPPET, mode], capture_output=True, text=True, env=env)
     last = (p.stderr.strip().splitlines() or [""])[-1]

@@ -6,24 +6,21 @@ A fold (turning point) of the branch phi(dt) through phi_n shows as an eigenvalu
 sign change of det J); past it the branch has no solution near the last one, and Newton from
 phi_n, or from any point of the branch, fails.  Writes fold.csv beside this file.
 
-    PYTHONPATH=. .venv/bin/python results/stability/fold.py [--set KEY=VALUE ...]
+    .venv/bin/python results/stability/fold.py [--set KEY=VALUE ...]
 """
 import argparse
 import csv
 import pathlib
-import sys
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from mpi4py import MPI
+
+from dolfinx_pearl import domain, run as R, scenes, stepper as S
+from dolfinx_pearl.model import MembraneModel
 
 HERE = pathlib.Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent.parent))
-
-from dolfinx_pearl import run as R, scenes, stepper as S  # noqa: E402
-from dolfinx_pearl import domain  # noqa: E402
-from dolfinx_pearl.model import MembraneModel  # noqa: E402
-from mpi4py import MPI  # noqa: E402
 
 
 def jacobian_info(problem):

@@ -6,7 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ./run.sh py list >/dev/null          # creates the venv on a fresh machine
-export PYTHONPATH="$PWD" OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
+export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
 export XDG_CACHE_HOME="${XDG_CACHE_HOME:-$PWD/.cache}"   # the tree's own form cache, as run.sh
 .venv/bin/python results/stability/stability.py "$@"
 # the fixed-dt rows on their own (stability_steppers.*, fixed_dt_energy_steppers.png): the same

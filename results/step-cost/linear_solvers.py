@@ -13,7 +13,6 @@ import sys
 import time
 
 HERE = pathlib.Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent.parent))
 
 import petsc4py  # noqa: E402
 

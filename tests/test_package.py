@@ -1,0 +1,54 @@
+"""The installed package: found from any working directory, `dolfinx-pearl` beside `python -m
+dolfinx_pearl`, geometry/ scripts still run on their own, and nothing edits sys.path."""
+import os
+import pathlib
+import re
+import subprocess
+import sys
+
+from conftest import ROOT, cli, summary
+
+
+def _outside_tree_env():
+    return {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+
+
+def test_console_command_and_module_agree_from_another_directory(tmp_path):
+    command = pathlib.Path(sys.executable).parent / "dolfinx-pearl"
+    assert command.is_file(), "dolfinx-pearl not installed beside the venv's python (run.sh installs it)"
+    via_module = subprocess.run([sys.executable, "-m", "dolfinx_pearl", "list"], cwd=tmp_path,
+                                env=_outside_tree_env(), capture_output=True, text=True)
+    via_command = subprocess.run([str(command), "list"], cwd=tmp_path, env=_outside_tree_env(),
+                                 capture_output=True, text=True)
+    assert via_module.returncode == 0 and via_command.returncode == 0, via_module.stderr + via_command.stderr
+    assert via_module.stdout == via_command.stdout
+    assert re.search(r"^tip-pearling\s", via_module.stdout, re.M)  # the scene TOMLs are found
+
+
+def test_run_from_another_directory_finds_geometry(tmp_path):
+    """A mesh is built (geometry/domains.py found by the package) with the cwd outside the tree."""
+    cli("run", "tip-pearling", "--out", tmp_path / "run", "--set", "geometry.radius=5",
+        "--set", "geometry.length=20", "--set", "geometry.domain_length=30",
+        "--set", "geometry.domain_radius=10", "--set", "mesh.h=1", "--set", "mesh.h_far=2",
+        "--set", "time.t_end=0", cwd=tmp_path)
+    s = summary(tmp_path / "run")
+    assert s["status"] == "completed" and s["unknowns_total"] > 0
+
+
+def test_geometry_script_runs_on_its_own(tmp_path):
+    p = subprocess.run([sys.executable, str(ROOT / "geometry" / "domains.py"), "--help"], cwd=tmp_path,
+                       capture_output=True, text=True)
+    assert p.returncode == 0 and "tube" in p.stdout, p.stderr
+
+
+def test_no_sys_path_or_pythonpath_edits_in_the_tree():
+    """The package is installed: no script or test puts the tree on sys.path by hand."""
+    edits = re.compile(r"sys\.path\.(insert|append)|PYTHONPATH=")
+    # owned by the run-output reader rewrite (issue 12), which replaces that script's reading
+    pending = {"results/sweep-c0/shape_diagram.py"}
+    offenders = [f"{f.relative_to(ROOT)}:{i}" for f in [*ROOT.glob("*.sh"), *ROOT.glob("results/**/*.py"),
+                                                        *ROOT.glob("results/**/*.sh"), *ROOT.glob("tests/*.py"),
+                                                        *ROOT.glob("dolfinx_pearl/**/*.py")]
+                 if f.name != "test_package.py" and str(f.relative_to(ROOT)) not in pending
+                 for i, line in enumerate(f.read_text().splitlines(), 1) if edits.search(line)]
+    assert offenders == []
