@@ -471,16 +471,17 @@ def to_toml(params):
         for k, v in values.items():
             if isinstance(v, dict):
                 continue
-            lines.append(f"{k} = {_toml_value(v)}")
+            lines.append(f"{k} = {toml_value(v)}")
         for k, v in values.items():
             if isinstance(v, dict):
                 lines.append(f"[{section}.{k}]")
-                lines.extend(f"{kk} = {_toml_value(vv)}" for kk, vv in v.items())
+                lines.extend(f"{kk} = {toml_value(vv)}" for kk, vv in v.items())
         lines.append("")
     return "\n".join(lines)
 
 
-def _toml_value(v):
+def toml_value(v):
+    """A Python value in TOML syntax (what `--set` takes, what `show` prints)."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
@@ -488,5 +489,5 @@ def _toml_value(v):
     if isinstance(v, float):
         return repr(v)
     if isinstance(v, list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     return str(v)

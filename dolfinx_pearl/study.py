@@ -1,0 +1,174 @@
+"""One study runner for the scripts under ``results/``: plan runs, skip finished ones, run the
+rest through the CLI, collect their summaries into rows and a CSV.
+
+    from dolfinx_pearl import study
+    args = study.arguments()                 # adds --dry-run to the script's command line
+    runs = [study.Run(f"r{r0:g}", "onset", {"geometry.radius": r0}, RUNS / f"r{r0:g}")
+            for r0 in (6.0, 10.0)]
+    rows = [dict(r0=d.summary["tube_radius"], n_pearls=d.summary["n_pearls"])
+            for d in study.run_all(runs)]
+    study.write_csv(HERE / "pearls.csv", rows)
+
+A run is ``[mpirun -n N] python -m dolfinx_pearl run SCENE --out DIR --overwrite --set K=V ...
+OPTIONS``.  It is skipped (``reuse``) when its folder holds a summary whose status is one of
+``reuse`` (completed by default), a ``scene.toml`` equal to what ``show SCENE --set ...`` resolves
+now, and the same extra options (PETSc's) in ``study.json``, which this module writes beside
+the run's own files: the command, exit code, process wall time and the tail of its output.
+``--dry-run`` prints each planned command (``#`` before the ones that would be skipped) and
+exits before anything runs.  No dolfinx, ufl, petsc4py or gmsh is imported here.
+"""
+import argparse
+import csv
+import dataclasses
+import json
+import os
+import pathlib
+import shlex
+import subprocess
+import sys
+import time
+
+from . import scenes
+
+# Open MPI refuses root unless told (4.1 and 5.0 alike) and more ranks than cores by default;
+# one thread per rank: the runs are timed.  The caller's environment wins.
+RUN_ENV = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
+           "OMPI_MCA_rmaps_base_oversubscribe": "1",
+           "PRTE_MCA_rmaps_default_mapping_policy": ":oversubscribe",
+           "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+STAMP = "study.json"
+TAIL = 4000  # characters of stdout/stderr kept in study.json
+DRY_RUN = False
+
+
+class StudyError(RuntimeError):
+    pass
+
+
+def set_items(sets):
+    """--set items 'key=value' from a list of such strings or a {key: Python value} dict."""
+    if isinstance(sets, dict):
+        return [f"{k}={scenes.toml_value(v)}" for k, v in sets.items()]
+    return [str(s) for s in sets]
+
+
+@dataclasses.dataclass
+class Run:
+    """One planned CLI run: ``name`` labels it, ``out`` is its folder."""
+    name: str
+    scene: str
+    sets: object = ()
+    out: pathlib.Path = None
+    ranks: int = 1
+    options: tuple = ()          # further CLI arguments after the --set's (PETSc options)
+    restart: bool = False        # ``run --restart OUT`` (the folder's scene; sets: the time keys)
+
+    def command(self):
+        py = [sys.executable, "-m", "dolfinx_pearl", "run"]
+        sets = [a for s in set_items(self.sets) for a in ("--set", s)]
+        if self.restart:
+            cmd = py + ["--restart", str(self.out)] + sets + list(self.options)
+        else:
+            cmd = py + [str(self.scene), "--out", str(self.out), "--overwrite"] + sets + list(self.options)
+        return (["mpirun", "-n", str(self.ranks)] if self.ranks > 1 else []) + cmd
+
+
+@dataclasses.dataclass
+class Done:
+    """A run's outcome: its summary (None if it wrote none) and how the process ended."""
+    run: Run
+    summary: dict
+    returncode: int
+    wall_process_s: float
+    stdout: str = ""
+    stderr: str = ""
+    skipped: bool = False
+
+
+def read_summary(out):
+    try:
+        return json.loads((pathlib.Path(out) / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _stamp(out):
+    try:
+        return json.loads((pathlib.Path(out) / STAMP).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def resolved_toml(run):
+    """The scene TOML that ``show`` resolves for this run now (what the run records)."""
+    cmd = [sys.executable, "-m", "dolfinx_pearl", "show", str(run.scene)] + \
+        [a for s in set_items(run.sets) for a in ("--set", s)]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        raise StudyError(f"{run.name}: {(p.stderr.strip().splitlines() or ['show failed'])[-1]}")
+    return p.stdout
+
+
+def finished(run, reuse=("completed",)):
+    """The run's earlier outcome if its folder holds one with the same parameters, else None."""
+    summary, stamp = read_summary(run.out), _stamp(run.out)
+    if run.restart or summary is None or stamp is None or summary.get("status") not in reuse:
+        return None
+    try:
+        recorded = (pathlib.Path(run.out) / "scene.toml").read_text()
+    except OSError:
+        return None
+    if stamp.get("options") != [str(o) for o in run.options] or recorded != resolved_toml(run):
+        return None
+    return Done(run, summary, stamp["returncode"], stamp["wall_process_s"], stamp.get("stdout", ""),
+                stamp.get("stderr", ""), skipped=True)
+
+
+def execute(run, capture=True, ok=(0,)):
+    """Run it now; a returncode outside ``ok`` (None: any) raises StudyError with the last error line."""
+    cmd = run.command()
+    print(shlex.join(cmd), flush=True)
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, env={**RUN_ENV, **os.environ}, text=True,
+                       stdout=subprocess.PIPE if capture else None, stderr=subprocess.PIPE if capture else None)
+    wall = time.perf_counter() - t0
+    stdout, stderr = (p.stdout or "")[-TAIL:], (p.stderr or "")[-TAIL:]
+    if ok is not None and p.returncode not in ok:
+        last = (stderr.strip().splitlines() or [f"exit {p.returncode}"])[-1]
+        raise StudyError(f"{run.name}: exit {p.returncode}: {last}")
+    summary = read_summary(run.out)
+    if summary is not None:  # the CLI made the folder: note what made it, for the next reuse
+        (pathlib.Path(run.out) / STAMP).write_text(json.dumps(
+            {"command": cmd, "options": [str(o) for o in run.options], "returncode": p.returncode,
+             "wall_process_s": wall, "stdout": stdout, "stderr": stderr}, indent=1) + "\n")
+    return Done(run, summary, p.returncode, wall, stdout, stderr)
+
+
+def run_all(runs, reuse=("completed",), capture=True, ok=(0,)):
+    """Each run's Done, in order: earlier outcomes reused (``reuse``: statuses that count as
+    finished; () runs everything afresh), the rest run one after the other."""
+    runs = list(runs)
+    if DRY_RUN:
+        for run in runs:
+            print(("# " if reuse and finished(run, reuse) else "") + shlex.join(run.command()))
+        raise SystemExit(0)
+    return [(reuse and finished(run, reuse)) or execute(run, capture, ok) for run in runs]
+
+
+def arguments(parser=None, argv=None):
+    """Parse the study script's command line with ``--dry-run`` added (sets DRY_RUN)."""
+    global DRY_RUN
+    parser = parser or argparse.ArgumentParser()
+    parser.add_argument("--dry-run", action="store_true",
+                        help="print the planned commands ('#': finished, would be skipped) and exit")
+    args = parser.parse_args(argv)
+    DRY_RUN = args.dry_run
+    return args
+
+
+def write_csv(path, rows, columns=None):
+    """rows (dicts) as CSV; columns default to the first row's keys."""
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(columns or rows[0]))
+        w.writeheader()
+        w.writerows(rows)
