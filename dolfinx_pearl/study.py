@@ -13,7 +13,7 @@ A run is ``[mpirun -n N] python -m dolfinx_pearl run SCENE --out DIR --overwrite
 OPTIONS``.  It is skipped (``reuse``) when its folder holds a summary whose status is one of
 ``reuse`` (completed by default), a ``scene.toml`` equal to what ``show SCENE --set ...`` resolves
 now, and the same extra options (PETSc's) in ``study.json``, which this module writes beside
-the run's own files: the command, exit code, process wall time and the tail of its output.
+the run's own files: the command, exit code, process wall time and its output.
 ``--dry-run`` prints each planned command (``#`` before the ones that would be skipped) and
 exits before anything runs.  No dolfinx, ufl, petsc4py or gmsh is imported here.
 """
@@ -37,7 +37,6 @@ RUN_ENV = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
            "PRTE_MCA_rmaps_default_mapping_policy": ":oversubscribe",
            "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
 STAMP = "study.json"
-TAIL = 4000  # characters of stdout/stderr kept in study.json
 DRY_RUN = False
 
 
@@ -111,9 +110,12 @@ def resolved_toml(run):
 
 def finished(run, reuse=("completed",)):
     """The run's earlier outcome if its folder holds one with the same parameters, else None."""
-    summary, stamp = read_summary(run.out), _stamp(run.out)
-    if run.restart or summary is None or stamp is None or summary.get("status") not in reuse:
+    summary = read_summary(run.out)
+    if run.restart or summary is None or summary.get("status") not in reuse:
         return None
+    # a folder from before this module (no stamp) had no extra options
+    stamp = _stamp(run.out) or {"options": [], "wall_process_s": None,
+                                "returncode": {"completed": 0, "failed": 1}.get(summary["status"])}
     try:
         recorded = (pathlib.Path(run.out) / "scene.toml").read_text()
     except OSError:
@@ -132,7 +134,7 @@ def execute(run, capture=True, ok=(0,)):
     p = subprocess.run(cmd, env={**RUN_ENV, **os.environ}, text=True,
                        stdout=subprocess.PIPE if capture else None, stderr=subprocess.PIPE if capture else None)
     wall = time.perf_counter() - t0
-    stdout, stderr = (p.stdout or "")[-TAIL:], (p.stderr or "")[-TAIL:]
+    stdout, stderr = p.stdout or "", p.stderr or ""
     if ok is not None and p.returncode not in ok:
         last = (stderr.strip().splitlines() or [f"exit {p.returncode}"])[-1]
         raise StudyError(f"{run.name}: exit {p.returncode}: {last}")
@@ -145,14 +147,17 @@ def execute(run, capture=True, ok=(0,)):
 
 
 def run_all(runs, reuse=("completed",), capture=True, ok=(0,)):
-    """Each run's Done, in order: earlier outcomes reused (``reuse``: statuses that count as
-    finished; () runs everything afresh), the rest run one after the other."""
+    """Each run's Done, in order: earlier outcomes reused (``reuse``: the statuses that count as
+    finished, () to run everything afresh, or a function of the Run giving them), the rest run
+    one after the other."""
     runs = list(runs)
+    statuses = reuse if callable(reuse) else (lambda run: reuse)
+    earlier = [finished(run, statuses(run)) if statuses(run) else None for run in runs]
     if DRY_RUN:
-        for run in runs:
-            print(("# " if reuse and finished(run, reuse) else "") + shlex.join(run.command()))
+        for run, done in zip(runs, earlier):
+            print(("# " if done else "") + shlex.join(run.command()))
         raise SystemExit(0)
-    return [(reuse and finished(run, reuse)) or execute(run, capture, ok) for run in runs]
+    return [done or execute(run, capture, ok) for run, done in zip(runs, earlier)]
 
 
 def arguments(parser=None, argv=None):

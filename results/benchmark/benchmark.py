@@ -10,28 +10,24 @@ import json
 import os
 import pathlib
 import shutil
-import subprocess
-import sys
 import time
 
+from dolfinx_pearl import study
+
 HERE = pathlib.Path(__file__).resolve().parent
-ROOT = HERE.parent.parent
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--ranks", type=int, default=2)
     ap.add_argument("--set", action="append", default=[])
-    a = ap.parse_args()
+    a = study.arguments(ap)
     out = HERE / "run"
-    cmd = ["mpirun", "-n", str(a.ranks), sys.executable, "-m", "dolfinx_pearl", "run",
-           "tip-pearling", "--out", str(out), "--overwrite", "--set", "output.progress=false"]
-    for s in a.set:
-        cmd += ["--set", s]
+    run = study.Run("benchmark", "tip-pearling", ["output.progress=false"] + a.set, out, ranks=a.ranks)
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    s = study.run_all([run], reuse=(), capture=False)[0].summary  # a benchmark always runs
     wall = time.perf_counter() - t0
-    s = json.loads((out / "summary.json").read_text())
+    cmd = run.command()
     result = {"command": " ".join(["mpirun", "-n", str(a.ranks), "python", "-m", "dolfinx_pearl"] +
                                   [x for x in cmd[cmd.index("tip-pearling"):] if x not in (str(out), "--out")]),
               "wall_s_process": wall, "wall_s_run": s["wall_s"], "status": s["status"],

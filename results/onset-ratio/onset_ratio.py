@@ -6,48 +6,35 @@ The onset scene (C0 lambda = 0.48, reservoir base) on tubes of radius r0 in {6, 
 h = eps and h = eps/2 (and h = eps/4 for r0 = 6), domain 200 x 40 scaled with r0/15, run to t_end = 3e6 (r0/15)^4 (the
 shape-relaxation time grows like r0^4 at fixed eps).  Writes onset_ratio.csv, onset_ratio.png.
 """
-import csv
-import json
-import os
 import pathlib
-import subprocess
-import sys
+
+from dolfinx_pearl import study
 
 HERE = pathlib.Path(__file__).resolve().parent
-ROOT = HERE.parent.parent
+RUNS = HERE.parent / "runs" / "onset-ratio"
+CASES = [(6.0, 1.0), (6.0, 0.5), (6.0, 0.25), (10.0, 1.0), (10.0, 0.5), (15.0, 1.0), (15.0, 0.5)]
 
 
-def run(r0, h):
+def plan(r0, h):
     s = r0 / 15.0
-    out = ROOT / "results" / "runs" / "onset-ratio" / f"r{r0:g}-h{h:g}"
-    sets = [f"geometry.radius={r0}", f"geometry.length={170 * s}", f"geometry.domain_length={200 * s}",
-            f"geometry.domain_radius={max(40 * s, r0 + 10)}", f"mesh.h={h}", f"time.t_end={3e6 * s ** 4}",
-            "output.progress=false"]
-    cmd = [sys.executable, "-m", "dolfinx_pearl", "run", "onset", "--out", str(out),
-           "--overwrite"] + [a for x in sets for a in ("--set", x)]
-    done = out / "summary.json"
-    if done.exists() and json.loads(done.read_text()).get("status") == "completed":
-        return json.loads(done.read_text())  # an interrupted study picks up where it stopped
-    print(" ".join(cmd), flush=True)
-    subprocess.run(cmd, check=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
-    return json.loads(done.read_text())
+    return study.Run(f"r{r0:g}-h{h:g}", "onset", [
+        f"geometry.radius={r0}", f"geometry.length={170 * s}", f"geometry.domain_length={200 * s}",
+        f"geometry.domain_radius={max(40 * s, r0 + 10)}", f"mesh.h={h}", f"time.t_end={3e6 * s ** 4}",
+        "output.progress=false"], RUNS / f"r{r0:g}-h{h:g}")
 
 
 def main():
+    study.arguments()
     rows = []
-    for r0, hs in ((6.0, (1.0, 0.5, 0.25)), (10.0, (1.0, 0.5)), (15.0, (1.0, 0.5))):
-        for h in hs:
-            s = run(r0, h)
-            rows.append(dict(r0_over_eps=r0, h_over_eps=h, t_end=s["t"], n_pearls=s["n_pearls"],
-                             first_pearl_radius=s["pearls"][0][1] if s["pearls"] else None,
-                             first_neck_radius=s["necks"][0][1] if s["necks"] else None,
-                             ratio=s["first_pearl_neck_ratio"], connected=s["connected"],
-                             unknowns=s["unknowns_total"], wall_s=s["wall_s"]))
-            print(rows[-1], flush=True)
-            with open(HERE / "onset_ratio.csv", "w", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=list(rows[0]))
-                w.writeheader()
-                w.writerows(rows)
+    for (r0, h), done in zip(CASES, study.run_all(plan(*case) for case in CASES)):
+        s = done.summary  # an interrupted study picks up where it stopped: finished runs are kept
+        rows.append(dict(r0_over_eps=r0, h_over_eps=h, t_end=s["t"], n_pearls=s["n_pearls"],
+                         first_pearl_radius=s["pearls"][0][1] if s["pearls"] else None,
+                         first_neck_radius=s["necks"][0][1] if s["necks"] else None,
+                         ratio=s["first_pearl_neck_ratio"], connected=s["connected"],
+                         unknowns=s["unknowns_total"], wall_s=s["wall_s"]))
+        print(rows[-1], flush=True)
+    study.write_csv(HERE / "onset_ratio.csv", rows)
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

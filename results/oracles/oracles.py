@@ -7,59 +7,50 @@ structured and on the graded unstructured mesh, starting from the sampled tanh p
 Writes oracles.csv and oracles.png here.
 Run: ./run.sh py --help >/dev/null && .venv/bin/python results/oracles/oracles.py
 """
-import csv
-import json
+import itertools
 import math
-import os
 import pathlib
-import subprocess
-import sys
 import tempfile
 
+from dolfinx_pearl import study
+
 HERE = pathlib.Path(__file__).resolve().parent
-ROOT = HERE.parent.parent
+# shape, structured mesh, initial.relax, h / eps, eps: the CSV's row order
+GRID = list(itertools.product(("sphere", "tube"), (True, False), (0.0, 5.0), (1.0, 0.5, 0.25),
+                              (2.0, 1.0, 0.5)))
 
 
-def energy(shape, eps, h_ratio, structured, relax):
-    with tempfile.TemporaryDirectory() as tmp:
-        if shape == "sphere":
-            R, half = 10.0, 10.0 + 5 * eps
-            sets = ["geometry.shape=sphere", f"geometry.radius={R}", f"geometry.domain_length={2 * half}",
-                    f"geometry.domain_radius={half}", "model.c0=0.1"]
-            oracle = 8 * math.pi * (1 - 0.1 * R / 2) ** 2
-        else:
-            sets = ["geometry.cap=false", "geometry.radius=10", "geometry.domain_length=10",
-                    f"geometry.domain_radius={10 + 5 * eps}", "model.c0=0.0"]
-            oracle = math.pi * 10 / 10
-        sets += ["boundary.base=closed", f"model.eps={eps}", f"mesh.h={h_ratio * eps}",
-                 f"mesh.h_far={max(1.0, h_ratio * eps)}", f"mesh.structured={str(structured).lower()}",
-                 f"initial.relax={relax}", "time.t_end=0"]
-        cmd = [sys.executable, "-m", "dolfinx_pearl", "run", "tip-pearling", "--out", tmp, "--overwrite"]
-        for s in sets:
-            cmd += ["--set", s]
-        subprocess.run(cmd, check=True, cwd=ROOT, capture_output=True,
-                       env=dict(os.environ, PYTHONPATH=str(ROOT)))
-        s = json.loads((pathlib.Path(tmp) / "summary.json").read_text())
-        return s["energy_helfrich"], oracle, s["unknowns_total"]
+def oracle(shape):
+    return 8 * math.pi * (1 - 0.1 * 10.0 / 2) ** 2 if shape == "sphere" else math.pi * 10 / 10
+
+
+def plan(shape, structured, relax, h_ratio, eps, out):
+    if shape == "sphere":
+        R, half = 10.0, 10.0 + 5 * eps
+        sets = ["geometry.shape=sphere", f"geometry.radius={R}", f"geometry.domain_length={2 * half}",
+                f"geometry.domain_radius={half}", "model.c0=0.1"]
+    else:
+        sets = ["geometry.cap=false", "geometry.radius=10", "geometry.domain_length=10",
+                f"geometry.domain_radius={10 + 5 * eps}", "model.c0=0.0"]
+    sets += ["boundary.base=closed", f"model.eps={eps}", f"mesh.h={h_ratio * eps}",
+             f"mesh.h_far={max(1.0, h_ratio * eps)}", f"mesh.structured={str(structured).lower()}",
+             f"initial.relax={relax}", "time.t_end=0"]
+    return study.Run(out.name, "tip-pearling", sets, out)
 
 
 def main():
+    study.arguments()
+    with tempfile.TemporaryDirectory() as tmp:  # the runs' folders are not kept
+        done = study.run_all(plan(*case, pathlib.Path(tmp) / str(i)) for i, case in enumerate(GRID))
     rows = []
-    for shape in ("sphere", "tube"):
-        for structured in (True, False):
-            for relax in (0.0, 5.0):
-                for h_ratio in (1.0, 0.5, 0.25):
-                    for eps in (2.0, 1.0, 0.5):
-                        e, oracle, n = energy(shape, eps, h_ratio, structured, relax)
-                        rows.append(dict(shape=shape, mesh="structured" if structured else "graded",
-                                         initial="relaxed" if relax else "sampled",
-                                         h_over_eps=h_ratio, eps_over_R=eps / 10, energy=e,
-                                         oracle=oracle, rel_error=e / oracle - 1, unknowns=n))
-                        print(rows[-1], flush=True)
-    with open(HERE / "oracles.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    for (shape, structured, relax, h_ratio, eps), d in zip(GRID, done):
+        e = d.summary["energy_helfrich"]
+        rows.append(dict(shape=shape, mesh="structured" if structured else "graded",
+                         initial="relaxed" if relax else "sampled", h_over_eps=h_ratio, eps_over_R=eps / 10,
+                         energy=e, oracle=oracle(shape), rel_error=e / oracle(shape) - 1,
+                         unknowns=d.summary["unknowns_total"]))
+        print(rows[-1], flush=True)
+    study.write_csv(HERE / "oracles.csv", rows)
     lines = ["| shape | mesh | initial | h/eps | eps/R = 0.2 | 0.1 | 0.05 |", "|---|---|---|---|---|---|---|"]
     for i in range(0, len(rows), 3):
         r = rows[i]

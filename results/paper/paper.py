@@ -12,15 +12,13 @@ stored as tip-pearling@h1).
 """
 import argparse
 import json
-import os
 import pathlib
 import shutil
-import subprocess
-import sys
+
+from dolfinx_pearl import study
 
 HERE = pathlib.Path(__file__).resolve().parent
-ROOT = HERE.parent.parent
-RUNS = ROOT / "results" / "runs" / "paper"
+RUNS = HERE.parent / "runs" / "paper"
 SCENES = ["energetics", "onset", "tip-pearling", "inhomogeneous"]
 KEEP = ["status", "steps", "t", "wall_s", "ranks", "unknowns_total", "peak_memory_mb",
         "energy_helfrich_initial", "energy_helfrich", "volume_drift", "area_drift", "rejected_steps",
@@ -30,31 +28,26 @@ KEEP = ["status", "steps", "t", "wall_s", "ranks", "unknowns_total", "peak_memor
         "critical_c0_continuum_exact", "config_at_critical"]
 
 
-def run(scene, sets, ranks):
+def plan(scene, sets, ranks):
     tag = scene + "".join(f"@{s.split('=')[0].split('.')[-1]}{s.split('=')[1]}" for s in sets)
-    out = RUNS / tag
-    cmd = [sys.executable, "-m", "dolfinx_pearl", "run", scene, "--out", str(out), "--overwrite"]
-    for s in sets:
-        cmd += ["--set", s]
-    if scene != "energetics" and ranks > 1:
-        cmd = ["mpirun", "-n", str(ranks)] + cmd
-    print(" ".join(cmd), flush=True)
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OMPI_ALLOW_RUN_AS_ROOT="1",
-               OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", OMPI_MCA_rmaps_base_oversubscribe="1")
-    subprocess.run(cmd, check=False, cwd=ROOT, env=env)
-    dest = HERE / tag
+    return study.Run(tag, scene, sets, RUNS / tag, ranks=ranks if scene != "energetics" else 1)
+
+
+def keep(done):
+    """The small outputs of a finished run (summary subset, PNGs, CSVs) into results/paper/<tag>/."""
+    run, s = done.run, done.summary
+    dest = HERE / run.name
     dest.mkdir(exist_ok=True)
-    s = json.loads((out / "summary.json").read_text())
     small = {k: s[k] for k in KEEP if k in s}
-    small["command"] = " ".join(["./run.sh", "mpi", str(ranks)] if scene != "energetics" else ["./run.sh", "py"]) \
-        + f" run {scene}" + "".join(f" --set {x}" for x in sets)
+    small["command"] = " ".join(["./run.sh", "mpi", str(run.ranks)] if run.ranks > 1 else ["./run.sh", "py"]) \
+        + f" run {run.scene}" + "".join(f" --set {x}" for x in run.sets)
     small["mesh_h"] = s.get("parameters", {}).get("mesh", {}).get("h")
     (dest / "summary.json").write_text(json.dumps(small, indent=1))
-    for f in out.iterdir():
+    for f in run.out.iterdir():
         if f.suffix in (".png", ".csv") and f.name != "history.csv":
             shutil.copy(f, dest / f.name)
-    if (out / "history.csv").exists():
-        shutil.copy(out / "history.csv", dest / "history.csv")
+    if (run.out / "history.csv").exists():
+        shutil.copy(run.out / "history.csv", dest / "history.csv")
 
 
 def fmt(x, spec=".3g"):
@@ -96,10 +89,10 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("scenes", nargs="*", default=SCENES)
     ap.add_argument("--ranks", type=int, default=2)
-    a = ap.parse_args()
-    for item in a.scenes:
-        scene, *sets = item.split(":")
-        run(scene, sets, a.ranks)
+    a = study.arguments(ap)
+    runs = [plan(scene, sets, a.ranks) for scene, *sets in (item.split(":") for item in a.scenes)]
+    for done in study.run_all(runs, reuse=(), capture=False, ok=None):  # a failed run is a result too
+        keep(done)
     table()
 
 

@@ -11,21 +11,13 @@ Writes checkpoint_cost.json and checkpoint_cost.md here.
 """
 import csv
 import json
-import os
 import pathlib
 import shutil
-import subprocess
-import sys
+
+from dolfinx_pearl import study
 
 HERE = pathlib.Path(__file__).resolve().parent
-ROOT = HERE.parent.parent
-SCENE = ["tip-pearling", "--set", "mesh.h=1.0", "--set", "time.t_end=3e5", "--set", "output.progress=false"]
-
-
-def cli(*args):
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    subprocess.run([sys.executable, "-m", "dolfinx_pearl", *map(str, args)], check=True, env=env, cwd=ROOT,
-                   stdout=subprocess.DEVNULL)
+SETS = ["mesh.h=1.0", "time.t_end=3e5", "output.progress=false"]
 
 
 def rows(out):
@@ -34,13 +26,17 @@ def rows(out):
 
 
 def main():
+    args = study.arguments()
     work = HERE / "runs"
-    shutil.rmtree(work, ignore_errors=True)
-    cli("run", *SCENE, "--out", work / "every")
-    cli("run", *SCENE, "--set", "checkpoint.every=0", "--out", work / "end")
-    cli("run", *SCENE, "--set", "time.max_steps=15", "--out", work / "resumed")
-    cli("run", "--restart", work / "resumed", "--set", "time.max_steps=0")
-    s = {k: json.loads((work / k / "summary.json").read_text()) for k in ("every", "end", "resumed")}
+    if not args.dry_run:
+        shutil.rmtree(work, ignore_errors=True)
+    done = study.run_all([
+        study.Run("every", "tip-pearling", SETS, work / "every"),
+        study.Run("end", "tip-pearling", SETS + ["checkpoint.every=0"], work / "end"),
+        study.Run("resumed", "tip-pearling", SETS + ["time.max_steps=15"], work / "resumed"),
+        study.Run("resumed", "tip-pearling", ["time.max_steps=0"], work / "resumed", restart=True)],
+        reuse=())  # a fresh set, timed side by side
+    s = {d.run.name: d.summary for d in done}  # "resumed": the summary after the restart
     a, b = rows(work / "every"), rows(work / "resumed")
     worst = {}
     for col in a[0]:

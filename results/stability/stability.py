@@ -26,20 +26,14 @@ import argparse
 import csv
 import json
 import math
-import os
 import pathlib
 import re
-import subprocess
-import sys
-import time
 
 import numpy as np
 
-HERE = pathlib.Path(__file__).resolve().parent
-ROOT = HERE.parent.parent
-sys.path.insert(0, str(ROOT))
+from dolfinx_pearl import scenes, study
 
-from dolfinx_pearl import scenes  # noqa: E402
+HERE = pathlib.Path(__file__).resolve().parent
 
 SCENE = HERE / "scene.toml"
 RUNS = HERE / "runs"   # run folders (HDF5: not committed)
@@ -131,32 +125,19 @@ def scheme_keys(case):
     return keys
 
 
-# -- one run --------------------------------------------------------------------------------
-def run_case(case, reuse):
-    out = RUNS / case["name"]
+# -- one run ---------------------------------------------------------------------------------
+def plan(case):
     keys = {"output.every": 1, "output.progress": True}
     keys.update(case["sets"])
     keys.update(scheme_keys(case))
-    args = [f"{k}={scenes._toml_value(v)}" for k, v in keys.items()]
-    stamp = out / "args.json"
-    if reuse and stamp.exists() and json.loads(stamp.read_text()) == args \
-            and (out / "process.json").exists():
-        return out, json.loads((out / "process.json").read_text())
-    cmd = [sys.executable, "-m", "dolfinx_pearl", "run", str(SCENE), "--out", str(out),
-           "--overwrite"]
-    for a in args:
-        cmd += ["--set", a]
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
-    proc_info = dict(returncode=proc.returncode, wall_process_s=time.perf_counter() - t0,
-                     stdout_tail=proc.stdout[-4000:], stderr_tail=proc.stderr[-4000:],
-                     dt_rejected=[float(m) for m in
-                                  re.findall(r"rejected at dt=([0-9.eE+-]+)", proc.stdout)])
-    out.mkdir(parents=True, exist_ok=True)
-    stamp.write_text(json.dumps(args))
-    (out / "process.json").write_text(json.dumps(proc_info, indent=1))
-    return out, proc_info
+    return study.Run(case["name"], str(SCENE), keys, RUNS / case["name"])
+
+
+def process(done):
+    """How the case's process ended (record's input), rejected dts from its progress lines."""
+    return dict(returncode=done.returncode, wall_process_s=done.wall_process_s,
+                stdout_tail=done.stdout[-4000:], stderr_tail=done.stderr[-4000:],
+                dt_rejected=[float(m) for m in re.findall(r"rejected at dt=([0-9.eE+-]+)", done.stdout)])
 
 
 def _finite_csv(path):
@@ -346,23 +327,25 @@ def main(argv=None):
     ap.add_argument("--list", action="store_true", help="print the case names and exit")
     ap.add_argument("--groups", nargs="*", help="only the cases whose group starts with one of these")
     ap.add_argument("--tag", default="", help="suffix of the output files (stability<tag>.csv ...)")
-    a = ap.parse_args(argv)
+    a = study.arguments(ap, argv)
     if a.list:
         for c in CASES:
             print(c["name"], c["group"], c["sets"])
         return
+    cases = [c for c in CASES if not a.groups or any(c["group"].startswith(g) for g in a.groups)]
+    runnable = [plan(c) for c in cases if scheme_keys(c) is not None]
+
+    def reuse(run):  # failed runs are results too; refused ones (nothing written) run again
+        return ("completed", "failed") if a.reuse or (a.only is not None and run.name not in a.only) else ()
+    done = {d.run.name: d for d in study.run_all(runnable, reuse=reuse, ok=None)}
     rows = []
-    for case in CASES:
-        if a.groups and not any(case["group"].startswith(g) for g in a.groups):
-            continue
+    for case in cases:
         if scheme_keys(case) is None:
             rows.append(dict(name=case["name"], group=case["group"], scheme=case["scheme"],
                              dt_fixed=case.get("fixed_dt", ""),
                              status="skipped: time.scheme not in this checkout"))
             continue
-        reuse = a.reuse or (a.only is not None and case["name"] not in a.only)
-        out, proc = run_case(case, reuse)
-        row = record(case, out, proc)
+        row = record(case, RUNS / case["name"], process(done[case["name"]]))
         rows.append(row)
         print(f"{row['name']:26s} {row['status']:10s} t={fmt(row.get('t_reached'))} "
               f"Emono={row.get('energy_monotone')} over={fmt(row.get('phi_overshoot'))} "

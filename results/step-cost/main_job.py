@@ -8,15 +8,11 @@ committed), and writes main_job.csv: wall time, steps, rejected steps, Newton it
 factorisations (Jacobian assemblies, the initial relaxation and rejected attempts included),
 final energy and pearls.
 """
-import csv
-import json
-import os
 import pathlib
-import subprocess
-import sys
+
+from dolfinx_pearl import study
 
 HERE = pathlib.Path(__file__).resolve().parent
-ROOT = HERE.parent.parent
 
 CONFIGS = {
     "defaults": [],   # backward Euler, dt from Newton counts, fresh LU every iteration
@@ -25,28 +21,19 @@ CONFIGS = {
 
 
 def main():
+    study.arguments()
+    runs = [study.Run(name, "tip-pearling", ["output.progress=false"] + sets, HERE / "runs" / f"main-{name}",
+                      ranks=2) for name, sets in CONFIGS.items()]
     rows = []
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OMPI_ALLOW_RUN_AS_ROOT="1",
-               OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", OMPI_MCA_rmaps_base_oversubscribe="1")
-    for name, sets in CONFIGS.items():
-        out = HERE / "runs" / f"main-{name}"
-        cmd = ["mpirun", "-n", "2", sys.executable, "-m", "dolfinx_pearl", "run", "tip-pearling",
-               "--out", str(out), "--overwrite", "--set", "output.progress=false"]
-        for s in sets:
-            cmd += ["--set", s]
-        print(" ".join(cmd), flush=True)
-        subprocess.run(cmd, check=True, cwd=ROOT, env=env)
-        s = json.loads((out / "summary.json").read_text())
+    for (name, sets), d in zip(CONFIGS.items(), study.run_all(runs, reuse=(), capture=False)):
+        s = d.summary  # timed side by side: every configuration is run afresh
         rows.append(dict(config=name, keys=" ".join(sets), status=s["status"], wall_s=round(s["wall_s"], 1),
                          steps=s["steps"], rejected_steps=s["rejected_steps"],
                          newton_its=s["newton_its_total"], lu_factorisations=s["jacobian_assemblies"],
                          energy_final=s["energy_helfrich"], n_pearls=s["n_pearls"],
                          min_neck=s["min_neck_radius"]))
         print(rows[-1], flush=True)
-    with open(HERE / "main_job.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    study.write_csv(HERE / "main_job.csv", rows)
 
 
 if __name__ == "__main__":

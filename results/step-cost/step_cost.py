@@ -15,15 +15,14 @@
 -> step_cost.csv, step_cost.png, step_cost.json.  README.md quotes the numbers.
 """
 import argparse
-import csv
 import json
-import os
 import pathlib
 import subprocess
 import sys
 
+from dolfinx_pearl import study
+
 HERE = pathlib.Path(__file__).resolve().parent
-ROOT = HERE.parent.parent
 RUNS = HERE / "runs"
 BASE = ["--set", "time.t_end=3e5", "--set", "output.every=100000", "--set", "output.progress=false"]
 COARSE = ["--set", "mesh.h=1.0"]  # 22 059 unknowns: for the configurations too slow at h = 0.5
@@ -81,13 +80,12 @@ TIMING_KEYS = ["residual_assembly", "jacobian_assembly", "lu_numeric", "lu_symbo
                "triangular_solves", "snes_other"]
 
 
-def run_config(name, extra):
-    out = RUNS / name
-    cmd = [sys.executable, "-m", "dolfinx_pearl", "run", "tip-pearling", "--out", str(out),
-           "--overwrite"] + BASE + extra
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
-    print(" ".join(cmd[2:]), flush=True)
-    subprocess.run(cmd, check=True, cwd=ROOT, env=env, stdout=subprocess.DEVNULL)
+def plan(name, extra):
+    """extra: --set pairs and PETSc options, as the CLI takes them."""
+    args = BASE + extra
+    sets = [args[i + 1] for i in range(len(args) - 1) if args[i] == "--set"]
+    options = [a for i, a in enumerate(args) if a != "--set" and (i == 0 or args[i - 1] != "--set")]
+    return study.Run(name, "tip-pearling", sets, RUNS / name, options=options)
 
 
 def final_phi(name):
@@ -165,21 +163,17 @@ def main():
     ap.add_argument("--only", default="", help="comma-separated configurations to (re)run")
     ap.add_argument("--report", action="store_true", help="only collect existing runs")
     ap.add_argument("--skip-linear", action="store_true")
-    a = ap.parse_args()
+    a = study.arguments(ap)
     names = list(CONFIGS)
     todo = a.only.split(",") if a.only else names
     if not a.report:
-        if not a.skip_linear and not a.only:
-            subprocess.run([sys.executable, str(HERE / "linear_solvers.py")], check=True, cwd=ROOT,
-                           env=dict(os.environ, PYTHONPATH=str(ROOT)))
-        for name in todo:
-            run_config(name, CONFIGS[name][1])
+        if not a.skip_linear and not a.only and not a.dry_run:
+            subprocess.run([sys.executable, str(HERE / "linear_solvers.py")], check=True)
+        # the configurations are timed side by side: each is run afresh
+        study.run_all([plan(name, CONFIGS[name][1]) for name in todo], reuse=())
     done = [n for n in names if (RUNS / n / "summary.json").exists()]
     rows = collect(done)
-    with open(HERE / "step_cost.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    study.write_csv(HERE / "step_cost.csv", rows)
     (HERE / "step_cost.json").write_text(json.dumps({"scene": "tip-pearling " + " ".join(BASE),
                                                      "configs": {k: [v[0], v[1]] for k, v in CONFIGS.items()},
                                                      "rows": rows}, indent=2) + "\n")

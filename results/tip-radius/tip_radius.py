@@ -8,15 +8,12 @@ matter), serial, into results/runs/tip-radius/<case>/ (not committed; a finished
 and not re-run).  Writes tip_radius.csv and tip_radius.png (pearl count against time).
 """
 import csv
-import json
-import os
 import pathlib
-import subprocess
-import sys
+
+from dolfinx_pearl import study
 
 HERE = pathlib.Path(__file__).resolve().parent
-ROOT = HERE.parent.parent
-RUNS = ROOT / "results" / "runs" / "tip-radius"
+RUNS = HERE.parent / "runs" / "tip-radius"
 
 # case: (r0, tube length, h, base, extra --set keys, t_end)
 CASES = {
@@ -31,25 +28,18 @@ CASES = {
 }
 
 
-def run(name, r0, length, h, base, extra, t_end):
-    out = RUNS / name
-    done = out / "summary.json"
-    if done.exists() and json.loads(done.read_text()).get("status") == "completed":
-        return json.loads(done.read_text())
-    sets = [f"geometry.radius={r0}", f"geometry.length={length}", "geometry.domain_length=200",
-            "geometry.domain_radius=40", f"mesh.h={h}", f'boundary.base="{base}"',
-            f"time.t_end={t_end}", "output.progress=false"] + extra
-    cmd = [sys.executable, "-m", "dolfinx_pearl", "run", "tip-pearling", "--out", str(out),
-           "--overwrite"] + [a for x in sets for a in ("--set", x)]
-    print(" ".join(cmd), flush=True)
-    subprocess.run(cmd, check=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
-    return json.loads(done.read_text())
+def plan(name, r0, length, h, base, extra, t_end):
+    return study.Run(name, "tip-pearling", [
+        f"geometry.radius={r0}", f"geometry.length={length}", "geometry.domain_length=200",
+        "geometry.domain_radius=40", f"mesh.h={h}", f'boundary.base="{base}"', f"time.t_end={t_end}",
+        "output.progress=false"] + extra, RUNS / name)
 
 
 def main():
+    study.arguments()
     rows = []
-    for name, case in CASES.items():
-        s = run(name, *case)
+    for (name, case), done in zip(CASES.items(), study.run_all(plan(n, *c) for n, c in CASES.items())):
+        s = done.summary
         r0, length, h, base, extra, _ = case
         appeared = s["pearl_order"]["appeared"]
         rows.append(dict(case=name, r0=r0, tube_length=length, h=h, base=base,
@@ -61,10 +51,7 @@ def main():
                          appeared_distance_from_tip=" ".join(f"{a[2]:.0f}" for a in appeared),
                          steps=s["steps"], wall_s=round(s["wall_s"], 1)))
         print(rows[-1], flush=True)
-    with open(HERE / "tip_radius.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    study.write_csv(HERE / "tip_radius.csv", rows)
     plot()
 
 

@@ -24,18 +24,14 @@ import csv
 import json
 import os
 import pathlib
-import subprocess
-import sys
 import time
 
 import numpy as np
 
-HERE = pathlib.Path(__file__).resolve().parent
-ROOT = HERE.parent.parent
-sys.path.insert(0, str(ROOT))
+from dolfinx_pearl import analysis, compare, scenes, study
+from dolfinx_pearl.fd_explicit import FDExplicit, bisect_dt_max
 
-from dolfinx_pearl import analysis, compare, scenes  # noqa: E402
-from dolfinx_pearl.fd_explicit import FDExplicit, bisect_dt_max  # noqa: E402
+HERE = pathlib.Path(__file__).resolve().parent
 
 SCENE = HERE / "scene.toml"
 T_END = 100.0
@@ -69,43 +65,18 @@ def has_key(dotted):
     return key in scenes.PDE_SCHEMA.get(section, {})
 
 
-def toml_value(v):
-    return scenes._toml_value(v)
+def fem_tag(method, h, dt):
+    return f"{method['name']}-h{h:g}" + (f"-dt{dt:g}" if dt else "")
 
 
-def fem_run(tag, h, dt, sets, reuse):
-    """One FEM run through the CLI; returns its folder and the process wall time."""
-    out = RUNS / tag
+def fem_plan(tag, h, dt, sets):
+    """One FEM run through the CLI (fixed dt when dt is given)."""
     keys = {"mesh.h": h, "mesh.h_far": h, "time.t_end": T_END, "output.every": 10 ** 6,
             "output.progress": False}
     if dt is not None:
         keys.update({"time.dt": dt, "time.dt_min": dt, "time.dt_max": dt})
     keys.update(sets)
-    args = [f"{k}={toml_value(v)}" for k, v in keys.items()]
-    stamp = out / "args.json"
-    if reuse and stamp.exists() and json.loads(stamp.read_text()) == args \
-            and compare_status(out) == "completed":
-        return out, json.loads((out / "process.json").read_text())["wall_process_s"]
-    cmd = [sys.executable, "-m", "dolfinx_pearl", "run", str(SCENE), "--out", str(out),
-           "--overwrite"]
-    for a in args:
-        cmd += ["--set", a]
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    if proc.returncode not in (0, 1):
-        raise RuntimeError(f"{tag}: exit {proc.returncode}\n{proc.stderr[-2000:]}")
-    stamp.write_text(json.dumps(args))
-    (out / "process.json").write_text(json.dumps({"wall_process_s": wall}))
-    return out, wall
-
-
-def compare_status(out):
-    try:
-        return json.loads((out / "summary.json").read_text())["status"]
-    except (OSError, ValueError, KeyError):
-        return None
+    return study.Run(tag, str(SCENE), keys, RUNS / tag)
 
 
 def fem_record(out, wall_process):
@@ -145,7 +116,7 @@ def fd_record(p, h, dt_fraction, log, reuse):
                rejected=attempt, energy=res["history"][-1]["energy_helfrich"],
                wall_steps_s=wall, wall_process_s=wall, dt=dt, dt_max_measured=lo,
                dt_linear_bound=sim.linear_dt_bound(), step_s=res["step_s"])
-    cache.mkdir(exist_ok=True)
+    cache.mkdir(parents=True, exist_ok=True)
     (cache / "record.json").write_text(json.dumps(dict(rec, key=key)))
     arrays = dict(points=sim.points, cells=sim.cells(), phi=sim.phi.ravel().copy())
     np.savez(cache / "state.npz", **arrays)
@@ -172,17 +143,13 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--reuse", action="store_true", help="keep finished FEM runs in runs/")
     ap.add_argument("--only", nargs="*", default=None, help="method names to run")
-    a = ap.parse_args()
-    RUNS.mkdir(exist_ok=True)
+    a = study.arguments(ap)
 
     def log(msg):
         print(msg, flush=True)
 
     p = scenes.load(str(SCENE))
-    log(f"reference: FEM h={REFERENCE['h']} dt={REFERENCE['dt']} to T={T_END}")
-    out, w = fem_run("reference", REFERENCE["h"], REFERENCE["dt"], METHODS[0]["sets"], a.reuse)
-    ref = as_reference(fem_record(out, w))
-    rows, records = [], {}
+    methods = []
     for m in METHODS:
         if a.only is not None and m["name"] not in a.only:
             continue
@@ -190,12 +157,21 @@ def main():
         if missing:
             log(f"{m['name']}: skipped (scene keys {', '.join(missing)} not in this checkout)")
             continue
+        methods.append(m)
+    log(f"reference: FEM h={REFERENCE['h']} dt={REFERENCE['dt']} to T={T_END}")
+    fem = study.run_all([fem_plan("reference", REFERENCE["h"], REFERENCE["dt"], METHODS[0]["sets"])] +
+                        [fem_plan(fem_tag(m, h, dt), h, dt, m["sets"]) for m in methods if m["kind"] == "fem"
+                         for h in m["h"] for dt in m["dt"]],
+                        reuse=("completed",) if a.reuse else (), ok=(0, 1))
+    fem = {d.run.name: d for d in fem}
+    ref = as_reference(fem_record(fem["reference"].run.out, fem["reference"].wall_process_s))
+    rows, records = [], {}
+    for m in methods:
         for h in m["h"]:
             for dt in m.get("dt", [None]):
                 if m["kind"] == "fem":
-                    tag = f"{m['name']}-h{h:g}" + (f"-dt{dt:g}" if dt else "")
-                    out, w = fem_run(tag, h, dt, m["sets"], a.reuse)
-                    rec = fem_record(out, w)
+                    tag = fem_tag(m, h, dt)
+                    rec = fem_record(fem[tag].run.out, fem[tag].wall_process_s)
                 else:
                     tag = f"{m['name']}-h{h:g}"
                     rec = fd_record(p, h, m["dt_fraction"], log, a.reuse)
