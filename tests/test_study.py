@@ -1,0 +1,91 @@
+"""dolfinx_pearl.study, the study scripts' runner: the commands it plans, runs it skips (completed
+with the same resolved parameters and options), rows it collects, --dry-run, refused runs."""
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from dolfinx_pearl import study
+
+
+def test_plan_commands():
+    serial = study.Run("a", "onset", {"mesh.h": 0.5, "model.c0": "0.68/lambda", "output.progress": False},
+                       out="/x/a", options=["-snes_monitor"])
+    assert serial.command() == [sys.executable, "-m", "dolfinx_pearl", "run", "onset", "--out", "/x/a",
+                                "--overwrite", "--set", "mesh.h=0.5", "--set", 'model.c0="0.68/lambda"',
+                                "--set", "output.progress=false", "-snes_monitor"]
+    mpi = study.Run("b", "onset", ["mesh.h=1"], out="/x/b", ranks=2)
+    assert mpi.command()[:3] == ["mpirun", "-n", "2"] and mpi.command()[-2:] == ["--set", "mesh.h=1"]
+    restart = study.Run("b", "onset", ["time.t_end=10"], out="/x/b", restart=True)
+    assert restart.command()[3:] == ["run", "--restart", "/x/b", "--set", "time.t_end=10"]
+
+
+def tiny(name, tmp_path, scene, c0):
+    return study.Run(name, str(scene), {"model.c0": c0, "time.t_end": 0.0, "output.progress": False},
+                     tmp_path / "runs" / name)
+
+
+def test_run_skip_collect(sphere_scene, tmp_path, monkeypatch, capsys):
+    runs = [tiny("c0-0.1", tmp_path, sphere_scene, 0.1), tiny("c0-0.2", tmp_path, sphere_scene, 0.2)]
+    first = study.run_all(runs)
+    assert [d.skipped for d in first] == [False, False]
+    assert [d.summary["status"] for d in first] == ["completed", "completed"]
+    assert [d.summary["parameters"]["model"]["c0"] for d in first] == [0.1, 0.2]
+    stamp = json.loads((runs[0].out / study.STAMP).read_text())
+    assert stamp["returncode"] == 0 and stamp["command"] == runs[0].command()
+
+    # the same plan again: nothing runs, the earlier outcomes come back
+    def no_run(*a, **k):
+        raise AssertionError("a finished run was run again")
+    monkeypatch.setattr(study, "execute", no_run)
+    again = study.run_all(runs)
+    assert [d.skipped for d in again] == [True, True]
+    assert [d.summary for d in again] == [d.summary for d in first]
+
+    # other parameters or other PETSc options in the same folder: not finished
+    assert study.finished(tiny("c0-0.1", tmp_path, sphere_scene, 0.3)) is None
+    runs[0].options = ["-snes_linesearch_type", "basic"]
+    assert study.finished(runs[0]) is None
+
+    # --dry-run: the commands, '#' before the finished one, and exit 0 before anything runs
+    study.arguments(argv=["--dry-run"])
+    try:
+        with pytest.raises(SystemExit) as stop:
+            study.run_all(runs)
+    finally:
+        study.arguments(argv=[])
+    assert stop.value.code == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [ln.startswith("# ") for ln in lines[-2:]] == [False, True]
+
+    rows = [dict(c0=d.summary["parameters"]["model"]["c0"], energy=d.summary["energy_helfrich"])
+            for d in again]
+    study.write_csv(tmp_path / "rows.csv", rows)
+    with open(tmp_path / "rows.csv") as f:
+        back = list(csv.DictReader(f))
+    assert [list(r) for r in back] == [["c0", "energy"]] * 2 and float(back[1]["c0"]) == 0.2
+
+
+def test_reuse_empty_runs_again(sphere_scene, tmp_path, monkeypatch):
+    run = tiny("once", tmp_path, sphere_scene, 0.1)
+    study.run_all([run])
+    calls = []
+    monkeypatch.setattr(study, "execute", lambda r, *a: calls.append(r.name) or "ran")
+    assert study.run_all([run], reuse=()) == ["ran"] and calls == ["once"]
+
+
+def test_refused_run(sphere_scene, tmp_path):
+    bad = study.Run("bad", str(sphere_scene), ["model.eps=-1"], tmp_path / "bad")
+    with pytest.raises(study.StudyError, match=r"bad: exit 2: dolfinx_pearl: error: .*eps"):
+        study.run_all([bad])
+    done = study.run_all([bad], ok=None)[0]
+    assert done.returncode == 2 and done.summary is None and not (tmp_path / "bad").exists()
+
+
+def test_study_imports_no_fem_stack():
+    code = ("import sys, dolfinx_pearl.study; "
+            "print(sorted(m for m in ('dolfinx', 'ufl', 'petsc4py', 'gmsh') if m in sys.modules))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 0 and p.stdout.strip() == "[]", p.stderr
