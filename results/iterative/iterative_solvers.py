@@ -22,12 +22,10 @@ Usage: python iterative_solvers.py [--scene S] [--set K=V] [--h 1 0.5] [--dt 1 1
 import argparse
 import csv
 import pathlib
-import subprocess
 import sys
 import time
 
 HERE = pathlib.Path(__file__).resolve().parent
-ROOT = HERE.parent.parent
 
 import petsc4py  # noqa: E402
 
@@ -36,9 +34,10 @@ import numpy as np  # noqa: E402
 from mpi4py import MPI  # noqa: E402
 from petsc4py import PETSc  # noqa: E402
 
+from dolfinx_pearl import study  # noqa: E402
+
 RTOL, MAX_IT = 1e-8, 500
-PEARLED_CMD = ["run", "tip-pearling", "--set", "mesh.h=1", "--set", "time.t_end=3e6",
-               "--set", "checkpoint.every=0", "--set", "output.every=1000"]
+PEARLED_SETS = ["mesh.h=1", "time.t_end=3e6", "checkpoint.every=0", "output.every=1000"]
 KEYS = ["h", "unknowns", "state", "dt", "method", "setup_s", "solve_s", "iterations", "reason",
         "relative_residual", "error_vs_lu"]
 
@@ -125,11 +124,8 @@ def solve_block(comm, A, b, model, method):
 
 
 def pearled_run(path):
-    if not (path / "fields.h5").is_file():
-        print(f"computing the pearled state: python -m dolfinx_pearl {' '.join(PEARLED_CMD)}", flush=True)
-        subprocess.run([sys.executable, "-m", "dolfinx_pearl", *PEARLED_CMD, "--out", str(path),
-                        "--overwrite"], check=True, cwd=ROOT)
-    return path
+    """The pearled state: the default scene at h = 1 run to t = 3e6, made on first use."""
+    return study.run_all([study.Run("pearled", "tip-pearling", PEARLED_SETS, path)], capture=False)[0].run.out
 
 
 def set_state(model, problem, solver, p, state, pearled_dir):
@@ -294,7 +290,7 @@ def main():
     ap.add_argument("--pearled", default=str(HERE / "runs" / "pearled-h1"))
     ap.add_argument("--out", default=str(HERE / "iterative_solvers.csv"))
     ap.add_argument("--plot", action="store_true", help="only redraw the PNG from the CSV")
-    a = ap.parse_args()
+    a = study.arguments(ap)
     if not a.plot:
         measure(a)
     plot(a.out)
