@@ -4,9 +4,10 @@ folders and writes end_to_end.csv next to this file; run.sh makes the folders.
 Usage: python end_to_end.py LABEL=RUN_DIR ...
 """
 import csv
-import json
 import pathlib
 import sys
+
+from dolfinx_pearl import study
 
 HERE = pathlib.Path(__file__).resolve().parent
 KEYS = ["label", "linear", "status", "t", "steps", "rejected_steps", "newton_its", "linear_its",
@@ -15,7 +16,7 @@ KEYS = ["label", "linear", "status", "t", "steps", "rejected_steps", "newton_its
 
 
 def row(label, run_dir):
-    s = json.loads((run_dir / "summary.json").read_text())
+    s = study.read_summary(run_dir)
     with open(run_dir / "history.csv") as f:
         hist = list(csv.DictReader(f))[1:]  # row 0: the initial state; accepted steps only
     newton = sum(int(r["newton_its"]) for r in hist)
@@ -32,10 +33,7 @@ def row(label, run_dir):
 
 def main():
     rows = [row(*(lambda k, v: (k, pathlib.Path(v)))(*a.split("=", 1))) for a in sys.argv[1:]]
-    with open(HERE / "end_to_end.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, KEYS)
-        w.writeheader()
-        w.writerows(rows)
+    study.write_csv(HERE / "end_to_end.csv", rows, KEYS)
     for r in rows:
         print(r)
 
