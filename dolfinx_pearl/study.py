@@ -131,10 +131,17 @@ def execute(run, capture=True, ok=(0,)):
     cmd = run.command()
     print(shlex.join(cmd), flush=True)
     t0 = time.perf_counter()
-    p = subprocess.run(cmd, env={**RUN_ENV, **os.environ}, text=True,
-                       stdout=subprocess.PIPE if capture else None, stderr=subprocess.PIPE if capture else None)
+    pipe = subprocess.PIPE if capture else None
+    with subprocess.Popen(cmd, env={**RUN_ENV, **os.environ}, text=True, stdout=pipe, stderr=pipe) as p:
+        try:
+            stdout, stderr = p.communicate()
+        except KeyboardInterrupt:
+            # Ctrl-C reached the run too (one process group): it stops at a step boundary and
+            # writes its checkpoint and summary; wait for that instead of killing it mid-write
+            p.communicate()
+            raise
     wall = time.perf_counter() - t0
-    stdout, stderr = p.stdout or "", p.stderr or ""
+    stdout, stderr = stdout or "", stderr or ""
     if ok is not None and p.returncode not in ok:
         last = (stderr.strip().splitlines() or [f"exit {p.returncode}"])[-1]
         raise StudyError(f"{run.name}: exit {p.returncode}: {last}")
