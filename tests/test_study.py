@@ -2,8 +2,12 @@
 with the same resolved parameters and options), rows it collects, --dry-run, refused runs."""
 import csv
 import json
+import os
+import pathlib
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -89,3 +93,35 @@ def test_study_imports_no_fem_stack():
             "print(sorted(m for m in ('dolfinx', 'ufl', 'petsc4py', 'gmsh') if m in sys.modules))")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert p.returncode == 0 and p.stdout.strip() == "[]", p.stderr
+
+
+CHILD = """
+import pathlib, signal, sys, time
+def finish(*_):
+    time.sleep(1.0)  # a checkpoint and summary being written
+    pathlib.Path(sys.argv[1]).write_text("written")
+    sys.exit(1)
+signal.signal(signal.SIGINT, finish)
+pathlib.Path(sys.argv[1] + ".started").write_text("")
+time.sleep(60)
+"""
+
+
+def test_ctrl_c_waits_for_the_run_to_finish_writing(tmp_path):
+    """Ctrl-C on a study (SIGINT to its process group) reaches the run, which then stops at a step
+    boundary and writes its checkpoint and summary: the study waits for that, it does not kill the
+    run mid-write (a stand-in run that takes 1 s to write, so the wait is visible)."""
+    mark = tmp_path / "written"
+    code = ("import sys; from dolfinx_pearl import study\n"
+            "class Slow(study.Run):\n"
+            f"    def command(self): return [sys.executable, '-c', {CHILD!r}, {str(mark)!r}]\n"
+            f"study.run_all([Slow('slow', 'onset', out={str(tmp_path / 'run')!r})], reuse=())")
+    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.time() + 60
+    while time.time() < deadline and not pathlib.Path(str(mark) + ".started").exists():
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode != 0 and "KeyboardInterrupt" in err
+    assert mark.read_text() == "written"
