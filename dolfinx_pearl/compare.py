@@ -1,7 +1,7 @@
 """Comparing solutions across discretisations (numpy + h5py + matplotlib.tri, no dolfinx).
 
-* ``read_run_phi(run_dir)``: the last (or a given) phi of a FEM run from its fields.h5
-  (P1 vertex values with the mesh geometry and triangles written beside them).
+* ``read_run_phi(run_dir)``: the last (or a given) phi of a FEM run, with the mesh (vertex
+  coordinates and triangles) that step was written on (through runio).
 * ``interpolate(src, points)``: a P1 field (points, cells, values) evaluated at other points
   (piecewise linear on the source triangles, so exact for P1; points outside the source's
   hull, e.g. the half-cell strip a cell-centred lattice leaves at the boundary, are clipped
@@ -15,17 +15,12 @@ import numpy as np
 
 
 def read_run_phi(run_dir, t=None):
-    """(points (n, 2), cells (m, 3), phi (n,), t) of a FEM run's fields.h5: the last stored
-    time, or the stored time closest to ``t``."""
-    import h5py
-    with h5py.File(f"{run_dir}/fields.h5", "r") as f:
-        points = f["Mesh/mesh/geometry"][:, :2]
-        cells = f["Mesh/mesh/topology"][:]
-        group = f["Function/phi"]
-        times = {float(k.replace("_", ".")): k for k in group.keys()}
-        chosen = max(times) if t is None else min(times, key=lambda s: abs(s - t))
-        phi = group[times[chosen]][:, 0]
-    return points, cells, phi, chosen
+    """(points (n, 2), cells (m, 3), phi (n,), t) of a FEM run: the last stored time, or the
+    stored time closest to ``t``, on the mesh that step was written on (runio)."""
+    from . import runio
+    output = runio.RunOutput(run_dir)
+    frame = output.read(output.nearest(t))
+    return frame.points, frame.cells, frame.values, frame.t
 
 
 def interpolate(src_points, src_cells, src_values, points):

@@ -205,11 +205,19 @@ def plot_energy(path, rows, title):
 
 def plot_strip(path, snapshots, title, r_max=None):
     """Snapshots of the membrane contour over time, mirrored about the axis, one row each
-    (the paper's Figs. 2b, 3b, 4b)."""
+    (the paper's Figs. 2b, 3b, 4b); with no snapshot, one empty row that says so."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
+    if not snapshots:
+        fig, ax = plt.subplots(figsize=(10, 1.5))
+        ax.text(0.5, 0.5, "no membrane state recorded", ha="center", va="center", transform=ax.transAxes)
+        ax.set_axis_off()
+        ax.set_title(title)
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        return
     segs = [np.asarray(s, dtype=float).reshape(-1, 2, 2) for _, s in snapshots]
     allpts = np.concatenate([s.reshape(-1, 2) for s in segs if s.size] or [np.zeros((1, 2))])
     z0, z1 = allpts[:, 0].min(), allpts[:, 0].max()

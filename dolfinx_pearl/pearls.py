@@ -3,7 +3,7 @@
 The numerics live in analysis.py (numpy, serial); this module feeds it the gathered P1 field,
 keeps what the run reports (per-step pearl count and smallest neck for history.csv, the pearl
 list and the order of appearance for summary.json) and a few snapshots of the membrane contour
-for the strip figure.
+for the strip figure.  A restart replays the stored frames up to its checkpoint first.
 """
 import numpy as np
 
@@ -23,6 +23,16 @@ class PearlTracker:
         points, phi, cells = output.gather_phi(self.model)
         if points is None:
             return {}
+        return self._record(points, phi, cells, t)
+
+    def replay(self, frames):
+        """Record stored states (runio Frames, increasing t) as if analysed while running: a
+        restart's pearl order and strip figure then cover the run before the checkpoint too.
+        Rank 0 only (like the record itself)."""
+        for frame in frames:
+            self._record(frame.points, frame.values, frame.cells, frame.t)
+
+    def _record(self, points, phi, cells, t):
         profile, pa = analysis.analyse(points, phi, cells=cells, t=t)
         self.history.append(pa)
         self.last_profile = profile

@@ -1,16 +1,8 @@
 """`python -m dolfinx_pearl analyze RUN_DIR`: pearl analysis of a finished run from its files.
 
-No dolfinx and no re-run: the mesh and every stored phi come straight out of fields.h5 with
-h5py.  dolfinx 0.5's XDMFFile writes, for P1 fields on a P1 mesh,
-
-    /Mesh/mesh/geometry   (n, 2)  vertex coordinates (z, r), global order
-    /Mesh/mesh/topology   (m, 3)  triangles, indices into geometry
-    /Function/phi/<t>     (n, 1)  phi at the same vertices, one dataset per stored time
-
-and fields.xdmf lists each stored time with the dataset that holds it (the dataset names are
-the times with '.' replaced by '_', so the XML is where the exact times are read).  The
-geometry is in the writer's global order whatever the number of ranks it ran on, so one
-reader serves serial and parallel runs.
+No dolfinx and no re-run: every stored phi, each on the mesh it was written on, comes out of
+fields.xdmf/fields.h5 through runio (the one reader of run output; it follows each step's own
+mesh reference, so a run continued on another number of ranks is read right).
 
 Outputs (next to the JSON, default RUN_DIR/analysis.json), all replaced atomically:
 analysis.json (final pearls, order of appearance, ratios, one entry per stored time),
@@ -20,19 +12,17 @@ Under mpirun rank 0 does all the work; the other ranks wait for its answer.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
 import os
 import pathlib
 import time
-import xml.etree.ElementTree as ET
-from dataclasses import dataclass
-from typing import List
 
 import numpy as np
 
-from . import analysis
+from . import analysis, runio
 from .output import write_json_atomic
 
 CSV_COLUMNS = ["frame", "step", "t", "n_pearls", "min_neck", "connected", "n_gaps",
@@ -44,113 +34,27 @@ class AnalysisError(RuntimeError):
     """Bad input to `analyze`: the CLI prints it as one line and exits 2."""
 
 
-@dataclass
-class StoredRun:
-    """The mesh of a run and where each stored phi lives in fields.h5."""
-    h5_path: pathlib.Path
-    points: np.ndarray          # (n, 2) z, r
-    cells: np.ndarray           # (m, 3)
-    times: List[float]          # stored times, increasing
-    datasets: List[str]         # HDF5 path of phi at each time
-    fields: List[str]           # every field in the file
-
-    def phi(self, h5, k):
-        try:
-            values = np.asarray(h5[self.datasets[k]][...], dtype=float).ravel()
-        except KeyError:  # listed by the XDMF and the group, but not (yet) a readable dataset
-            raise AnalysisError(f"{self.h5_path}: cannot open {self.datasets[k]} (is the run still "
-                                f"being written? analyze it once it has finished)") from None
-        if values.shape[0] != self.points.shape[0]:
-            raise AnalysisError(f"{self.h5_path}: {self.datasets[k]} has {values.shape[0]} values "
-                                f"for {self.points.shape[0]} mesh vertices")
-        return values
+@contextlib.contextmanager
+def _as_analysis_error():
+    try:
+        yield
+    except runio.RunOutputError as e:  # StepNotReadable included: "still being written"
+        raise AnalysisError(str(e)) from None
 
 
 # --------------------------------------------------------------------------- reading
-def open_run(run_dir, field: str = "phi") -> StoredRun:
-    """Mesh, stored times and dataset names of ``field`` in a run folder (AnalysisError if bad)."""
+def open_run(run_dir, field: str = "phi"):
+    """(RunOutput, its steps of ``field``) of a run folder (AnalysisError if bad)."""
     run_dir = pathlib.Path(run_dir)
     if not run_dir.exists():
         raise AnalysisError(f"run folder '{run_dir}' does not exist")
     if not run_dir.is_dir():
         raise AnalysisError(f"'{run_dir}' is not a folder")
-    h5_path = run_dir / "fields.h5"
-    if not h5_path.is_file():
-        raise AnalysisError(f"'{run_dir}' is not a run folder (no fields.h5)")
-    import h5py
-    try:
-        with h5py.File(h5_path, "r") as h5:
-            points = _dataset(h5, h5_path, "/Mesh/mesh/geometry")
-            cells = _dataset(h5, h5_path, "/Mesh/mesh/topology")
-            fields = sorted(h5["Function"].keys()) if "Function" in h5 else []
-            if field not in fields:
-                have = ", ".join(fields) if fields else "none"
-                raise AnalysisError(f"{h5_path} has no {field} field (fields stored: {have})")
-            names = list(h5["Function"][field].keys())
-    except OSError as e:
-        raise AnalysisError(f"cannot read {h5_path}: {_first_line(e)}") from None
-    if points.ndim != 2 or points.shape[1] not in (2, 3) or len(points) == 0:
-        raise AnalysisError(f"{h5_path}: /Mesh/mesh/geometry has shape {points.shape}, "
-                            f"expected (n, 2) or (n, 3)")
-    if cells.ndim != 2 or cells.shape[1] != 3:
-        raise AnalysisError(f"{h5_path}: /Mesh/mesh/topology has shape {cells.shape}, "
-                            f"expected (m, 3) triangles")
-    if cells.size and (cells.min() < 0 or cells.max() >= len(points)):
-        raise AnalysisError(f"{h5_path}: /Mesh/mesh/topology refers to missing vertices")
-    if not names:
-        raise AnalysisError(f"{h5_path} has no stored {field} time step")
-    times, datasets = _stored_times(run_dir / "fields.xdmf", field, names)
-    return StoredRun(h5_path, points[:, :2].astype(float), cells.astype(np.intp),
-                     times, datasets, fields)
-
-
-def _dataset(h5, h5_path, name):
-    if name not in h5:
-        raise AnalysisError(f"{h5_path} has no {name} (not written by dolfinx's XDMFFile?)")
-    return np.asarray(h5[name][...])
-
-
-def _stored_times(xdmf_path, field, h5_names):
-    """(times, dataset paths) from fields.xdmf; from the dataset names if there is no XDMF."""
-    if not xdmf_path.is_file():
-        pairs = []
-        for name in h5_names:
-            try:
-                pairs.append((float(name.replace("_", ".")), f"/Function/{field}/{name}"))
-            except ValueError:
-                raise AnalysisError(f"fields.h5: cannot read a time from dataset name "
-                                    f"'/Function/{field}/{name}' (and there is no fields.xdmf)") from None
-    else:
-        try:
-            root = ET.parse(xdmf_path).getroot()
-        except ET.ParseError as e:
-            raise AnalysisError(f"cannot read {xdmf_path}: {e}") from None
-        pairs = []
-        for grid in root.iter("Grid"):
-            if grid.get("GridType") != "Collection" or grid.get("Name") != field:
-                continue
-            for step in grid.findall("Grid"):
-                t_el = step.find("Time")
-                item = step.find(f"Attribute[@Name='{field}']/DataItem")
-                if t_el is None or item is None or ":" not in (item.text or ""):
-                    raise AnalysisError(f"{xdmf_path}: a {field} time step without Time or data")
-                try:
-                    t = float(t_el.get("Value"))
-                except (TypeError, ValueError):
-                    raise AnalysisError(f"{xdmf_path}: bad time value {t_el.get('Value')!r}") from None
-                pairs.append((t, item.text.strip().split(":", 1)[1]))
-        if not pairs:
-            raise AnalysisError(f"{xdmf_path} lists no {field} time step")
-        known = {f"/Function/{field}/{n}" for n in h5_names}
-        missing = [p for _, p in pairs if p not in known]
-        if missing:
-            raise AnalysisError(f"{xdmf_path} refers to {missing[0]}, which fields.h5 does not have")
-    pairs.sort(key=lambda p: p[0])
-    return [p[0] for p in pairs], [p[1] for p in pairs]
-
-
-def _first_line(e):
-    return str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+    if not (run_dir / runio.H5_NAME).is_file():
+        raise AnalysisError(f"'{run_dir}' is not a run folder (no {runio.H5_NAME})")
+    with _as_analysis_error():
+        output = runio.RunOutput(run_dir)
+        return output, output.steps(field)
 
 
 def _history_steps(run_dir, times):
@@ -170,23 +74,21 @@ def _history_steps(run_dir, times):
 
 # --------------------------------------------------------------------------- analysis
 def analyse_run(run_dir, **find_pearls_kwargs):
-    """Profile and pearls of every stored time: (StoredRun, [Profile], [PearlAnalysis])."""
-    import h5py
-    run = open_run(run_dir)
-    profiles, snapshots = [], []
-    try:
-        with h5py.File(run.h5_path, "r") as h5:
-            for k, t in enumerate(run.times):
-                prof, pa = analysis.analyse(run.points, run.phi(h5, k), cells=run.cells, t=t,
-                                            **find_pearls_kwargs)
-                profiles.append(prof)
-                snapshots.append(pa)
-    except OSError as e:
-        raise AnalysisError(f"cannot read {run.h5_path}: {_first_line(e)}") from None
-    return run, profiles, snapshots
+    """Every stored phi analysed on its own mesh: (RunOutput, [Frame], [Profile], [PearlAnalysis])."""
+    output, steps = open_run(run_dir)
+    frames, profiles, snapshots = [], [], []
+    with _as_analysis_error():
+        for step in steps:
+            frame = output.read(step)
+            prof, pa = analysis.analyse(frame.points, frame.values, cells=frame.cells, t=frame.t,
+                                        **find_pearls_kwargs)
+            frames.append(frame)
+            profiles.append(prof)
+            snapshots.append(pa)
+    return output, frames, profiles, snapshots
 
 
-def build_report(run_dir, run, snapshots, settings):
+def build_report(run_dir, output, frames, snapshots, settings):
     """analysis.json content and the analysis.csv rows."""
     steps_at = _history_steps(run_dir, [pa.t for pa in snapshots])
     order = analysis.pearl_order(snapshots)
@@ -204,11 +106,11 @@ def build_report(run_dir, run, snapshots, settings):
     pinched = [pa.t for pa in snapshots if pa.gaps]
     report = {
         "run_dir": str(run_dir),
-        "source": "fields.h5",
+        "source": runio.H5_NAME,
         "settings": settings,
-        "n_vertices": int(len(run.points)), "n_cells": int(len(run.cells)),
-        "stored_times": len(run.times), "t_first": run.times[0], "t_last": run.times[-1],
-        "fields": run.fields,
+        "n_vertices": int(len(frames[-1].points)), "n_cells": int(len(frames[-1].cells)),
+        "stored_times": len(frames), "t_first": frames[0].t, "t_last": frames[-1].t,
+        "fields": output.fields,
         # the state at the last stored time
         "t": final.t,
         "n_pearls": final.n_pearls,
@@ -275,17 +177,23 @@ def snapshot_frames(snapshots, max_frames=7):
     return sorted(set(picks))
 
 
-def plot_analysis(path, run, h5_phi, profiles, snapshots, title):
-    """Strip of mirrored shapes (phi < 0 filled, pearls marked) over time + pearl count vs t."""
+def _mirrored(frame):
+    """The frame's triangulation and values reflected about the axis (r -> -r)."""
+    import matplotlib.tri as mtri
+    z, r, n = frame.points[:, 0], frame.points[:, 1], len(frame.points)
+    tri = mtri.Triangulation(np.concatenate([z, z]), np.concatenate([r, -r]),
+                             np.concatenate([frame.cells, frame.cells + n]))
+    return tri, np.concatenate([frame.values, frame.values])
+
+
+def plot_analysis(path, stored, profiles, snapshots, title):
+    """Strip of mirrored shapes (phi < 0 filled, pearls marked) over time + pearl count vs t;
+    each shape drawn on the mesh its frame was stored on (``stored``: the runio Frames)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import matplotlib.tri as mtri
     frames = snapshot_frames(snapshots)
-    z, r = run.points[:, 0], run.points[:, 1]
-    n = len(z)
-    mirrored = mtri.Triangulation(np.concatenate([z, z]), np.concatenate([r, -r]),
-                                  np.concatenate([run.cells, run.cells + n]))
+    z, r = stored[-1].points[:, 0], stored[-1].points[:, 1]
     # crop to the membrane: the far field of the domain is empty
     seg = np.concatenate([profiles[k].segments.reshape(-1, 2) for k in frames])
     if len(seg):
@@ -301,8 +209,8 @@ def plot_analysis(path, run, h5_phi, profiles, snapshots, title):
                             left=0.14, right=0.9, top=0.97, bottom=0.06, hspace=0.12)
     for row, k in enumerate(frames):
         ax = fig.add_subplot(grid[row])
-        pa, phi = snapshots[k], h5_phi(k)
-        both = np.concatenate([phi, phi])
+        pa = snapshots[k]
+        mirrored, both = _mirrored(stored[k])
         ax.tricontourf(mirrored, both, levels=[-1e9, 0.0], colors=["#9ecae1"])
         ax.tricontour(mirrored, both, levels=[0.0], colors="k", linewidths=0.8)
         if pa.pearls:
@@ -350,10 +258,9 @@ def plot_analysis(path, run, h5_phi, profiles, snapshots, title):
 # --------------------------------------------------------------------------- command
 def analyze(run_dir, out=None, **find_pearls_kwargs):
     """Analyse a run folder and write analysis.json/.csv/.png (serial).  Returns the report."""
-    import h5py
     wall0 = time.perf_counter()
     run_dir = pathlib.Path(run_dir)
-    run, profiles, snapshots = analyse_run(run_dir, **find_pearls_kwargs)
+    output, frames, profiles, snapshots = analyse_run(run_dir, **find_pearls_kwargs)
     out = pathlib.Path(out) if out else run_dir / "analysis.json"
     if out.is_dir():
         raise AnalysisError(f"--out '{out}' is a folder; give a file name like {out / 'analysis.json'}")
@@ -363,18 +270,16 @@ def analyze(run_dir, out=None, **find_pearls_kwargs):
         raise AnalysisError(f"cannot write '{out}': no permission")
     settings = dict(min_prominence=0.05, relative=True, tube_radius=None, pinch_radius=0.0)
     settings.update(find_pearls_kwargs)
-    report, rows = build_report(run_dir, run, snapshots, settings)
+    report, rows = build_report(run_dir, output, frames, snapshots, settings)
     title = _scene_name(run_dir)
     try:
-        with h5py.File(run.h5_path, "r") as h5:
-            plot_analysis(out.with_suffix(".png"), run, lambda k: run.phi(h5, k), profiles,
-                          snapshots, title)
+        plot_analysis(out.with_suffix(".png"), frames, profiles, snapshots, title)
         write_csv_atomic(out.with_suffix(".csv"), rows, CSV_COLUMNS)
         report["wall_s"] = time.perf_counter() - wall0
         report["outputs"] = [out.name, out.with_suffix(".csv").name, out.with_suffix(".png").name]
         write_json_atomic(out, report)
     except OSError as e:
-        raise AnalysisError(f"cannot write next to '{out}': {_first_line(e)}") from None
+        raise AnalysisError(f"cannot write next to '{out}': {runio.first_line(e)}") from None
     return report
 
 

@@ -78,6 +78,17 @@ def relax_profile(model, solver, p, log):
         f"E {e0:.6g} -> {model.helfrich_energy():.6g}")
 
 
+def stored_frames_before(run_dir, t):
+    """The phi frames of fields.xdmf before time t (none if phi is not stored)."""
+    from . import runio
+    try:
+        output = runio.RunOutput(run_dir)
+        steps = [s for s in output.steps("phi") if s.t < t * (1 - 1e-12)]
+    except runio.RunOutputError:
+        return []
+    return (output.read(s) for s in steps)
+
+
 def membrane_dissolved(model):
     """True when the inside phase is gone: phi >= 0 everywhere.  With eps C0 close to the mean
     of phi, the uniform mixture phi = mean has less phase-field energy than any membrane, and
@@ -179,8 +190,8 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
               f"on {comm.size} rank(s); C0 = {p['derived']['c0']:.6g} "
               f"(C0 lambda = {p['derived']['c0_lambda']:.4g}), area constraint: {model.constraint}")
 
-    # tubes: pearls and necks every step (after a restart the order of appearance in the
-    # summary covers the continued part only; the per-step columns are complete)
+    # tubes: pearls and necks every step (a restart replays the stored frames before its
+    # checkpoint, so the order of appearance covers the whole run at the output's resolution)
     track = p["output"]["pearls"] and p["geometry"]["shape"] == "tube"
     tracker = PearlTracker(model, p["time"]["t_end"]) if track else None
     pearl_columns = output.PEARL_COLUMNS if track else ()
@@ -199,6 +210,10 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
                                  resume_rows=comm.bcast(rows, root=0))
         log(comm, f"{name}: continuing from the checkpoint at step {step_saved}, t={t_saved:.6g} "
                   f"(written on {saved['ranks']} rank(s))")
+        if tracker:  # the record so far from the stored frames, then the restored state
+            if comm.rank == 0:
+                tracker.replay(stored_frames_before(out_dir, t_saved))
+            tracker(t_saved)
     else:
         writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p["output"]["fields"])
         history = output.History(comm, out_dir / "history.csv", pearl_columns)

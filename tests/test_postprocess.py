@@ -150,8 +150,11 @@ def test_collective_run_then_collective_analyze(tmp_path_factory):
 
 # ------------------------------------------------------------------ bad input
 def _h5_without_phi(run):
+    """A run that stored mu only (output.fields = ['mu'])."""
     with h5py.File(run / "fields.h5", "a") as h5:
         h5.move("Function/phi", "Function/mu")
+    text = (run / "fields.xdmf").read_text()
+    (run / "fields.xdmf").write_text(text.replace('Name="phi"', 'Name="mu"').replace("/phi/", "/mu/"))
 
 
 def _garbage_h5(run):

@@ -2,7 +2,7 @@
 
     python shape_diagram.py RUNS_DIR        (run.sh beside this file calls it)
 
-For each run of RUNS_DIR/sweep.csv: the last phi of fields.h5 on its mesh, the membrane
+For each run of RUNS_DIR/sweep.csv: the last phi on the mesh it was stored on (runio), the membrane
 profile r(z) (exact P1 contour) and its pearls and necks (dolfinx_pearl.analysis), then
 
 * cylinder -- no neck narrower than NECK_CYLINDER x r0 (a tip bulge may be there: the capped
@@ -16,34 +16,17 @@ Writes shape_diagram.csv, shape_diagram.png and shape_diagram.json next to this 
 import csv
 import json
 import pathlib
-import re
 import sys
-import xml.etree.ElementTree as ET
 
-import h5py
 import numpy as np
 
 HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent.parent))
-from dolfinx_pearl import analysis  # noqa: E402
+from dolfinx_pearl import analysis, compare  # noqa: E402
 
 NECK_PEARL = 0.5     # neck radius / initial tube radius below which a neck makes pearls
 NECK_CYLINDER = 0.85  # ... at or above which the tube counts as still cylindrical
 COLOURS = {"cylinder": "#4daf4a", "unduloid": "#377eb8", "pearls": "#e41a1c", "n/a": "0.6"}
-
-
-def final_state(run_dir):
-    """(points, cells, phi, t) of the last step in fields.xdmf, on the mesh block it uses."""
-    root = ET.parse(run_dir / "fields.xdmf").getroot()
-    phi_grids = root.find("Domain").find("Grid[@Name='phi']").findall("Grid")
-    last = phi_grids[-1]
-    t = float(last.find("Time").get("Value"))
-    data = last.find("Attribute").find("DataItem").text.strip().split(":", 1)[1]
-    include = last.find("{http://www.w3.org/2001/XInclude}include").get("xpointer")
-    m = re.search(r"@Name='([^']+)'", include)
-    mesh = m.group(1) if m else "mesh"
-    with h5py.File(run_dir / "fields.h5", "r") as f:
-        return f[f"Mesh/{mesh}/geometry"][()], f[f"Mesh/{mesh}/topology"][()], f[data][()].ravel(), t
 
 
 def classify(pa, r0):
@@ -68,7 +51,7 @@ def main(runs_dir):
         if s["status"] == "completed":
             summary = json.loads((run / "summary.json").read_text())
             r0 = summary["parameters"]["geometry"]["radius"]
-            pts, cells, phi, t = final_state(run)
+            pts, cells, phi, t = compare.read_run_phi(run)  # last step, on its own mesh
             prof, pa = analysis.analyse(pts, phi, cells=cells, t=t)
             shape = classify(pa, r0)
             row.update(shape=shape, n_pearls=pa.n_pearls,
