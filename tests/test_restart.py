@@ -1,4 +1,5 @@
 """Checkpoints and --restart: SIGTERM, SIGKILL, another number of ranks, refusals, JIT cache."""
+import json
 import os
 import pathlib
 import shutil
@@ -205,3 +206,107 @@ def test_dead_compile_lock_does_not_jam_the_cache(sphere_scene, tmp_path, monkey
     ready = list((env_cache / "fenics").glob("*.c.cached"))  # the modules this run needs ...
     assert ready and all(m.with_name(m.name.replace(".c.cached", ".c.stale")).exists()
                          for m in ready)  # ... were all dead locks, cleared and compiled again
+
+
+# ------------------------------------------------------------------ tubes: restarts and readers
+TUBE_T1, TUBE_T2 = "1000", "3000"  # serial to t = 1000 (16 steps), then 2 ranks to 3000
+FIGURES = ("shape.png", "energy.png", "strip.png", "pearls.png")
+
+
+@pytest.fixture(scope="module")
+def tube_runs(tmp_path_factory):
+    """A serial tiny-tube run to TUBE_T1 (finished), and a copy continued to TUBE_T2 under
+    mpirun -n 2: its later frames live on a second mesh block with another vertex order."""
+    from conftest import TINY_TUBE
+    base = tmp_path_factory.mktemp("tube_restart")
+    scene = base / "tiny-tube.toml"
+    scene.write_text(TINY_TUBE)
+    serial, continued = base / "serial", base / "continued"
+    cli("run", scene, "--out", serial, "--set", f"time.t_end={TUBE_T1}")
+    shutil.copytree(serial, continued)
+    cli("run", "--restart", continued, "--set", f"time.t_end={TUBE_T2}", ranks=2)
+    return scene, serial, continued
+
+
+def test_analyze_after_a_restart_on_another_rank_count_reads_each_frame_on_its_mesh(tube_runs, tmp_path):
+    """Issue 11.1: analyze gives, for every stored frame, the pearls the run itself reported at
+    that step, and a frame read through runio is the run's own phi (here: the final state,
+    written on 2 ranks, against checkpoint.h5, matched by vertex coordinates)."""
+    from dolfinx_pearl import runio
+    _, _, run = tube_runs
+    with h5py.File(run / "fields.h5", "r") as f:
+        assert set(f["Mesh"]) == {"mesh", "mesh_1"}  # the premise: two vertex orders
+        assert not np.array_equal(f["Mesh/mesh/geometry"][()], f["Mesh/mesh_1/geometry"][()])
+    p = cli("analyze", run, "--out", tmp_path / "a.json")
+    assert "analyzed" in p.stdout
+    rows = __import__("csv").DictReader(open(tmp_path / "a.csv"))
+    by_step = {r["step"]: r for r in history(run)}
+    checked = 0
+    for row in rows:
+        h = by_step[row["step"]]
+        assert int(row["n_pearls"]) == int(h["n_pearls"]), (row["step"], row["n_pearls"], h["n_pearls"])
+        if h["min_neck"]:
+            assert float(row["min_neck"]) == pytest.approx(float(h["min_neck"]), rel=1e-9)
+        checked += 1
+    assert checked == len(runio.RunOutput(run).steps("phi")) >= 8
+    assert summary(run)["n_pearls"] == json.loads((tmp_path / "a.json").read_text())["n_pearls"]
+    frame = runio.RunOutput(run).read(runio.RunOutput(run).nearest(None))
+    with h5py.File(run / "checkpoint.h5", "r") as f:
+        xy, phi = f["vertex/xy"][()], f["functions/u/0"][()]
+        assert f["stepper"].attrs["t"] == frame.t == float(TUBE_T2)
+    ours = {tuple(p): v for p, v in zip(np.round(frame.points, 9), frame.values)}
+    np.testing.assert_allclose([ours[tuple(p)] for p in np.round(xy, 9)], phi, rtol=0, atol=1e-12)
+
+
+def assert_finished_cleanly(run, proc):
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr[-2000:]
+    s = summary(run)
+    assert s["status"] == "completed" and s["t"] == float(TUBE_T1), s.get("message")
+    for name in FIGURES:
+        assert (run / name).stat().st_size > 1000, name
+    assert not list(run.glob("*.tmp"))
+    return s
+
+
+def test_restart_of_a_finished_run_finishes_cleanly(tube_runs, tmp_path):
+    """Issue 11.2: --restart of a run whose checkpoint is at t_end: exit 0, completed, the
+    figures written, history and stored frames unchanged, the pearl record still the run's."""
+    _, serial, _ = tube_runs
+    run = shutil.copytree(serial, tmp_path / "again")
+    for name in FIGURES:
+        (run / name).unlink()
+    s = assert_finished_cleanly(run, cli("run", "--restart", run, check=False))
+    before = summary(serial)
+    assert s["restarts"] == 1 and s["steps"] == before["steps"]
+    assert s["n_pearls"] == before["n_pearls"]
+    np.testing.assert_allclose(s["pearls"], before["pearls"], rtol=1e-12)
+    assert len(s["pearl_order"]["appeared"]) == len(before["pearl_order"]["appeared"])
+    assert (run / "history.csv").read_text() == (serial / "history.csv").read_text()
+    assert (run / "fields.xdmf").read_text() == (serial / "fields.xdmf").read_text()
+
+
+def test_restart_of_a_run_killed_after_its_last_checkpoint(tube_runs, tmp_path):
+    """Issue 11.2: SIGKILL once the checkpoint is at t_end (summary still 'running', figures
+    missing), then --restart: exit 0, completed, figures, the uninterrupted history."""
+    scene, serial, _ = tube_runs
+    out = tmp_path / "killed"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "dolfinx_pearl", "run", str(scene), "--out", str(out),
+                             "--set", f"time.t_end={TUBE_T1}"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while proc.poll() is None and time.time() < deadline:
+        try:
+            with h5py.File(out / "checkpoint.h5", "r") as f:
+                if f["stepper"].attrs["t"] >= float(TUBE_T1):
+                    break
+        except (OSError, KeyError):
+            pass
+        time.sleep(0.005)
+    proc.kill()
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL  # killed before it finished, not after
+    assert summary(out)["status"] == "running"
+    s = assert_finished_cleanly(out, cli("run", "--restart", out, check=False))
+    assert s["steps"] == summary(serial)["steps"]
+    assert_same_history(out, serial)
