@@ -4,6 +4,7 @@ Files are written collectively (XDMF) or by rank 0 (CSV, JSON, PNG).  summary.js
 at the start with status "running" and replaced atomically (temporary name, then rename) at the
 end, so a folder never looks like a completed run when it is not.
 """
+import contextlib
 import csv
 import json
 import os
@@ -11,6 +12,8 @@ import pathlib
 import shutil
 
 import numpy as np
+
+from . import runio
 
 
 HISTORY_COLUMNS = ["step", "t", "dt", "newton_its", "linear_its", "wall_s", "energy_helfrich",
@@ -104,12 +107,33 @@ def _fmt(v):
     return v
 
 
+@contextlib.contextmanager
+def published_xdmf(comm, path, mode):
+    """dolfinx's XDMFFile for ``path`` (mode "w" or "a", collective) whose result readers only
+    ever see whole: dolfinx rewrites the XML in place after every write, before its HDF5 is
+    closed, so a reader could find it empty or naming data not yet on disk.  Here it writes a
+    copy, ``fields.xdmf-pending`` (the same stem, so its data still goes to fields.h5 and the
+    DataItems say so), the HDF5 is closed, and only then is the copy renamed over the index --
+    all under runio's exclusive lock, so runio readers never read the HDF5 mid-write."""
+    from . import compat  # dolfinx: only runs that have a mesh import it
+    path = pathlib.Path(path)
+    pending = path.with_name(path.name + "-pending")
+    with runio.writing(path.parent) if comm.rank == 0 else contextlib.nullcontext():
+        if comm.rank == 0 and mode == "a":
+            shutil.copyfile(path, pending)
+        comm.barrier()  # every rank's XDMFFile loads the copy
+        with compat.xdmf_file(comm, pending, mode) as f:
+            yield f
+        if comm.rank == 0:  # the HDF5 is closed (collectively): publish the index
+            os.replace(pending, path)
+
+
 class FieldWriter:
     """XDMF series of the fields the scene asks for, each a P1 function with a stable name.
 
-    The file is closed after every step and reopened in append mode for the next one: the
-    HDF5 data and the XML index on disk are then complete after each step, so h5py and ParaView
-    can read a run that is still going (dolfinx 0.5's XDMFFile has no flush).
+    The file is closed after every step and reopened in append mode for the next one, and each
+    step is published whole (published_xdmf): h5py (through runio) and ParaView can read a run
+    that is still going (dolfinx 0.5's XDMFFile has no flush).
     """
 
     def __init__(self, comm, path, model, names, new_file=True,
@@ -125,14 +149,12 @@ class FieldWriter:
                 continue
             V, _ = model.sub_maps[model.field_names.index(name)]
             self.functions[name] = fem.Function(V, name=name)
-        from . import compat  # dolfinx: only runs that have a mesh import it
         if new_file:
-            with compat.xdmf_file(comm, path, "w") as f:
+            with published_xdmf(comm, path, "w") as f:
                 f.write_mesh(model.mesh)
 
     def write(self, t):
-        from . import compat
-        with compat.xdmf_file(self.comm, self.path, "a") as f:
+        with published_xdmf(self.comm, self.path, "a") as f:
             for name, fn in self.functions.items():
                 if name != "rho":
                     fn.x.array[:] = self.model.field(name)

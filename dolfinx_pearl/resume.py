@@ -56,10 +56,11 @@ def restore_xdmf(xdmf_path, text):
     """Put back the XDMF index saved with the checkpoint (rank 0) and delete the HDF5
     datasets of later steps, which it does not reference (the continued run rewrites them)."""
     import h5py
+    from . import runio
     xdmf_path = pathlib.Path(xdmf_path)
-    _replace_text(xdmf_path, text)
     referenced = {item.text.strip().split(":", 1)[1] for item in ET.fromstring(text).iter("DataItem")}
-    with h5py.File(xdmf_path.with_suffix(".h5"), "a") as f:
+    with runio.writing(xdmf_path.parent), h5py.File(xdmf_path.with_suffix(".h5"), "a") as f:
+        _replace_text(xdmf_path, text)
         for field in list(f.get("Function", {})):
             group = f["Function"][field]
             for key in list(group):
@@ -95,7 +96,7 @@ def mesh_block(comm, run_dir, mesh):
 def continue_series(comm, run_dir, mesh):
     """The mesh_xpath the continued run's steps must point at (adds a mesh block if needed)."""
     import h5py
-    from . import compat
+    from . import output
     name = mesh_block(comm, run_dir, mesh)
     if name == "mesh":
         return "/Xdmf/Domain/Grid[@GridType='Uniform'][1]"  # dolfinx's default: the first mesh
@@ -106,7 +107,7 @@ def continue_series(comm, run_dir, mesh):
         name = comm.bcast(name, root=0)
         old = mesh.name
         mesh.name = name
-        with compat.xdmf_file(comm, pathlib.Path(run_dir) / "fields.xdmf", "a") as f:
+        with output.published_xdmf(comm, pathlib.Path(run_dir) / "fields.xdmf", "a") as f:
             f.write_mesh(mesh)
         mesh.name = old
     return f"/Xdmf/Domain/Grid[@Name='{name}']"

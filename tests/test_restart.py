@@ -1,4 +1,5 @@
 """Checkpoints and --restart: SIGTERM, SIGKILL, another number of ranks, refusals, JIT cache."""
+import hashlib
 import json
 import os
 import pathlib
@@ -310,3 +311,55 @@ def test_restart_of_a_run_killed_after_its_last_checkpoint(tube_runs, tmp_path):
     s = assert_finished_cleanly(out, cli("run", "--restart", out, check=False))
     assert s["steps"] == summary(serial)["steps"]
     assert_same_history(out, serial)
+
+
+# ------------------------------------------------------------------ readers of a live run
+LIVE_READER = r"""
+import hashlib, json, pathlib, sys, time
+import xml.etree.ElementTree as ET
+from dolfinx_pearl import runio
+run, log = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2])
+reads, errors = [], []
+while not (run / "summary.json").exists() or '"running"' in (run / "summary.json").read_text():
+    time.sleep(0.01)
+    if not (run / "fields.xdmf").exists():
+        continue
+    try:
+        ET.parse(run / "fields.xdmf")            # what any XDMF reader (ParaView) parses
+        output = runio.RunOutput(run)
+        if not output.fields:                    # the mesh only: no step published yet
+            continue
+        steps = {f: output.steps(f) for f in ("phi", "mu")}
+        frame = output.read(steps["phi"][-1])
+        reads.append([len(steps["phi"]), len(steps["mu"]), frame.t,
+                      hashlib.sha1(frame.values.tobytes()).hexdigest()])
+    except Exception as e:
+        errors.append(f"{type(e).__name__}: {e}")
+log.write_text(json.dumps({"reads": reads, "errors": errors}))
+"""
+
+
+def test_a_reader_polling_a_live_run_sees_only_complete_steps(reference, tmp_path):
+    """Issue 11.11: a reader polling every 10 ms sees, every time, a parseable index whose
+    last step reads whole and is the value the finished run has at that time (never an empty
+    XDMF or an HDF5 caught mid-write), and the series only grows; the run's history is the
+    one without readers."""
+    from dolfinx_pearl import runio
+    scene, ref = reference
+    out = tmp_path / "live"
+    proc = start(scene, out)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    reader = subprocess.run([sys.executable, "-c", LIVE_READER, str(out), str(tmp_path / "reads.json")],
+                            env=env, capture_output=True, text=True, timeout=300)
+    assert proc.wait(timeout=300) == 0 and reader.returncode == 0, reader.stderr[-2000:]
+    log = json.loads((tmp_path / "reads.json").read_text())
+    assert log["errors"] == [] and len(log["reads"]) >= 100, (log["errors"][:3], len(log["reads"]))
+    final = runio.RunOutput(out)
+    at = {s.t: hashlib.sha1(final.read(s).values.tobytes()).hexdigest() for s in final.steps("phi")}
+    counts = [r[0] for r in log["reads"]]
+    assert counts == sorted(counts) and counts[-1] > counts[0] + 10  # saw the series grow
+    for n_phi, n_mu, t, digest in log["reads"]:
+        assert n_mu == n_phi and at[t] == digest
+    assert not list(out.glob("*-pending"))
+    assert_same_history(out, ref)
+    assert_series_matches_history(out)
