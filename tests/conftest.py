@@ -37,6 +37,12 @@ def history(out):
         return list(csv.DictReader(f))
 
 
+def stored_frames(out, field="phi"):
+    """Every stored step of ``field`` as runio Frames (each on the mesh it was written on)."""
+    from dolfinx_pearl import runio
+    return list(runio.RunOutput(out).frames(field))
+
+
 SPHERE = """
 [scene]
 name = "small-sphere"

@@ -8,11 +8,11 @@ import os
 import shutil
 import subprocess
 
-import h5py
 import numpy as np
 import pytest
 
 from conftest import ROOT, summary
+from dolfinx_pearl import runio
 
 SCRIPT = ROOT / "dolfinx_pearl" / "paraview" / "render_pearls.py"
 PVPYTHON = shutil.which("pvpython")
@@ -52,10 +52,10 @@ def test_reader_sees_every_stored_step_and_array(tiny_tube_run, rendered):
     rep = json.loads((out / "report.json").read_text())
     assert rep == last_json(p.stdout)
     assert all(rep["checks"].values()), rep["checks"]
-    with h5py.File(tiny_tube_run / "fields.h5") as h5:
-        n_stored = len(h5["Function/phi"])
-        n_vertices, n_cells = h5["Mesh/mesh/geometry"].shape[0], h5["Mesh/mesh/topology"].shape[0]
-        fields = sorted(h5["Function"].keys())
+    stored = runio.RunOutput(tiny_tube_run)
+    last = stored.read(stored.nearest(None))
+    n_stored, fields = len(stored.steps()), stored.fields
+    n_vertices, n_cells = len(last.points), len(last.cells)
     assert rep["n_times"] == rep["n_times_expected"] == n_stored
     assert rep["arrays"] == fields == ["phi"]
     assert (rep["n_points"], rep["n_cells"]) == (n_vertices, n_cells)   # one grid, no extra blocks

@@ -8,7 +8,7 @@ import h5py
 import numpy as np
 import pytest
 
-from conftest import cli, history, summary
+from conftest import cli, history, stored_frames, summary
 from dolfinx_pearl import analysis as an
 from dolfinx_pearl import postprocess as pp
 
@@ -45,28 +45,23 @@ def test_outputs_and_stored_times(tiny_tube_run, analyzed):
         stored.append(hist[-1])
     assert [float(r["t"]) for r in rows] == pytest.approx([float(r["t"]) for r in stored], rel=1e-12)
     assert [r["step"] for r in rows] == [r["step"] for r in stored]
-    with h5py.File(tiny_tube_run / "fields.h5") as h5:
-        assert rep["stored_times"] == len(h5["Function/phi"]) == len(rows)
-        assert rep["n_vertices"] == h5["Mesh/mesh/geometry"].shape[0]
+    frames = stored_frames(tiny_tube_run)
+    assert rep["stored_times"] == len(frames) == len(rows)
+    assert rep["n_vertices"] == len(frames[-1].points)
     assert rep["t"] == pytest.approx(summary(tiny_tube_run)["t"])
     assert [int(r["n_pearls"]) for r in rows] == [s["n_pearls"] for s in rep["steps"]]
 
 
 def test_each_time_is_the_field_stored_at_it(tiny_tube_run, analyzed):
-    """Frame k is analysed from the dataset of time k (names '<t with _ for .>' in fields.h5)."""
+    """Frame k is analysed from the step stored at time k."""
     _, rep, rows, _ = analyzed
-    with h5py.File(tiny_tube_run / "fields.h5") as h5:
-        pts = h5["Mesh/mesh/geometry"][:, :2]
-        cells = h5["Mesh/mesh/topology"][...]
-        by_time = {float(k.replace("_", ".")): k for k in h5["Function/phi"]}
-        for k in (0, len(rows) // 2, len(rows) - 1):
-            t = float(rows[k]["t"])
-            name = min(by_time, key=lambda s: abs(s - t))
-            phi = h5["Function/phi"][by_time[name]][:, 0]
-            _, pa = an.analyse(pts, phi, cells=cells)
-            assert int(rows[k]["n_pearls"]) == pa.n_pearls
-            got = np.array(rep["steps"][k]["pearls"], dtype=float).reshape(-1, 2)
-            np.testing.assert_allclose(got, np.array(pa.pearls, dtype=float).reshape(-1, 2))
+    frames = stored_frames(tiny_tube_run)
+    for k in (0, len(rows) // 2, len(rows) - 1):
+        assert frames[k].t == float(rows[k]["t"])
+        _, pa = an.analyse(frames[k].points, frames[k].values, cells=frames[k].cells)
+        assert int(rows[k]["n_pearls"]) == pa.n_pearls
+        got = np.array(rep["steps"][k]["pearls"], dtype=float).reshape(-1, 2)
+        np.testing.assert_allclose(got, np.array(pa.pearls, dtype=float).reshape(-1, 2))
 
 
 def test_pearls_order_and_pinch(tiny_tube_run, analyzed):
@@ -83,10 +78,8 @@ def test_pearls_order_and_pinch(tiny_tube_run, analyzed):
     assert rep["smallest_pearl_radius"] == min(p["r"] for p in rep["pearls"])
     assert rep["largest_pearl_radius"] > 5.0                  # wider than the r0 = 5 tube
     # pinch: check it on the raw axis values of the last stored phi, independently
-    with h5py.File(tiny_tube_run / "fields.h5") as h5:
-        pts = h5["Mesh/mesh/geometry"][:, :2]
-        last = max(h5["Function/phi"], key=lambda k: float(k.replace("_", ".")))
-        phi = h5["Function/phi"][last][:, 0]
+    last = stored_frames(tiny_tube_run)[-1]
+    pts, phi = last.points, last.values
     axis = pts[:, 1] < 1e-9
     order = np.argsort(pts[axis, 0])
     za, pa = pts[axis, 0][order], phi[axis][order]

@@ -13,7 +13,7 @@ import h5py
 import numpy as np
 import pytest
 
-from conftest import ROOT, cli, history, summary
+from conftest import ROOT, cli, history, stored_frames, summary
 
 # a 40-step sphere run (dt_max pins dt; about 5 s serial)
 LONG = ["--set", "time.t_end=20", "--set", "time.dt_max=0.5", "--set", "output.fields=['phi', 'mu']"]
@@ -90,9 +90,8 @@ def test_sigterm_then_restart_matches_uninterrupted_run(reference, tmp_path):
     assert s["status"] == "completed" and s["restarts"] == 1 and s["steps"] == 40
     assert_same_history(out, ref)
     assert_series_matches_history(out)
-    with h5py.File(out / "fields.h5", "r") as a, h5py.File(ref / "fields.h5", "r") as b:
-        last = sorted(a["Function/phi"], key=lambda k: float(k.replace("_", ".")))[-1]
-        assert np.array_equal(a["Function/phi"][last][()], b["Function/phi"][last][()])
+    a, b = stored_frames(out)[-1], stored_frames(ref)[-1]
+    assert a.t == b.t and np.array_equal(a.points, b.points) and np.array_equal(a.values, b.values)
 
 
 def test_sigkill_then_restart_from_last_checkpoint(reference, tmp_path):

@@ -1,10 +1,10 @@
 """End-to-end runs through the CLI: conservation, constraints, unknowns, failure, outputs."""
 
-import h5py
 import numpy as np
 import pytest
 
-from conftest import cli, history, summary
+from conftest import cli, history, stored_frames, summary
+from dolfinx_pearl import runio
 
 
 def column(rows, name):
@@ -73,13 +73,12 @@ def test_unknowns_are_only_what_the_scene_needs(runs, tmp_path):
 
 def test_xdmf_every_step_with_stable_names(runs):
     rows = history(runs["none"])
-    with h5py.File(runs["none"] / "fields.h5", "r") as f:
-        assert set(f["Function"]) == {"phi", "mu"}
-        assert len(f["Function/phi"]) == len(rows)  # step 0 + every accepted step
-        phi = np.concatenate([f["Function/phi"][k][()].ravel() for k in f["Function/phi"]])
-        assert np.all(np.isfinite(phi))
-    with h5py.File(runs["local"] / "fields.h5", "r") as f:
-        assert set(f["Function"]) == {"phi", "sigma"}
+    assert runio.RunOutput(runs["none"]).fields == ["mu", "phi"]
+    frames = stored_frames(runs["none"])
+    assert len(frames) == len(rows)  # step 0 + every accepted step
+    assert [f.t for f in frames] == [float(r["t"]) for r in rows]
+    assert all(np.all(np.isfinite(f.values)) for f in frames)
+    assert runio.RunOutput(runs["local"]).fields == ["phi", "sigma"]
     for name in ("shape.png", "energy.png", "scene.toml"):
         assert (runs["none"] / name).stat().st_size > 0
 
@@ -108,8 +107,7 @@ def test_snes_failure_at_dt_min_ends_failed_with_last_good_state(sphere_scene, t
     s = summary(out)
     assert s["status"] == "failed" and "dt_min" in s["message"]
     assert "Traceback" not in p.stderr
-    with h5py.File(out / "fields.h5", "r") as f:
-        assert len(f["Function/phi"]) == 1  # the initial (last good) state
+    assert len(stored_frames(out)) == 1  # the initial (last good) state
 
 
 def test_failure_while_relaxing_the_profile_is_reported(sphere_scene, tmp_path):
@@ -118,8 +116,7 @@ def test_failure_while_relaxing_the_profile_is_reported(sphere_scene, tmp_path):
     assert p.returncode == 1
     s = summary(out)
     assert s["status"] == "failed" and "relaxing the initial profile" in s["message"]
-    with h5py.File(out / "fields.h5", "r") as f:
-        assert len(f["Function/phi"]) == 1
+    assert len(stored_frames(out)) == 1
 
 
 def test_reservoir_tube_runs_and_pearling_scene_defaults(tmp_path):
@@ -164,6 +161,5 @@ def test_sigterm_stops_at_a_step_boundary(sphere_scene, tmp_path):
     s = summary(out)
     assert s["status"] == "interrupted" and "SIGTERM" in s["message"]
     rows = history(out)
-    with h5py.File(out / "fields.h5", "r") as f:
-        assert len(f["Function/phi"]) == len(rows)  # the last state is in the series
+    assert len(stored_frames(out)) == len(rows)  # the last state is in the series
     assert "Traceback" not in err

@@ -11,13 +11,12 @@ key exists in this checkout.
 """
 import math
 
-import h5py
 import numpy as np
 import pytest
 
 from dolfinx_pearl import scenes
 
-from conftest import cli, history, summary
+from conftest import cli, history, stored_frames, summary
 
 # the stability base case at h = eps (a second per run)
 TUBE = """
@@ -71,10 +70,9 @@ def assert_no_nan_written(out):
             assert math.isfinite(x), f"history.csv {key} = {value}"
     text = (out / "summary.json").read_text()
     assert "NaN" not in text and "Infinity" not in text
-    with h5py.File(out / "fields.h5", "r") as f:
-        stored = [f["Function/phi"][k][:] for k in f["Function/phi"]]
+    stored = stored_frames(out)
     assert stored, "no phi stored"
-    assert all(np.all(np.isfinite(v)) for v in stored)
+    assert all(np.all(np.isfinite(f.values)) for f in stored)
 
 
 def assert_energy_non_increasing(out):
@@ -144,7 +142,6 @@ def test_failed_profile_relaxation_stops_cleanly_on_a_tube(tmp_path):
     s = summary(out)
     assert proc.returncode == 1 and s["status"] == "failed"
     assert "relaxing the initial profile failed" in s["message"] and s["steps"] == 0
-    with h5py.File(out / "fields.h5", "r") as f:   # the last good state is kept
-        stored = [f["Function/phi"][k][:] for k in f["Function/phi"]]
-    assert len(stored) == 1 and np.all(np.isfinite(stored[0]))
+    stored = stored_frames(out)   # the last good state is kept
+    assert len(stored) == 1 and np.all(np.isfinite(stored[0].values))
     assert "NaN" not in (out / "summary.json").read_text()

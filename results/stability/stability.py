@@ -173,20 +173,21 @@ def _finite_csv(path):
 
 
 def fields_stats(out):
-    """(max over stored steps of max|phi| - 1, number of non-finite values in fields.h5)."""
-    import h5py
-    path = out / "fields.h5"
-    if not path.exists():
+    """(max over stored steps of max|phi| - 1, number of non-finite values stored), through
+    runio (every field, every step, each on its own mesh)."""
+    from dolfinx_pearl import runio
+    if not (out / runio.H5_NAME).exists():
         return None, 0
-    overshoot, bad = -math.inf, 0
-    with h5py.File(path, "r") as f:
-        bad += int(np.count_nonzero(~np.isfinite(f["Mesh/mesh/geometry"][:])))
-        for name, group in f["Function"].items():
-            for key in group:
-                v = group[key][:]
-                bad += int(np.count_nonzero(~np.isfinite(v)))
-                if name == "phi":
-                    overshoot = max(overshoot, float(np.max(np.abs(v))) - 1.0)
+    overshoot, bad, meshes = -math.inf, 0, set()
+    output = runio.RunOutput(out)
+    for name in output.fields:
+        for frame in output.frames(name):
+            if frame.step.geometry not in meshes:
+                meshes.add(frame.step.geometry)
+                bad += int(np.count_nonzero(~np.isfinite(frame.points)))
+            bad += int(np.count_nonzero(~np.isfinite(frame.values)))
+            if name == "phi":
+                overshoot = max(overshoot, float(np.max(np.abs(frame.values))) - 1.0)
     return overshoot, bad
 
 

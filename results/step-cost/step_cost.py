@@ -91,12 +91,10 @@ def run_config(name, extra):
 
 
 def final_phi(name):
-    import h5py
-    import numpy as np
-    with h5py.File(RUNS / name / "fields.h5", "r") as f:
-        g = f["Function/phi"]
-        last = max(g, key=lambda k: float(k.replace("_", ".")))
-        return np.asarray(g[last][()]).ravel()
+    """The last stored phi (serial runs of one mesh: the same vertex order in every run)."""
+    sys.path.insert(0, str(ROOT))
+    from dolfinx_pearl import compare
+    return compare.read_run_phi(RUNS / name)[2]
 
 
 def collect(names):
