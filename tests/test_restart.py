@@ -295,8 +295,8 @@ def test_restart_of_a_finished_run_finishes_cleanly(tube_runs, tmp_path):
 
 
 def test_restart_of_a_run_killed_after_its_last_checkpoint(tube_runs, tmp_path):
-    """Issue 11.2: SIGKILL once the checkpoint is at t_end (summary still 'running', figures
-    missing), then --restart: exit 0, completed, figures, the uninterrupted history."""
+    """Issue 11.2: SIGKILL once the checkpoint is at t_end (figures missing, the summary not
+    final), then --restart: exit 0, completed, figures, the uninterrupted history."""
     scene, serial, _ = tube_runs
     out = tmp_path / "killed"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -315,7 +315,8 @@ def test_restart_of_a_run_killed_after_its_last_checkpoint(tube_runs, tmp_path):
     proc.kill()
     proc.wait()
     assert proc.returncode == -signal.SIGKILL  # killed before it finished, not after
-    assert summary(out)["status"] == "running"
+    s = wait_final(out)  # the run's watcher: interrupted, restartable
+    assert s["status"] == "interrupted" and s["restartable"] and not (out / "strip.png").exists()
     s = assert_finished_cleanly(out, cli("run", "--restart", out, check=False))
     assert s["steps"] == summary(serial)["steps"]
     assert_same_history(out, serial)
