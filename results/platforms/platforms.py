@@ -15,6 +15,7 @@ table.md here.  Runs go to results/platforms/runs/ (not committed).  About 20 mi
 import argparse
 import csv
 import json
+import os
 import pathlib
 import re
 import subprocess
@@ -55,6 +56,7 @@ def run_release(release, skip_main):
         jobs.insert(0, ("main", ["mpi", "2", "run", "tip-pearling", "--set", "output.progress=false"]))
     for job, args in jobs:
         run_dir = RUNS / f"{job}-debian{release}"
+        load_before = os.getloadavg()[0]  # a shared machine: say how busy it was
         rc, wall = on_debian(release, *args, "--out", str(run_dir), "--overwrite",
                              log=RUNS / f"{job}-debian{release}.log")
         s = json.loads((run_dir / "summary.json").read_text())
@@ -63,7 +65,8 @@ def run_release(release, skip_main):
                     "rejected": s["rejected_steps"], "unknowns": s["unknowns_total"],
                     "energy_initial": s["energy_helfrich_initial"], "energy_final": s["energy_helfrich"],
                     "n_pearls": len(s.get("pearls") or []), "min_neck": s.get("min_neck_radius"),
-                    "versions": s["versions"]}
+                    "versions": s["versions"], "load_before": load_before,
+                    "load_after": os.getloadavg()[0]}
     log = RUNS / f"tests-debian{release}.log"
     rc, wall = on_debian(release, "exec", "python", "-m", "pytest", "-q", "-p", "no:cacheprovider",
                          "-m", "not mpi", *TESTS, log=log)
@@ -106,7 +109,8 @@ def main():
                          "process_s": round(j["process_s"], 1), "run_s": round(j["run_s"], 1),
                          "steps": j["steps"], "newton_its": j["newton_its"], "rejected": j["rejected"],
                          "unknowns": j["unknowns"], "energy_final": j["energy_final"],
-                         "n_pearls": j["n_pearls"], "min_neck": j["min_neck"]})
+                         "n_pearls": j["n_pearls"], "min_neck": j["min_neck"],
+                         "load_1min": f"{j['load_before']:.1f}-{j['load_after']:.1f}"})
     with open(HERE / "platforms.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
