@@ -25,6 +25,8 @@ import time
 import numpy as np
 from mpi4py import MPI
 
+from . import guard
+
 FILENAME = "checkpoint.h5"
 FORMAT_VERSION = 1
 FSYNC = os.environ.get("DOLFINX_PEARL_CHECKPOINT_FSYNC", "1") != "0"  # durable against power loss, not only SIGKILL
@@ -85,9 +87,10 @@ def save(comm, run_dir, model, stepper, run_state, files=()):
             if coords is None:
                 keys_sorted = k[order]
                 coords = np.concatenate([p[2] for p in parts])[order]
-    if comm.rank == 0:
-        run_dir = pathlib.Path(run_dir)
-        tmp = run_dir / (FILENAME + ".tmp")
+    run_dir = pathlib.Path(run_dir)
+    tmp = run_dir / (FILENAME + ".tmp")
+
+    def write():
         with h5py.File(tmp, "w") as f:
             f.attrs["format_version"] = FORMAT_VERSION
             f.attrs["ranks"] = comm.size
@@ -104,7 +107,8 @@ def save(comm, run_dir, model, stepper, run_state, files=()):
             if FSYNC:
                 os.fsync(f.id.get_vfd_handle())
         os.replace(tmp, run_dir / FILENAME)
-    comm.barrier()
+    # a failure (a full disk) is raised on every rank; the last complete checkpoint stays
+    guard.on_root(comm, f"writing {FILENAME}", write, cleanup=lambda: tmp.unlink(missing_ok=True))
 
 
 def _write_dict(group, d):

@@ -23,10 +23,12 @@ domains = _load("domains")
 def build_mesh(comm, p):
     """gmsh on rank 0, distributed by dolfinx: (mesh, facet_tags)."""
     import gmsh
-    from . import compat
+    from . import compat, guard
     g, h = p["geometry"], p["mesh"]
     if comm.rank == 0:
         gmsh.initialize()
+        guard.reassert_handlers()  # gmsh >= 4.11 sets SIGINT to its default here
+        guard.test_pause("gmsh")
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.model.add("domain")
         if g["shape"] == "tube":
@@ -40,4 +42,5 @@ def build_mesh(comm, p):
     mesh, _, facet_tags = compat.mesh_from_gmsh(gmsh.model, comm, gdim=2)
     if comm.rank == 0:
         gmsh.finalize()
+        guard.reassert_handlers()  # finalize() puts back the handler gmsh found
     return mesh, facet_tags

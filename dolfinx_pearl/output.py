@@ -12,6 +12,8 @@ import shutil
 
 import numpy as np
 
+from . import guard
+
 
 HISTORY_COLUMNS = ["step", "t", "dt", "newton_its", "linear_its", "wall_s", "energy_helfrich",
                    "area", "volume", "area_drift", "volume_drift", "sigma", "snes_fnorm",
@@ -89,9 +91,11 @@ class History:
 
     def append(self, row):
         self.rows.append(row)
-        if self.file:
-            self.writer.writerow([_fmt(row.get(c, "")) for c in self.columns])
-            self.file.flush()
+        guard.on_root(self.comm, "writing history.csv", self._write, row)
+
+    def _write(self, row):
+        self.writer.writerow([_fmt(row.get(c, "")) for c in self.columns])
+        self.file.flush()
 
     def close(self):
         if self.file:
@@ -131,6 +135,9 @@ class FieldWriter:
                 f.write_mesh(model.mesh)
 
     def write(self, t):
+        guard.on_all(self.comm, f"writing {self.path.name}", self._write, t)
+
+    def _write(self, t):
         from . import compat
         with compat.xdmf_file(self.comm, self.path, "a") as f:
             for name, fn in self.functions.items():

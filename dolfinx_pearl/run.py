@@ -7,20 +7,19 @@ import math
 import os
 import pathlib
 import resource
-import signal
 import sys
 import time
 
 import numpy as np
 from mpi4py import MPI
 
-from . import output, profiling, scenes
+from . import guard, output, profiling, scenes
 from .pearls import PearlTracker
 
 
-def log(comm, msg):
+def log(comm, msg, file=None):
     if comm.rank == 0:
-        print(msg, flush=True)
+        print(msg, file=file or sys.stdout, flush=True)
 
 
 def initial_phi(p):
@@ -49,7 +48,7 @@ def _perturbed_radius(g, ini):
     return radius_of_z
 
 
-def relax_profile(model, solver, p, log):
+def relax_profile(model, solver, p, log, stop):
     """Let the sampled tanh profile settle into the mesh's own equilibrium profile.
 
     A tanh sampled at the nodes is not a discrete equilibrium: its discrete Phi is O((h/eps)^2)
@@ -68,12 +67,16 @@ def relax_profile(model, solver, p, log):
     tp = dict(p["time"], t_end=duration, dt=0.01 * tau, dt_min=1e-4 * tau, dt_max=tau,
               output_times=[], max_steps=0, scheme="be", adaptive="newton")
     relaxer = S.TimeStepper(model, solver, tp, area_target=model.assemble(model.area_form))
+    stop.watch(relaxer)  # a signal ends the relaxation at a step boundary (RunGuard.phase then stops)
+    guard.test_pause("relaxing")
     e0 = model.helfrich_energy()
     try:
         relaxer.run(lambda info: None)
     except S.StepFailed as e:
         raise S.StepFailed(f"relaxing the initial profile failed ({e}); initial.relax = 0 "
                            "starts from the sampled profile") from None
+    if relaxer.stopped:
+        return
     log(f"initial profile relaxed for {duration:.3g} ({relaxer.step} steps): "
         f"E {e0:.6g} -> {model.helfrich_energy():.6g}")
 
@@ -109,32 +112,26 @@ def library_versions():
     return v
 
 
-class _StopFlag:
-    """SIGINT/SIGTERM ask the stepper to stop at the next step boundary."""
-
-    def __init__(self, stepper):
-        self.stepper = stepper
-        self.signal = None
-
-    def __enter__(self):
-        self.old = {s: signal.signal(s, self.handle) for s in (signal.SIGINT, signal.SIGTERM)}
-        return self
-
-    def handle(self, signum, frame):
-        self.signal = signal.Signals(signum).name
-        self.stepper.stop_requested = True
-
-    def __exit__(self, *exc):
-        for s, h in self.old.items():
-            signal.signal(s, h)
-
-
 def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
     """Run the scene ``p`` into ``out_dir``; returns the summary dict.
 
-    restart=True continues the run in ``out_dir`` from its checkpoint (see checkpoint.py)."""
+    restart=True continues the run in ``out_dir`` from its checkpoint (see checkpoint.py).
+    Bad input (PETSc options included) raises before anything is written; any failure or
+    signal after the folder is the run's ends in a summary (guard.py)."""
     if p["scene"]["kind"] == "energetics":
         return run_energetics(p, out_dir, overwrite, comm)
+    from . import petsc_check, stepper as S
+    unused = petsc_check.check(comm, p["solver"], S.default_petsc(p["solver"]))
+    if unused:
+        log(comm, f"dolfinx_pearl: warning: PETSc option(s) {' '.join(unused)} not used by the "
+                  "solver (misspelt?)", file=sys.stderr)
+    import gmsh  # noqa: F401 -- gmsh 4.8 resets SIGINT at import: before the guard's handlers
+    with guard.RunGuard(comm, log) as run_guard:
+        return _run(p, out_dir, overwrite, comm, restart, run_guard)
+    return run_guard.summary  # the guard turned a failure or a signal into this summary
+
+
+def _run(p, out_dir, overwrite, comm, restart, run_guard):
     import logging
     logging.getLogger().setLevel(logging.WARNING)  # ffcx/cffi compile chatter
     from . import checkpoint, domain, jitcache, locks, resume, stepper as S
@@ -154,20 +151,28 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
         summary.update(restarts=saved["run"]["restarts"] + 1, restarted_from_step=saved["stepper"]["step"],
                        checkpoint_ranks=saved["ranks"])
 
+    run_guard.folder(out_dir, summary, folder_lock)
+
     def announce():
-        if comm.rank == 0:
+        def write():
             # on a restart too: a changed time.t_end etc. holds for later restarts
             tmp = out_dir / "scene.toml.tmp"
             tmp.write_text(scenes.to_toml(p))
             os.replace(tmp, out_dir / "scene.toml")
             output.write_json_atomic(out_dir / "summary.json", summary)
+        guard.on_root(comm, "writing summary.json", write)
+        run_guard.announced()
 
     if not restart:
         announce()
 
+    run_guard.phase("meshing")
     mesh, facet_tags = domain.build_mesh(comm, p)
+    run_guard.phase("compiling forms")
     with jitcache.compile_lock(comm):  # concurrent or killed compiles cannot jam the cache
+        guard.test_pause("compiling")
         model = MembraneModel(mesh, facet_tags, p)
+    run_guard.phase("computing the initial state")
     model.set_initial(initial_phi(p), density_function(p) if model.rho is not None else None)
     fem_problem = S.FEMProblem(model)
     profile = profiling.Profile(fem_problem)  # times the callbacks; before a solver attaches them
@@ -189,9 +194,11 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
         announce()
         # drop what was written after the checkpoint; the continued run writes it again
         t_saved, step_saved = saved["stepper"]["t"], saved["stepper"]["step"]
-        rows = resume.truncate_history(out_dir / "history.csv", step_saved) if comm.rank == 0 else None
-        if comm.rank == 0:
+        def cut_back():
+            rows = resume.truncate_history(out_dir / "history.csv", step_saved)
             resume.restore_xdmf(out_dir / "fields.xdmf", saved["files"]["fields.xdmf"])
+            return rows
+        rows = guard.on_root(comm, "cutting the run back to its checkpoint", cut_back)
         mesh_xpath = resume.continue_series(comm, out_dir, mesh)
         writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p["output"]["fields"],
                                     new_file=False, mesh_xpath=mesh_xpath)
@@ -204,7 +211,7 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
         history = output.History(comm, out_dir / "history.csv", pearl_columns)
     policy = checkpoint.Policy(comm, p["checkpoint"])
     status, message = "completed", ""
-    stepper, have_state = None, False
+    stepper, have_state, crashed = None, False, False
     try:
         if restart:
             area0, volume0 = saved["run"]["area0"], saved["run"]["volume0"]
@@ -212,7 +219,9 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
         else:
             S.compute_initial_state(model, initial_solver)
             have_state = True  # from here on the state is a good one, even if relaxing fails
-            relax_profile(model, initial_solver, p, log=lambda m: log(comm, m))
+            run_guard.phase("relaxing the initial profile")
+            relax_profile(model, initial_solver, p, log=lambda m: log(comm, m), stop=run_guard.stop)
+            run_guard.phase("starting the time loop")  # stops here if a signal ended the relaxation
             area0 = model.assemble(model.area_form)
             volume0 = model.assemble(model.volume_form)
         solver = (S.NewtonSolver(S.BorderedProblem(fem_problem, area0), p["solver"])
@@ -272,20 +281,28 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
             first = record(dict(step=0, t=0.0, dt=0.0, newton_its=0, linear_its=0, snes_fnorm=0.0))
             summary.update(energy_helfrich_initial=first["energy_helfrich"], area_initial=area0,
                            volume_initial=volume0)
-        with _StopFlag(stepper) as flag:
-            stepper.run(record, on_progress=lambda m: log(comm, m),
-                        on_boundary=lambda: policy.due(stepper.step) and write_checkpoint())
-            if policy.last_step != stepper.step:
-                write_checkpoint()  # the state a run ends with can always be continued
-        if flag.signal:
-            status, message = "interrupted", f"stopped by {flag.signal} at t={stepper.t:.6g}"
+        run_guard.stop.watch(stepper)
+        run_guard.current = "stepping"
+        stepper.run(record, on_progress=lambda m: log(comm, m),
+                    on_boundary=lambda: policy.due(stepper.step) and write_checkpoint())
+        if policy.last_step != stepper.step:
+            write_checkpoint()  # the state a run ends with can always be continued
+        run_guard.current = "writing the final outputs"
+        if stepper.stopped:
+            status, message = "interrupted", f"stopped by {run_guard.agreed_signal()} at t={stepper.t:.6g}"
         elif stepper.t < p["time"]["t_end"] * (1 - 1e-12) and p["time"]["t_end"] > 0:
             status, message = "completed", f"stopped at time.max_steps={p['time']['max_steps']}"
     except S.StepFailed as e:
         status, message = "failed", str(e)
+        summary["error"] = message
+    except BaseException:
+        crashed = True  # the guard reports it; writing more on the way out could only fail again
+        raise
     finally:
         last = history.rows[-1] if history.rows else None
-        if last is not None and last["step"] % p["output"]["every"] != 0:
+        if crashed:
+            pass
+        elif last is not None and last["step"] % p["output"]["every"] != 0:
             writer.write(last["t"])  # the last good state is always in the series
         elif last is None and have_state:
             writer.write(0.0)  # failed while relaxing the profile: its last accepted state
@@ -312,7 +329,8 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
     if tracker:
         summary.update(comm.bcast(tracker.finish(summary["t"]) if comm.rank == 0 else None))
     points, phi, _ = output.gather_phi(model)
-    if comm.rank == 0:
+
+    def figures_and_summary():
         title = f"{name}: t = {summary['t']:.4g}" + (
             f", E = {summary['energy_helfrich']:.4g}" if rows else " (no state computed)")
         output.plot_shape(out_dir / "shape.png", points, phi, title)
@@ -320,7 +338,9 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
         if tracker and rows:  # no rows: the initial state or its relaxation failed
             output.plot_strip(out_dir / "strip.png", tracker.snapshots, f"{name}: membrane over time")
             output.plot_pearls(out_dir / "pearls.png", rows, name)
+        summary["restartable"] = checkpoint.exists(out_dir)
         output.write_json_atomic(out_dir / "summary.json", summary)
+    guard.on_root(comm, "writing the figures and summary.json", figures_and_summary)
     folder_lock.release()
     log(comm, f"{name}: {status}{' (' + message + ')' if message else ''}; {summary['steps']} steps, "
               f"t={summary['t']:.6g}, wall {summary['wall_s']:.1f} s -> {out_dir}")

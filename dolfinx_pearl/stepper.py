@@ -17,7 +17,7 @@ from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from . import block_pc, compat, reuse, timeint
+from . import block_pc, compat, petsc_check, reuse, timeint
 
 DEFAULT_PETSC = {
     "snes_type": "newtonls",
@@ -31,6 +31,11 @@ DEFAULT_PETSC = {
     # on the default scene (results/step-cost/linear_solvers.csv)
     "mat_mumps_icntl_7": 5,
 }
+
+
+def default_petsc(solver_params):
+    """The shipped PETSc options of the scene's linear solver."""
+    return DEFAULT_PETSC if solver_params.get("linear", "lu") == "lu" else block_pc.DEFAULT_PETSC
 
 
 class FEMProblem:
@@ -190,13 +195,9 @@ class NewtonSolver:
 
     def __init__(self, problem, solver_params):
         self.problem = problem
-        opts = PETSc.Options()
         linear = solver_params.get("linear", "lu")
-        merged = dict(DEFAULT_PETSC if linear == "lu" else block_pc.DEFAULT_PETSC)
-        merged.update({str(k): v for k, v in solver_params.get("petsc", {}).items()})
-        for key, value in merged.items():
-            if not opts.hasName(key):
-                opts[key] = value
+        petsc_check.insert_missing(PETSc.Options(),
+                                   petsc_check.merged_options(solver_params, default_petsc(solver_params)))
         fem = problem.fem if isinstance(problem, BorderedProblem) else problem
         if fem.reuse is None:
             fem.reuse = reuse.JacobianReuse(problem.model, solver_params["jacobian_reuse"],
@@ -292,6 +293,7 @@ class TimeStepper:
         self.energy_n = model.helfrich_energy() if self.energy_guard else None
         self.rejected_energy = 0
         self.stop_requested = False
+        self.stopped = False  # run() ended on a stop request (agreed by all ranks)
         self._sigma_n = None
 
     # -- checkpoint support: everything besides model.state_functions() ------------------
@@ -322,7 +324,8 @@ class TimeStepper:
 
     def stop_agreed(self):
         """A signal may reach the ranks at different times: stop when any rank has one."""
-        return self.model.mesh.comm.allreduce(self.stop_requested, op=MPI.LOR)
+        self.stopped = self.model.mesh.comm.allreduce(self.stop_requested, op=MPI.LOR)
+        return self.stopped
 
     def run(self, on_step, on_progress=None, on_boundary=None):
         """Step to t_end; on_step(info) is called after every accepted step, on_boundary() at
