@@ -15,9 +15,11 @@ from a run on the original rank count only by parallel round-off).
 The XDMF index (fields.xdmf) is saved with it as text, so a restart puts back the index as it
 was at the checkpoint whatever state a kill left the file in.
 
-Atomicity.  Rank 0 writes ``checkpoint.h5.tmp`` and renames it to ``checkpoint.h5``: the file
-under the real name is always a complete checkpoint (a SIGKILL mid-write leaves only the .tmp).
+Atomicity.  Rank 0 builds the file in memory, writes it to ``checkpoint.h5.tmp`` and renames
+it to ``checkpoint.h5``: the file under the real name is always a complete checkpoint (a
+SIGKILL or a full disk mid-write leaves only the .tmp, which a full disk's failure removes).
 """
+import io
 import os
 import pathlib
 import time
@@ -91,7 +93,10 @@ def save(comm, run_dir, model, stepper, run_state, files=()):
     tmp = run_dir / (FILENAME + ".tmp")
 
     def write():
-        with h5py.File(tmp, "w") as f:
+        # built in memory, written with plain file I/O: HDF5 (1.10) crashes with SIGSEGV when
+        # the disk fills under it, a Python write raises ENOSPC and leaves only a partial .tmp
+        image = io.BytesIO()
+        with h5py.File(image, "w") as f:
             f.attrs["format_version"] = FORMAT_VERSION
             f.attrs["ranks"] = comm.size
             f.attrs["written_unix"] = time.time()
@@ -103,9 +108,11 @@ def save(comm, run_dir, model, stepper, run_state, files=()):
             _write_dict(f.create_group("run"), run_state)
             for name in files:
                 f[f"files/{name}"] = (run_dir / name).read_text()
-            f.flush()
+        with open(tmp, "wb") as out:
+            out.write(image.getbuffer())
+            out.flush()
             if FSYNC:
-                os.fsync(f.id.get_vfd_handle())
+                os.fsync(out.fileno())
         os.replace(tmp, run_dir / FILENAME)
     # a failure (a full disk) is raised on every rank; the last complete checkpoint stays
     guard.on_root(comm, f"writing {FILENAME}", write, cleanup=lambda: tmp.unlink(missing_ok=True))

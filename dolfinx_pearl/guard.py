@@ -102,6 +102,29 @@ def _quietly(fn):
         pass
 
 
+def loaded_libraries(fragment):
+    """ctypes handles of the shared libraries in this process whose file name contains
+    ``fragment`` (from /proc/self/maps: the copies already loaded, not a fresh search)."""
+    import ctypes
+    paths = []
+    with open("/proc/self/maps") as f:
+        for line in f:
+            path = line.split()[-1]
+            if fragment in os.path.basename(path) and ".so" in path and path not in paths:
+                paths.append(path)
+    return [ctypes.CDLL(p) for p in paths]
+
+
+def quiet_hdf5_errors():
+    """HDF5 prints its whole error stack to stderr on a failed write (a full disk) before
+    dolfinx raises; the RuntimeError's one line is the report.  H5Eset_auto2(H5E_DEFAULT, 0, 0)."""
+    import ctypes
+    for lib in loaded_libraries("libhdf5"):
+        if hasattr(lib, "H5Eset_auto2"):
+            lib.H5Eset_auto2.argtypes = [ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p]
+            lib.H5Eset_auto2(0, None, None)
+
+
 def reassert_handlers():
     """Put the run's SIGINT/SIGTERM handlers back (after a library replaced them)."""
     if _active is not None:
@@ -168,6 +191,7 @@ class RunGuard:
         self.agree_comm = self.comm.Dup()  # the failure path's own collectives never mismatch the run's
         self.stop.install()
         _active = self.stop
+        quiet_hdf5_errors()
         return self
 
     def folder(self, out_dir, summary, lock):

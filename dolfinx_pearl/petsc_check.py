@@ -19,6 +19,7 @@ import sys
 
 from petsc4py import PETSc
 
+from .guard import loaded_libraries
 from .scenes import SceneError
 
 NOT_BUILT_BY_CHECK = ("bordered_", "blockpc_")  # option prefixes of solvers the check has no twin of
@@ -125,20 +126,10 @@ def _describe(error, opts, merged):
     return f"{culprit}: PETSc refused it: {reason}"
 
 
-def _petsc_library():
-    """The libpetsc petsc4py is linked to (found in this process's memory map)."""
-    with open("/proc/self/maps") as f:
-        for line in f:
-            path = line.split()[-1]
-            if "libpetsc" in os.path.basename(path) and ".so" in path:
-                return ctypes.CDLL(path)
-    return None
-
-
 def unused_options():
     """Names (no dash) of the options nobody has queried: PetscOptionsLeftGet."""
-    lib = _petsc_library()
-    if lib is None or not hasattr(lib, "PetscOptionsLeftGet"):
+    lib = next((lib for lib in loaded_libraries("libpetsc") if hasattr(lib, "PetscOptionsLeftGet")), None)
+    if lib is None:
         return []
     int_type = ctypes.c_int64 if PETSc.IntType().itemsize == 8 else ctypes.c_int32
     n = int_type(0)
