@@ -1,0 +1,165 @@
+"""Failures after start and signals before the time loop (issue 11, classes 3 and 4).
+
+Promises: a PETSc option PETSc refuses is bad input (exit 2, one line, nothing written); an
+option nothing uses is a one-line warning; any failure once the run folder exists ends with
+``status: failed``, the reason in ``error``, one line on stderr and exit 1; SIGINT/SIGTERM in
+meshing, form compilation or the initial relaxation ends with ``status: interrupted``, exit 1
+and ``restartable`` saying whether ``--restart`` can continue.
+"""
+import os
+import signal
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT, cli, summary
+
+QUICK = ["--set", "time.t_end=1", "--set", "output.progress=false"]
+
+
+def one_error_line(stderr, prefix="dolfinx_pearl: error:"):
+    """The single dolfinx_pearl line on stderr (mpirun may add its own banner around it)."""
+    ours = [ln for ln in stderr.splitlines() if ln.startswith("dolfinx_pearl:")]
+    assert len(ours) == 1 and ours[0].startswith(prefix), stderr
+    assert "Traceback" not in stderr and "PETSC ERROR" not in stderr and "HDF5-DIAG" not in stderr, stderr
+    return ours[0]
+
+
+@pytest.mark.parametrize("option, fragment", [
+    (["-ksp_type", "foo"], "-ksp_type foo: PETSc refused it: Unable to find requested KSP type foo"),
+    (["-pc_type", "nonexistent"], "-pc_type nonexistent: PETSc refused it"),
+    (["-snes_rtol", "abc"], "-snes_rtol abc: PETSc refused it: Input string abc has no numeric value"),
+    (["-snes_linesearch_type", "zz"], "-snes_linesearch_type zz"),
+    (["-mat_mumps_icntl_14", "x"], "-mat_mumps_icntl_14 x"),
+    (["-pc_factor_mat_solver_type", "nosuchpackage"], "nosuchpackage"),
+])
+def test_bad_petsc_option_is_bad_input(sphere_scene, tmp_path, option, fragment):
+    out = tmp_path / "out"
+    p = cli("run", sphere_scene, "--out", out, *QUICK, *option, check=False)
+    assert p.returncode == 2
+    assert fragment in one_error_line(p.stderr)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("table, fragment", [
+    ('pc_type = "nonexistent"', "-pc_type nonexistent"),
+    ('snes_rtol = "abc"', "-snes_rtol abc"),
+    ('ksp_type = "foo"', "-ksp_type foo"),
+])
+def test_bad_option_in_the_scene_petsc_table_is_bad_input(sphere_scene, tmp_path, table, fragment):
+    scene = tmp_path / "scene.toml"
+    scene.write_text(sphere_scene.read_text() + f"\n[solver.petsc]\n{table}\n")
+    out = tmp_path / "out"
+    p = cli("run", scene, "--out", out, *QUICK, check=False)
+    assert p.returncode == 2 and fragment in one_error_line(p.stderr)
+    assert not out.exists()
+
+
+def test_bad_petsc_option_under_mpirun(sphere_scene, tmp_path):
+    out = tmp_path / "out"
+    p = cli("run", sphere_scene, "--out", out, *QUICK, "-ksp_type", "foo", ranks=2, check=False)
+    assert p.returncode == 2 and "-ksp_type foo" in one_error_line(p.stderr)
+    assert not out.exists()
+
+
+def test_unused_petsc_option_is_a_one_line_warning(sphere_scene, tmp_path):
+    """A misspelt option runs (the run is not wrong, only the option is ignored) but says so;
+    options that are used (monitors, viewers) are not listed."""
+    out = tmp_path / "out"
+    p = cli("run", sphere_scene, "--out", out, *QUICK, "-snes_monitr", "-snes_converged_reason",
+            "-ksp_view", "-pc_factor_mat_solver_type", "umfpack")
+    warnings = [ln for ln in p.stderr.splitlines() if ln.startswith("dolfinx_pearl: warning:")]
+    assert len(warnings) == 1 and "-snes_monitr" in warnings[0], p.stderr
+    assert "converged_reason" not in warnings[0] and "ksp_view" not in warnings[0]
+    assert "mumps" not in warnings[0]  # the shipped MUMPS settings, moot with UMFPACK
+    assert summary(out)["status"] == "completed"
+    assert "Nonlinear solve converged" in p.stdout and "KSP Object" in p.stdout  # they acted
+
+
+def assert_failed(p, out, fragment):
+    assert p.returncode == 1
+    line = one_error_line(p.stderr, prefix="dolfinx_pearl: failed:")
+    s = summary(out)
+    assert s["status"] == "failed" and fragment in s["error"] and fragment in line, (s, line)
+    assert not list(out.glob("*.tmp"))
+    return s
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_numeric_failure_after_start_is_a_failed_run(sphere_scene, tmp_path, ranks):
+    """model.eps = 1e-300 divides by zero in the energy's scale after meshing.  (If the scene
+    validation refuses such an eps up front, that is the other promise: exit 2, nothing written.)"""
+    out = tmp_path / "out"
+    p = cli("run", sphere_scene, "--out", out, *QUICK, "--set", "model.eps=1e-300", ranks=ranks,
+            check=False)
+    if p.returncode == 2:
+        one_error_line(p.stderr)
+        assert not out.exists()
+        return
+    s = assert_failed(p, out, "ZeroDivisionError")
+    assert s["restartable"] is False and "--overwrite" in s["restart_note"]
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_failure_writing_a_figure_is_a_failed_run(sphere_scene, tmp_path, ranks):
+    """Rank 0 alone writes the figures: its failure reaches every rank (no rank exits 0 or waits
+    for it), and the summary says failed although every step was computed."""
+    out = tmp_path / "out"
+    cli("run", sphere_scene, "--out", out, *QUICK, "--set", "time.max_steps=2")
+    (out / "shape.png").unlink()
+    (out / "shape.png").mkdir()  # savefig cannot write it
+    p = cli("run", "--restart", out, "--set", "time.max_steps=0", ranks=ranks, check=False, timeout=300)
+    s = assert_failed(p, out, "shape.png")
+    assert s["restartable"] is True and s["restarts"] == 1
+
+
+def start_paused(args, point):
+    env = dict(os.environ, PYTHONPATH=str(ROOT), DOLFINX_PEARL_TEST_PAUSE=point)
+    proc = subprocess.Popen([sys.executable, "-m", "dolfinx_pearl", *map(str, args)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    seen = []
+    for line in proc.stdout:
+        seen.append(line)
+        if line.startswith(f"test hook: paused in {point}"):
+            return proc, seen
+    raise AssertionError(f"never paused in {point}: {''.join(seen)} {proc.stderr.read()}")
+
+
+@pytest.mark.parametrize("point, signum, phase", [
+    ("gmsh", signal.SIGINT, "meshing"),
+    ("gmsh", signal.SIGTERM, "meshing"),
+    ("compiling", signal.SIGTERM, "compiling forms"),
+    ("relaxing", signal.SIGINT, "relaxing the initial profile"),
+])
+def test_signal_before_the_time_loop_is_a_clean_interruption(sphere_scene, tmp_path, point, signum, phase):
+    """gmsh resets SIGINT (import, initialize, finalize) and C calls delay Python handlers; the
+    run still stops at the next phase boundary with a summary, and says it cannot be continued
+    (no checkpoint exists before the time loop)."""
+    out = tmp_path / "out"
+    proc, _ = start_paused(["run", sphere_scene, "--out", out, *QUICK], point)
+    proc.send_signal(signum)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 1, stderr
+    assert "Traceback" not in stderr and not stderr.strip(), stderr
+    s = summary(out)
+    name = signal.Signals(signum).name
+    assert s["status"] == "interrupted" and s["message"] == f"stopped by {name} while {phase}"
+    assert s["interrupted_phase"] == phase
+    assert s["restartable"] is False and not (out / "checkpoint.h5").exists()
+    assert f"interrupted (stopped by {name} while {phase}); not restartable" in stdout
+    p = cli("run", "--restart", out, check=False)  # what the summary says: no continuing
+    assert p.returncode == 2 and "no checkpoint" in p.stderr
+
+
+def test_signal_while_a_restart_meshes_keeps_it_restartable(sphere_scene, tmp_path):
+    out = tmp_path / "out"
+    cli("run", sphere_scene, "--out", out, *QUICK, "--set", "time.max_steps=2")
+    proc, _ = start_paused(["run", "--restart", out, "--set", "time.max_steps=0"], "gmsh")
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=120)
+    s = summary(out)
+    assert proc.returncode == 1 and s["status"] == "interrupted" and s["restartable"] is True, stderr
+    cli("run", "--restart", out, "--set", "time.max_steps=0")
+    s = summary(out)
+    assert s["status"] == "completed" and s["t"] == 1.0
