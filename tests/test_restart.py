@@ -1,4 +1,5 @@
-"""Checkpoints and --restart: SIGTERM, SIGKILL, another number of ranks, refusals, JIT cache."""
+"""Checkpoints and --restart: SIGTERM, SIGKILL, another number of ranks, refusals, JIT cache,
+SIGKILL at random moments (chaos), a full disk."""
 import os
 import pathlib
 import shutil
@@ -205,3 +206,110 @@ def test_dead_compile_lock_does_not_jam_the_cache(sphere_scene, tmp_path, monkey
     ready = list((env_cache / "fenics").glob("*.c.cached"))  # the modules this run needs ...
     assert ready and all(m.with_name(m.name.replace(".c.cached", ".c.stale")).exists()
                          for m in ready)  # ... were all dead locks, cleared and compiled again
+
+
+def rows_now(out):
+    f = out / "history.csv"
+    return len(f.read_text().splitlines()) if f.exists() else 0
+
+
+def test_chaos_sigkill_at_random_moments_then_finish(reference, tmp_path):
+    """SIGKILL at six seeded random moments in a row, each time continued with --restart, then
+    let it finish: the history is the uninterrupted run's in every column but wall time.  Two
+    moments are a random time after launch (start-up: import, meshing, compiling, cutting the
+    folder back), four a random number of new history rows plus a random delay (inside a step:
+    solving, writing the XDMF step, the history row, the checkpoint)."""
+    scene, ref = reference
+    out = tmp_path / "chaos"
+    rng = np.random.default_rng(11)
+    proc = start(scene, out)
+    wait_rows(out, 1, proc)  # the first run's checkpoint of step 0 exists from here on
+    kinds = ["rows", "launch", "rows", "rows", "launch", "rows"]
+    for i, kind in enumerate(kinds):
+        if kind == "launch":
+            delay = float(rng.uniform(0.2, 2.0))
+            time.sleep(delay)
+            moment = f"{delay:.2f} s after launch"
+        else:
+            extra, delay = int(rng.integers(1, 5)), float(rng.uniform(0.0, 0.15))
+            wait_rows(out, rows_now(out) + extra - 1, proc)
+            time.sleep(delay)
+            moment = f"{extra} new row(s) + {delay:.3f} s"
+        assert proc.poll() is None, f"kill {i + 1}: the run had already ended"
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate(timeout=60)
+        with h5py.File(out / "checkpoint.h5", "r") as f:
+            saved = int(f["stepper"].attrs["step"])
+        print(f"chaos kill {i + 1}: {moment}; history rows {rows_now(out)}, checkpoint at step {saved}")
+        env = dict(os.environ, PYTHONPATH=str(ROOT))
+        proc = subprocess.Popen([sys.executable, "-m", "dolfinx_pearl", "run", "--restart", str(out)],
+                                env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    s = summary(out)
+    # (restarts counts the continuations that wrote a checkpoint: a kill in start-up adds none)
+    assert s["status"] == "completed" and 1 <= s["restarts"] <= len(kinds) and s["steps"] == 40
+    assert_same_history(out, ref)
+    assert_series_matches_history(out)
+
+
+def _tmpfs(path, size):
+    """Mount a tmpfs of ``size`` at path, or skip (not root, no mount permission)."""
+    path.mkdir()
+    p = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)],
+                       capture_output=True, text=True)
+    if p.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs for the disk-full test: {p.stderr.strip() or p.returncode}")
+
+
+@pytest.mark.parametrize("how", ["small-disk", "filled-while-running"])
+def test_disk_full_fails_cleanly_and_restart_reaches_the_result(reference, tmp_path, how):
+    """small-disk: a 600 kB tmpfs, filled by the run itself (the checkpoint, the largest single
+    write, is what fails).  filled-while-running: after 12 rows another writer takes all the
+    space (then the XDMF step or the history row fails).  Either way: status failed with the
+    reason, one line on stderr, exit 1, the last complete checkpoint intact; after space is
+    freed --restart reaches the uninterrupted result."""
+    scene, ref = reference
+    disk = tmp_path / "disk"
+    _tmpfs(disk, "600k" if how == "small-disk" else "4m")
+    proc = None
+    try:
+        out = disk / "run"
+        proc = start(scene, out)
+        if how == "filled-while-running":
+            wait_rows(out, 12, proc)
+            fd = os.open(disk / "ballast", os.O_WRONLY | os.O_CREAT)
+            try:
+                while os.write(fd, b"\0" * 4096):
+                    pass
+            except OSError:  # ENOSPC: the disk is full
+                pass
+            finally:
+                os.close(fd)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 1, err
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("dolfinx_pearl: failed: writing "), err
+        s = summary(out)
+        assert s["status"] == "failed" and s["restartable"] is True, s
+        assert s["error"] in lines[0] and ("No space left" in s["error"] or "HDF5" in s["error"])
+        assert not list(out.glob("*.tmp"))
+        with h5py.File(out / "checkpoint.h5", "r") as f:  # complete: every group readable
+            saved = int(f["stepper"].attrs["step"])
+            assert f["functions/u/0"].shape == f["vertex/key"].shape
+        assert 0 < saved < 40
+        # free the space, continue
+        if how == "small-disk":
+            subprocess.run(["mount", "-o", "remount,size=8m", str(disk)], check=True)
+        else:
+            (disk / "ballast").unlink()
+        p = cli("run", "--restart", out)
+        assert f"from the checkpoint at step {saved}" in p.stdout
+        assert summary(out)["status"] == "completed"
+        assert_same_history(out, ref)
+        assert_series_matches_history(out)
+    finally:
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        subprocess.run(["umount", str(disk)], capture_output=True)
