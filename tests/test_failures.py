@@ -114,10 +114,13 @@ def test_failure_writing_a_figure_is_a_failed_run(sphere_scene, tmp_path, ranks)
     assert s["restartable"] is True and s["restarts"] == 1
 
 
-def start_paused(args, point):
-    env = dict(os.environ, PYTHONPATH=str(ROOT), DOLFINX_PEARL_TEST_PAUSE=point)
-    proc = subprocess.Popen([sys.executable, "-m", "dolfinx_pearl", *map(str, args)], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def start_paused(args, point, ranks=1):
+    env = dict(os.environ, PYTHONPATH=str(ROOT), DOLFINX_PEARL_TEST_PAUSE=point, OMPI_ALLOW_RUN_AS_ROOT="1",
+               OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    cmd = [sys.executable, "-m", "dolfinx_pearl", *map(str, args)]
+    if ranks > 1:
+        cmd = ["mpirun", "-n", str(ranks), "--oversubscribe"] + cmd
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     seen = []
     for line in proc.stdout:
         seen.append(line)
@@ -163,3 +166,18 @@ def test_signal_while_a_restart_meshes_keeps_it_restartable(sphere_scene, tmp_pa
     cli("run", "--restart", out, "--set", "time.max_steps=0")
     s = summary(out)
     assert s["status"] == "completed" and s["t"] == 1.0
+
+
+@pytest.mark.parametrize("point, phase", [("gmsh", "meshing"), ("relaxing", "relaxing the initial profile")])
+def test_signal_before_the_time_loop_under_mpirun(sphere_scene, tmp_path, point, phase):
+    """Under mpirun -n 2 the ranks get SIGTERM (as the sweep sends it) while rank 0 is in gmsh
+    and rank 1 waits for the mesh, or both relax: they agree at the next phase boundary."""
+    from dolfinx_pearl.sweep import signal_run
+    out = tmp_path / "out"
+    proc, _ = start_paused(["run", sphere_scene, "--out", out, *QUICK], point, ranks=2)
+    signal_run(proc, signal.SIGTERM, mpi=True)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 1 and "Traceback" not in stderr, stderr
+    s = summary(out)
+    assert s["status"] == "interrupted" and s["interrupted_phase"] == phase and s["ranks"] == 2
+    assert s["restartable"] is False
