@@ -182,7 +182,7 @@ class RunGuard:
     def __init__(self, comm, log):
         self.comm, self.log = comm, log
         self.stop = StopFlag()
-        self.out_dir = self.summary = self.lock = None
+        self.out_dir = self.summary = self.lock = self.watch = None
         self.written = False
         self.current = "starting"
 
@@ -194,8 +194,9 @@ class RunGuard:
         quiet_hdf5_errors()
         return self
 
-    def folder(self, out_dir, summary, lock):
-        self.out_dir, self.summary, self.lock = pathlib.Path(out_dir), summary, lock
+    def folder(self, out_dir, summary, lock, watch=None):
+        """``watch``: the run's sentinel (closed once the guard has written the summary)."""
+        self.out_dir, self.summary, self.lock, self.watch = pathlib.Path(out_dir), summary, lock, watch
 
     def announced(self):
         self.written = True
@@ -272,6 +273,8 @@ class RunGuard:
                       flush=True)
             else:
                 print(f"dolfinx_pearl: failed: {reason} -> {where}", file=sys.stderr, flush=True)
+        if self.watch is not None:
+            self.watch.close()
         if abort:
             self.comm.Abort(1)
         if self.lock is not None:

@@ -13,7 +13,7 @@ import time
 import numpy as np
 from mpi4py import MPI
 
-from . import guard, output, profiling, scenes
+from . import guard, output, profiling, scenes, sentinel
 from .pearls import PearlTracker
 
 
@@ -144,6 +144,7 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
         wall0 -= saved["run"]["wall_s"]  # wall time counts on from the checkpoint
     else:
         out_dir = output.prepare_dir(comm, out_dir, overwrite)
+    watch = sentinel.start(comm, out_dir)  # writes the status if mpirun or SIGKILL ends us first
     name = p["scene"]["name"]
     summary = {"status": "running", "scene": name, "ranks": comm.size,
                "parameters": p, "versions": library_versions()}
@@ -151,7 +152,7 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
         summary.update(restarts=saved["run"]["restarts"] + 1, restarted_from_step=saved["stepper"]["step"],
                        checkpoint_ranks=saved["ranks"])
 
-    run_guard.folder(out_dir, summary, folder_lock)
+    run_guard.folder(out_dir, summary, folder_lock, watch)
 
     def announce():
         def write():
@@ -341,6 +342,8 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
         summary["restartable"] = checkpoint.exists(out_dir)
         output.write_json_atomic(out_dir / "summary.json", summary)
     guard.on_root(comm, "writing the figures and summary.json", figures_and_summary)
+    if watch is not None:
+        watch.close()
     folder_lock.release()
     log(comm, f"{name}: {status}{' (' + message + ')' if message else ''}; {summary['steps']} steps, "
               f"t={summary['t']:.6g}, wall {summary['wall_s']:.1f} s -> {out_dir}")
