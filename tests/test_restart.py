@@ -35,6 +35,15 @@ def wait_rows(out, n, proc, timeout=120):
     raise AssertionError(f"run ended or stalled before {n} rows")
 
 
+def final_summary(out, timeout=20):
+    """summary.json once it no longer says running (a killed run's watcher writes it a moment
+    after the run has gone)."""
+    deadline = time.time() + timeout
+    while summary(out)["status"] == "running" and time.time() < deadline:
+        time.sleep(0.05)
+    return summary(out)
+
+
 def assert_same_history(a, b, rtol=1e-10):
     ra, rb = history(a), history(b)
     assert [r["step"] for r in ra] == [r["step"] for r in rb]
@@ -106,7 +115,8 @@ def test_sigkill_then_restart_from_last_checkpoint(reference, tmp_path):
     wait_rows(out, 12, proc)
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=60)
-    assert summary(out)["status"] == "running"  # what a killed run leaves
+    s = final_summary(out)  # the run's watcher (sentinel.py) has its last word
+    assert s["status"] == "interrupted" and s["restartable"] is True, s
     with h5py.File(out / "checkpoint.h5", "r") as f:
         saved = int(f["stepper"].attrs["step"])
     assert saved % 3 == 0 and saved >= 9
@@ -241,6 +251,8 @@ def test_chaos_sigkill_at_random_moments_then_finish(reference, tmp_path):
         with h5py.File(out / "checkpoint.h5", "r") as f:
             saved = int(f["stepper"].attrs["step"])
         print(f"chaos kill {i + 1}: {moment}; history rows {rows_now(out)}, checkpoint at step {saved}")
+        s = final_summary(out)
+        assert s["status"] == "interrupted" and s["restartable"] is True, (i + 1, s)
         env = dict(os.environ, PYTHONPATH=str(ROOT))
         proc = subprocess.Popen([sys.executable, "-m", "dolfinx_pearl", "run", "--restart", str(out)],
                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
