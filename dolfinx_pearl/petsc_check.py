@@ -59,6 +59,8 @@ def check(comm, solver_params, defaults):
     except PETSc.Error as e:
         error = str(e)
     left = unused_options()
+    if not opts.hasName("options_left"):  # PETSc >= 3.19 lists them again at exit: reported here
+        opts["options_left"] = "0"
     for key in added:
         opts.delValue(key)
     error = comm.bcast(error, root=0)
