@@ -16,7 +16,8 @@ summary, never in a traceback with ``status: running`` left behind (no dolfinx h
   write) through ``on_all()``: a failure there is raised on every rank, so no rank is left
   waiting in a collective for one that has gone to the failure path.  For a failure on one
   rank anywhere else the guard waits for the others on a private communicator for
-  ``AGREE_TIMEOUT_S`` and then aborts the job (after writing the summary).
+  ``AGREE_TIMEOUT_S`` (30 s; env ``DOLFINX_PEARL_AGREE_TIMEOUT_S``) and then, after writing
+  the summary from the failed rank, aborts the job (exit 1, with mpirun's abort notice).
 * Test hook: ``DOLFINX_PEARL_TEST_PAUSE=<point>`` (``gmsh``: inside meshing, with gmsh
   initialised; ``compiling``: holding the form-compiler lock; ``relaxing``: at the start of the
   initial relaxation) makes rank 0 wait there until it gets a signal (at most 60 s), after
@@ -31,7 +32,7 @@ import time
 
 from mpi4py import MPI
 
-AGREE_TIMEOUT_S = 30.0
+AGREE_TIMEOUT_S = float(os.environ.get("DOLFINX_PEARL_AGREE_TIMEOUT_S", 30.0))  # tests set it shorter
 PAUSE_ENV = "DOLFINX_PEARL_TEST_PAUSE"
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _active = None  # the StopFlag of the run in this process (reassert_handlers)
@@ -179,8 +180,8 @@ class RunGuard:
     block is left normally and ``summary`` holds the final summary.
     """
 
-    def __init__(self, comm, log):
-        self.comm, self.log = comm, log
+    def __init__(self, comm):
+        self.comm = comm
         self.stop = StopFlag()
         self.out_dir = self.summary = self.lock = self.watch = None
         self.written = False
@@ -283,14 +284,8 @@ class RunGuard:
 
 def _is_refusal(exc):
     """The exceptions the command line reports as bad input (exit 2)."""
-    from . import output, scenes
-    refusals = (scenes.SceneError, output.OutputError)
-    try:
-        from .checkpoint import CheckpointError
-        refusals += (CheckpointError,)
-    except ImportError:
-        pass
-    return isinstance(exc, refusals)
+    from . import checkpoint, output, scenes
+    return isinstance(exc, (scenes.SceneError, output.OutputError, checkpoint.CheckpointError))
 
 
 def write_summary_last_resort(out_dir, summary):

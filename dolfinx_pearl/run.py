@@ -126,7 +126,7 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
         log(comm, f"dolfinx_pearl: warning: PETSc option(s) {' '.join(unused)} not used by the "
                   "solver (misspelt?)", file=sys.stderr)
     import gmsh  # noqa: F401 -- gmsh 4.8 resets SIGINT at import: before the guard's handlers
-    with guard.RunGuard(comm, log) as run_guard:
+    with guard.RunGuard(comm) as run_guard:
         return _run(p, out_dir, overwrite, comm, restart, run_guard)
     return run_guard.summary  # the guard turned a failure or a signal into this summary
 

@@ -181,3 +181,38 @@ def test_signal_before_the_time_loop_under_mpirun(sphere_scene, tmp_path, point,
     s = summary(out)
     assert s["status"] == "interrupted" and s["interrupted_phase"] == phase and s["ranks"] == 2
     assert s["restartable"] is False
+
+
+ONE_RANK_FAILS = '''
+"""The run with a failure injected on rank 1 only, inside the time loop (rank 0 then waits in
+the next collective): python this.py ARGS = python -m dolfinx_pearl ARGS."""
+import sys
+from mpi4py import MPI
+from dolfinx_pearl import cli, run
+real = run.membrane_dissolved
+calls = []
+def failing_on_rank_1(model):
+    calls.append(1)
+    if MPI.COMM_WORLD.rank == 1 and len(calls) > 3:
+        raise ValueError("injected failure on rank 1 only")
+    return real(model)
+run.membrane_dissolved = failing_on_rank_1
+sys.exit(cli.main(sys.argv[1:]))
+'''
+
+
+def test_failure_on_one_rank_does_not_deadlock(sphere_scene, tmp_path):
+    """An exception on one rank where the others wait in a collective: the failed rank writes
+    the summary after DOLFINX_PEARL_AGREE_TIMEOUT_S and aborts the job, exit 1."""
+    driver = tmp_path / "one_rank_fails.py"
+    driver.write_text(ONE_RANK_FAILS)
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               DOLFINX_PEARL_AGREE_TIMEOUT_S="2")
+    p = subprocess.run(["mpirun", "-n", "2", "--oversubscribe", sys.executable, str(driver), "run", str(sphere_scene),
+                        "--out", str(out), *QUICK, "--set", "time.t_end=5"],
+                       env=env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1, p.stderr
+    assert "injected failure on rank 1 only" in one_error_line(p.stderr, prefix="dolfinx_pearl: failed:")
+    s = summary(out)
+    assert s["status"] == "failed" and "injected failure on rank 1 only (while stepping)" in s["error"]
