@@ -35,9 +35,8 @@ def wait_rows(out, n, proc, timeout=120):
     raise AssertionError(f"run ended or stalled before {n} rows")
 
 
-def final_summary(out, timeout=20):
-    """summary.json once it no longer says running (a killed run's watcher writes it a moment
-    after the run has gone)."""
+def wait_final(out, timeout=20):
+    """The status once the run is gone: its watcher may write it a moment after the process ends."""
     deadline = time.time() + timeout
     while summary(out)["status"] == "running" and time.time() < deadline:
         time.sleep(0.05)
@@ -115,8 +114,8 @@ def test_sigkill_then_restart_from_last_checkpoint(reference, tmp_path):
     wait_rows(out, 12, proc)
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=60)
-    s = final_summary(out)  # the run's watcher (sentinel.py) has its last word
-    assert s["status"] == "interrupted" and s["restartable"] is True, s
+    s = wait_final(out)  # the run's watcher writes what rank 0 could not (dolfinx_pearl/sentinel.py)
+    assert s["status"] == "interrupted" and "ended without finishing" in s["message"] and s["restartable"]
     with h5py.File(out / "checkpoint.h5", "r") as f:
         saved = int(f["stepper"].attrs["step"])
     assert saved % 3 == 0 and saved >= 9
@@ -251,7 +250,7 @@ def test_chaos_sigkill_at_random_moments_then_finish(reference, tmp_path):
         with h5py.File(out / "checkpoint.h5", "r") as f:
             saved = int(f["stepper"].attrs["step"])
         print(f"chaos kill {i + 1}: {moment}; history rows {rows_now(out)}, checkpoint at step {saved}")
-        s = final_summary(out)
+        s = wait_final(out)
         assert s["status"] == "interrupted" and s["restartable"] is True, (i + 1, s)
         env = dict(os.environ, PYTHONPATH=str(ROOT))
         proc = subprocess.Popen([sys.executable, "-m", "dolfinx_pearl", "run", "--restart", str(out)],
