@@ -86,19 +86,16 @@ def assert_failed(p, out, fragment):
     return s
 
 
-@pytest.mark.parametrize("ranks", [1, 2])
-def test_numeric_failure_after_start_is_a_failed_run(sphere_scene, tmp_path, ranks):
-    """model.eps = 1e-300 divides by zero in the energy's scale after meshing.  (If the scene
-    validation refuses such an eps up front, that is the other promise: exit 2, nothing written.)"""
+def test_eps_that_would_divide_by_zero_is_refused_or_fails_cleanly(sphere_scene, tmp_path):
+    """model.eps = 1e-300 (eps^3 underflows: ZeroDivisionError in the energy's scale) is now
+    refused at the door (h cannot resolve it); a failure, if it got past, is a failed summary."""
     out = tmp_path / "out"
-    p = cli("run", sphere_scene, "--out", out, *QUICK, "--set", "model.eps=1e-300", ranks=ranks,
-            check=False)
+    p = cli("run", sphere_scene, "--out", out, *QUICK, "--set", "model.eps=1e-300", check=False)
     if p.returncode == 2:
         one_error_line(p.stderr)
         assert not out.exists()
-        return
-    s = assert_failed(p, out, "ZeroDivisionError")
-    assert s["restartable"] is False and "--overwrite" in s["restart_note"]
+    else:
+        assert_failed(p, out, "ZeroDivisionError")
 
 
 @pytest.mark.parametrize("ranks", [1, 2])
@@ -183,36 +180,38 @@ def test_signal_before_the_time_loop_under_mpirun(sphere_scene, tmp_path, point,
     assert s["restartable"] is False
 
 
-ONE_RANK_FAILS = '''
-"""The run with a failure injected on rank 1 only, inside the time loop (rank 0 then waits in
-the next collective): python this.py ARGS = python -m dolfinx_pearl ARGS."""
+INJECTED = '''
+"""python this.py RANKS ARGS = python -m dolfinx_pearl ARGS with a ZeroDivisionError injected
+in the time loop on RANKS ("all" or one rank number): a numeric failure after start."""
 import sys
 from mpi4py import MPI
 from dolfinx_pearl import cli, run
-real = run.membrane_dissolved
-calls = []
-def failing_on_rank_1(model):
+real, which, calls = run.membrane_dissolved, sys.argv[1], []
+def failing(model):
     calls.append(1)
-    if MPI.COMM_WORLD.rank == 1 and len(calls) > 3:
-        raise ValueError("injected failure on rank 1 only")
+    if len(calls) > 3 and which in ("all", str(MPI.COMM_WORLD.rank)):
+        1 / 0
     return real(model)
-run.membrane_dissolved = failing_on_rank_1
-sys.exit(cli.main(sys.argv[1:]))
+run.membrane_dissolved = failing
+sys.exit(cli.main(sys.argv[2:]))
 '''
 
 
-def test_failure_on_one_rank_does_not_deadlock(sphere_scene, tmp_path):
-    """An exception on one rank where the others wait in a collective: the failed rank writes
-    the summary after DOLFINX_PEARL_AGREE_TIMEOUT_S and aborts the job, exit 1."""
-    driver = tmp_path / "one_rank_fails.py"
-    driver.write_text(ONE_RANK_FAILS)
+@pytest.mark.parametrize("ranks, failing", [(1, "all"), (2, "all"), (2, "1")],
+                         ids=["serial", "mpirun-2-both-ranks", "mpirun-2-rank-1-only"])
+def test_exception_after_start_is_a_failed_run(sphere_scene, tmp_path, ranks, failing):
+    """An exception in the time loop: failed, the reason in error, one line, exit 1.  On one
+    rank only (the other waits in the next collective) the failed rank writes the summary after
+    DOLFINX_PEARL_AGREE_TIMEOUT_S and aborts the job: no deadlock."""
+    driver = tmp_path / "inject.py"
+    driver.write_text(INJECTED)
     out = tmp_path / "out"
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
                DOLFINX_PEARL_AGREE_TIMEOUT_S="2")
-    p = subprocess.run(["mpirun", "-n", "2", "--oversubscribe", sys.executable, str(driver), "run", str(sphere_scene),
-                        "--out", str(out), *QUICK, "--set", "time.t_end=5"],
-                       env=env, capture_output=True, text=True, timeout=120)
-    assert p.returncode == 1, p.stderr
-    assert "injected failure on rank 1 only" in one_error_line(p.stderr, prefix="dolfinx_pearl: failed:")
-    s = summary(out)
-    assert s["status"] == "failed" and "injected failure on rank 1 only (while stepping)" in s["error"]
+    cmd = [sys.executable, str(driver), failing, "run", str(sphere_scene), "--out", str(out), *QUICK,
+           "--set", "time.t_end=5"]
+    if ranks > 1:
+        cmd = ["mpirun", "-n", str(ranks), "--oversubscribe"] + cmd
+    p = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    s = assert_failed(p, out, "ZeroDivisionError: division by zero (while stepping)")
+    assert s["restartable"] is True  # the checkpoints of the steps before it
