@@ -48,7 +48,7 @@ def _perturbed_radius(g, ini):
     return radius_of_z
 
 
-def relax_profile(model, solver, p, log, stop):
+def relax_profile(model, solver, p, log, stop=None):
     """Let the sampled tanh profile settle into the mesh's own equilibrium profile.
 
     A tanh sampled at the nodes is not a discrete equilibrium: its discrete Phi is O((h/eps)^2)
@@ -67,7 +67,8 @@ def relax_profile(model, solver, p, log, stop):
     tp = dict(p["time"], t_end=duration, dt=0.01 * tau, dt_min=1e-4 * tau, dt_max=tau,
               output_times=[], max_steps=0, scheme="be", adaptive="newton")
     relaxer = S.TimeStepper(model, solver, tp, area_target=model.assemble(model.area_form))
-    stop.watch(relaxer)  # a signal ends the relaxation at a step boundary (RunGuard.phase then stops)
+    if stop is not None:  # a guard.StopFlag: a signal ends the relaxation at a step boundary
+        stop.watch(relaxer)
     guard.test_pause("relaxing")
     e0 = model.helfrich_energy()
     try:
