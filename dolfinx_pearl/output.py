@@ -13,7 +13,7 @@ import shutil
 
 import numpy as np
 
-from . import runio
+from . import guard, runio
 
 
 HISTORY_COLUMNS = ["step", "t", "dt", "newton_its", "linear_its", "wall_s", "energy_helfrich",
@@ -122,9 +122,11 @@ class History:
 
     def append(self, row):
         self.rows.append(row)
-        if self.file:
-            self.writer.writerow([_fmt(row.get(c, "")) for c in self.columns])
-            self.file.flush()
+        guard.on_root(self.comm, "writing history.csv", self._write, row)
+
+    def _write(self, row):
+        self.writer.writerow([_fmt(row.get(c, "")) for c in self.columns])
+        self.file.flush()
 
     def close(self):
         if self.file:
@@ -149,9 +151,8 @@ def published_xdmf(comm, path, mode):
     path = pathlib.Path(path)
     pending = path.with_name(path.name + "-pending")
     with runio.writing(path.parent) if comm.rank == 0 else contextlib.nullcontext():
-        if comm.rank == 0 and mode == "a":
-            shutil.copyfile(path, pending)
-        comm.barrier()  # every rank's XDMFFile loads the copy
+        if mode == "a":  # every rank's XDMFFile loads the copy; a failure to make it stops all
+            guard.on_root(comm, f"copying {path.name}", shutil.copyfile, path, pending)
         with compat.xdmf_file(comm, pending, mode) as f:
             yield f
         if comm.rank == 0:  # the HDF5 is closed (collectively): publish the index
@@ -184,6 +185,9 @@ class FieldWriter:
                 f.write_mesh(model.mesh)
 
     def write(self, t):
+        guard.on_all(self.comm, f"writing {self.path.name}", self._write, t)
+
+    def _write(self, t):
         with published_xdmf(self.comm, self.path, "a") as f:
             for name, fn in self.functions.items():
                 if name != "rho":
