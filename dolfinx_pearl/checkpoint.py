@@ -15,15 +15,19 @@ from a run on the original rank count only by parallel round-off).
 The XDMF index (fields.xdmf) is saved with it as text, so a restart puts back the index as it
 was at the checkpoint whatever state a kill left the file in.
 
-Atomicity.  Rank 0 writes ``checkpoint.h5.tmp`` and renames it to ``checkpoint.h5``: the file
-under the real name is always a complete checkpoint (a SIGKILL mid-write leaves only the .tmp).
+Atomicity.  Rank 0 builds the file in memory, writes it to ``checkpoint.h5.tmp`` and renames
+it to ``checkpoint.h5``: the file under the real name is always a complete checkpoint (a
+SIGKILL or a full disk mid-write leaves only the .tmp, which a full disk's failure removes).
 """
+import io
 import os
 import pathlib
 import time
 
 import numpy as np
 from mpi4py import MPI
+
+from . import guard
 
 FILENAME = "checkpoint.h5"
 FORMAT_VERSION = 1
@@ -86,10 +90,14 @@ def save(comm, run_dir, model, stepper, run_state, files=()):
             if coords is None:
                 keys_sorted = k[order]
                 coords = np.concatenate([p[2] for p in parts])[order]
-    if comm.rank == 0:
-        run_dir = pathlib.Path(run_dir)
-        tmp = run_dir / (FILENAME + ".tmp")
-        with h5py.File(tmp, "w") as f:
+    run_dir = pathlib.Path(run_dir)
+    tmp = run_dir / (FILENAME + ".tmp")
+
+    def write():
+        # built in memory, written with plain file I/O: HDF5 (1.10) crashes with SIGSEGV when
+        # the disk fills under it, a Python write raises ENOSPC and leaves only a partial .tmp
+        image = io.BytesIO()
+        with h5py.File(image, "w") as f:
             f.attrs["format_version"] = FORMAT_VERSION
             f.attrs["ranks"] = comm.size
             f.attrs["written_unix"] = time.time()
@@ -101,11 +109,14 @@ def save(comm, run_dir, model, stepper, run_state, files=()):
             _write_dict(f.create_group("run"), run_state)
             for name in files:
                 f[f"files/{name}"] = (run_dir / name).read_text()
-            f.flush()
+        with open(tmp, "wb") as out:
+            out.write(image.getbuffer())
+            out.flush()
             if FSYNC:
-                os.fsync(f.id.get_vfd_handle())
+                os.fsync(out.fileno())
         os.replace(tmp, run_dir / FILENAME)
-    comm.barrier()
+    # a failure (a full disk) is raised on every rank; the last complete checkpoint stays
+    guard.on_root(comm, f"writing {FILENAME}", write, cleanup=lambda: tmp.unlink(missing_ok=True))
 
 
 def _write_dict(group, d):

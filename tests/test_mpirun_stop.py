@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from conftest import ROOT, cli, history, summary
+from conftest import cli, history, summary
 from test_restart import wait_final, wait_rows
 
 
