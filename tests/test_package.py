@@ -44,11 +44,9 @@ def test_geometry_script_runs_on_its_own(tmp_path):
 def test_no_sys_path_or_pythonpath_edits_in_the_tree():
     """The package is installed: no script or test puts the tree on sys.path by hand."""
     edits = re.compile(r"sys\.path\.(insert|append)|PYTHONPATH=")
-    # owned by the run-output reader rewrite (issue 12), which replaces that script's reading
-    pending = {"results/sweep-c0/shape_diagram.py"}
     offenders = [f"{f.relative_to(ROOT)}:{i}" for f in [*ROOT.glob("*.sh"), *ROOT.glob("results/**/*.py"),
                                                         *ROOT.glob("results/**/*.sh"), *ROOT.glob("tests/*.py"),
                                                         *ROOT.glob("dolfinx_pearl/**/*.py")]
-                 if f.name != "test_package.py" and str(f.relative_to(ROOT)) not in pending
+                 if f.name != "test_package.py"
                  for i, line in enumerate(f.read_text().splitlines(), 1) if edits.search(line)]
     assert offenders == []

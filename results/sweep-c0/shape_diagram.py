@@ -20,9 +20,9 @@ import sys
 
 import numpy as np
 
+from dolfinx_pearl import analysis, compare
+
 HERE = pathlib.Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent.parent))
-from dolfinx_pearl import analysis, compare  # noqa: E402
 
 NECK_PEARL = 0.5     # neck radius / initial tube radius below which a neck makes pearls
 NECK_CYLINDER = 0.85  # ... at or above which the tube counts as still cylindrical
