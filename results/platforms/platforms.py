@@ -49,30 +49,51 @@ def history(run_dir):
 
 
 def run_release(release, skip_main):
-    out = {"release": release}
+    """Run the jobs and the tests of one release; each leaves a small record beside its folder."""
     RUNS.mkdir(parents=True, exist_ok=True)
     jobs = [("same_mesh", ["py", "run", "tip-pearling", *SAME_MESH])]
     if not skip_main:
         jobs.insert(0, ("main", ["mpi", "2", "run", "tip-pearling", "--set", "output.progress=false"]))
     for job, args in jobs:
-        run_dir = RUNS / f"{job}-debian{release}"
         load_before = os.getloadavg()[0]  # a shared machine: say how busy it was
-        rc, wall = on_debian(release, *args, "--out", str(run_dir), "--overwrite",
+        rc, wall = on_debian(release, *args, "--out", str(RUNS / f"{job}-debian{release}"), "--overwrite",
                              log=RUNS / f"{job}-debian{release}.log")
-        s = json.loads((run_dir / "summary.json").read_text())
-        out[job] = {"exit": rc, "process_s": wall, "run_s": s["wall_s"], "status": s["status"],
-                    "steps": s["steps"], "t": s["t"], "newton_its": s["newton_its_total"],
-                    "rejected": s["rejected_steps"], "unknowns": s["unknowns_total"],
-                    "energy_initial": s["energy_helfrich_initial"], "energy_final": s["energy_helfrich"],
-                    "n_pearls": len(s.get("pearls") or []), "min_neck": s.get("min_neck_radius"),
-                    "versions": s["versions"], "load_before": load_before,
-                    "load_after": os.getloadavg()[0]}
+        (RUNS / f"{job}-debian{release}.json").write_text(json.dumps(
+            {"exit": rc, "process_s": wall, "load_before": load_before, "load_after": os.getloadavg()[0]}))
     log = RUNS / f"tests-debian{release}.log"
     rc, wall = on_debian(release, "exec", "python", "-m", "pytest", "-q", "-p", "no:cacheprovider",
                          "-m", "not mpi", *TESTS, log=log)
+    (RUNS / f"tests-debian{release}.json").write_text(json.dumps({"exit": rc, "s": wall}))
+
+
+def collect(release, job):
+    """What the run folder says (an unfinished run: its status and the steps it has)."""
+    run_dir = RUNS / f"{job}-debian{release}"
+    if not (run_dir / "summary.json").is_file():
+        return None
+    s = json.loads((run_dir / "summary.json").read_text())
+    record = RUNS / f"{job}-debian{release}.json"
+    rec = json.loads(record.read_text()) if record.is_file() else {}
+    rows = history(run_dir)
+    last = rows[-1] if rows else {}
+    return {"status": s["status"], "process_s": rec.get("process_s"), "run_s": s.get("wall_s"),
+            "steps": int(last.get("step", 0)), "t": float(last.get("t", 0.0)),
+            "newton_its": sum(int(r["newton_its"]) for r in rows),
+            "rejected": int(last.get("rejected_steps", 0) or 0), "unknowns": s.get("unknowns_total"),
+            "energy_final": float(last["energy_helfrich"]) if last else None,
+            "n_pearls": last.get("n_pearls"), "min_neck": last.get("min_neck"),
+            "versions": s["versions"],
+            "load_1min": (f"{rec['load_before']:.1f}-{rec['load_after']:.1f}" if rec else "")}
+
+
+def collect_tests(release):
+    log, record = RUNS / f"tests-debian{release}.log", RUNS / f"tests-debian{release}.json"
+    if not log.is_file():
+        return None
     tail = [ln for ln in log.read_text().splitlines() if re.search(r"\d+ (passed|failed)", ln)]
-    out["tests"] = {"exit": rc, "s": wall, "result": tail[-1].strip("= ") if tail else "no result line"}
-    return out
+    rec = json.loads(record.read_text()) if record.is_file() else {}
+    return {"exit": rec.get("exit", ""), "s": rec.get("s"),
+            "result": tail[-1].strip("= ") if tail else "no result line"}
 
 
 def max_rel_diff(a, b, column):
@@ -89,28 +110,27 @@ def max_rel_diff(a, b, column):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--skip-main", action="store_true", help="only the same-mesh run and the tests")
+    ap.add_argument("--collect", action="store_true", help="no runs: tables from the run folders there are")
     a = ap.parse_args()
-    results = [run_release(r, a.skip_main) for r in RELEASES]
-    jobs = ["main", "same_mesh"] if not a.skip_main else ["same_mesh"]
-    agreement = {}
-    for job in jobs:
-        h = [history(RUNS / f"{job}-debian{r}") for r in RELEASES]
-        agreement[job] = {"steps": [len(x) - 1 for x in h],
-                          **{c: max_rel_diff(h[0], h[1], c) for c in COMPARED}}
-    (HERE / "platforms.json").write_text(json.dumps({"releases": results, "agreement": agreement},
+    if not a.collect:
+        for r in RELEASES:
+            run_release(r, a.skip_main)
+    rows, agreement = [], {}
+    for job in ("main", "same_mesh"):
+        got = {r: collect(r, job) for r in RELEASES}
+        for r, j in got.items():
+            if j:
+                v = j.pop("versions")
+                rows.append({"release": r, "job": job, "dolfinx": v["dolfinx"], "petsc": v["petsc"],
+                             "gmsh": v["gmsh"], "python": v["python"], **j})
+        if all(got.values()):
+            h = [history(RUNS / f"{job}-debian{r}") for r in RELEASES]
+            agreement[job] = {"steps": [len(x) - 1 for x in h],
+                              "common_steps": min(len(x) for x in h) - 1,
+                              **{c: max_rel_diff(h[0], h[1], c) for c in COMPARED}}
+    tests = {r: collect_tests(r) for r in RELEASES}
+    (HERE / "platforms.json").write_text(json.dumps({"runs": rows, "tests": tests, "agreement": agreement},
                                                     indent=2) + "\n")
-    rows = []
-    for r in results:
-        for job in jobs:
-            j = r[job]
-            rows.append({"release": r["release"], "job": job, "dolfinx": j["versions"]["dolfinx"],
-                         "petsc": j["versions"]["petsc"], "gmsh": j["versions"]["gmsh"],
-                         "python": j["versions"]["python"], "status": j["status"],
-                         "process_s": round(j["process_s"], 1), "run_s": round(j["run_s"], 1),
-                         "steps": j["steps"], "newton_its": j["newton_its"], "rejected": j["rejected"],
-                         "unknowns": j["unknowns"], "energy_final": j["energy_final"],
-                         "n_pearls": j["n_pearls"], "min_neck": j["min_neck"],
-                         "load_1min": f"{j['load_before']:.1f}-{j['load_after']:.1f}"})
     with open(HERE / "platforms.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
@@ -118,12 +138,11 @@ def main():
     md = ["| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]
     md += ["| " + " | ".join(f"{v:.6g}" if isinstance(v, float) else str(v) for v in row.values()) + " |"
            for row in rows]
-    md += ["", "| tests (serial, " + ", ".join(TESTS) + ") | exit | s | result |", "|---|---|---|---|"]
-    md += [f"| Debian {r['release']} | {r['tests']['exit']} | {r['tests']['s']:.0f} | {r['tests']['result']} |"
-           for r in results]
-    md += ["", "| job | steps (12, 13) | " + " | ".join(f"max rel diff {c}" for c in COMPARED) + " |",
-           "|" + "---|" * (2 + len(COMPARED))]
-    md += [f"| {job} | {ag['steps']} | " + " | ".join(f"{ag[c]:.2e}" for c in COMPARED) + " |"
+    md += ["", "| tests (serial: " + ", ".join(TESTS) + ") | exit | s | result |", "|---|---|---|---|"]
+    md += [f"| Debian {r} | {t['exit']} | {t['s']:.0f} | {t['result']} |" for r, t in tests.items() if t]
+    md += ["", "| job | steps (12, 13) | common steps | "
+           + " | ".join(f"max rel diff {c}" for c in COMPARED) + " |", "|" + "---|" * (3 + len(COMPARED))]
+    md += [f"| {job} | {ag['steps']} | {ag['common_steps']} | " + " | ".join(f"{ag[c]:.2e}" for c in COMPARED) + " |"
            for job, ag in agreement.items()]
     (HERE / "table.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
