@@ -139,7 +139,8 @@ def main():
     md += ["| " + " | ".join(f"{v:.6g}" if isinstance(v, float) else str(v) for v in row.values()) + " |"
            for row in rows]
     md += ["", "| tests (serial: " + ", ".join(TESTS) + ") | exit | s | result |", "|---|---|---|---|"]
-    md += [f"| Debian {r} | {t['exit']} | {t['s']:.0f} | {t['result']} |" for r, t in tests.items() if t]
+    md += [f"| Debian {r} | {t['exit']} | {'' if t['s'] is None else round(t['s'])} | {t['result']} |"
+           for r, t in tests.items() if t]
     md += ["", "| job | steps (12, 13) | common steps | "
            + " | ".join(f"max rel diff {c}" for c in COMPARED) + " |", "|" + "---|" * (3 + len(COMPARED))]
     md += [f"| {job} | {ag['steps']} | {ag['common_steps']} | " + " | ".join(f"{ag[c]:.2e}" for c in COMPARED) + " |"
