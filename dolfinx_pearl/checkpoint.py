@@ -199,7 +199,7 @@ class Policy:
 
     def __init__(self, comm, params):
         self.comm = comm
-        self.every, self.seconds = params["every"], params["minutes"] * 60.0
+        self.every, self.seconds = params.every, params.minutes * 60.0
         self.last_step, self.last_time = None, time.monotonic()
 
     def due(self, step):

@@ -137,7 +137,7 @@ def main(argv=None):
         return 0
     if args.command == "show":
         if rank == 0:
-            print(scenes.to_toml(params), end="")
+            print(params.to_toml(), end="")
         return 0
     # The XDMF writer keeps its HDF5 file open for the whole run; without this HDF5 locks it
     # and nobody (h5py, ParaView) can look at a run that is still going.
@@ -153,7 +153,7 @@ def main(argv=None):
             if comm.rank == 0:
                 postprocess.print_report(report)
             return 0
-        out = pathlib.Path(args.restart or args.out or pathlib.Path("results/runs") / params["scene"]["name"])
+        out = pathlib.Path(args.restart or args.out or pathlib.Path("results/runs") / params.scene.name)
         if args.restart:
             checkpoint.check_exists(comm, out)
         else:

@@ -311,7 +311,7 @@ def _write_csv(path, header, rows):
             w.writerow([f"{v:.12g}" if isinstance(v, float) else v for v in row])
 
 
-def run_energetics(params: dict, out_dir: pathlib.Path) -> dict:
+def run_energetics(params, out_dir: pathlib.Path) -> dict:
     """Fig. 4c: dE(c0 - 2/3) for N spheres and C0c(N).  Writes delta_energy.csv, critical_c0_vs_N.csv,
     delta_energy.png, critical_c0_vs_N.png into out_dir and returns a JSON-serialisable summary."""
     import matplotlib
@@ -320,10 +320,8 @@ def run_energetics(params: dict, out_dir: pathlib.Path) -> dict:
 
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    N = int(params.get("n_spheres", 8))
-    dc0_max = float(params.get("dc0_max", 0.5))
-    n_points = int(params.get("n_points", 201))
-    n_lo, n_hi = (int(v) for v in params.get("n_range", [2, 64]))
+    N, dc0_max, n_points = params.n_spheres, params.dc0_max, params.n_points  # [energetics]
+    n_lo, n_hi = params.n_range
 
     # --- dE curve
     dc0 = np.linspace(0.0, dc0_max, n_points)

@@ -71,25 +71,25 @@ class FDExplicit:
     """
 
     def __init__(self, p, h, bound=2.0, noise=0.0, seed=0):
-        g, m = p["geometry"], p["model"]
-        if m["area_constraint"] != "none":
-            raise ValueError(f"fd_explicit: model.area_constraint={m['area_constraint']} is not "
+        g, m = p.geometry, p.model
+        if m.area_constraint != "none":
+            raise ValueError(f"fd_explicit: model.area_constraint={m.area_constraint} is not "
                              "implemented (only 'none')")
         self.p, self.h, self.bound = p, float(h), float(bound)
-        self.eps, self.mobility = m["eps"], m["mobility"]
-        if g["shape"] == "tube":
-            z0, z1 = 0.0, g["domain_length"]
+        self.eps, self.mobility = m.eps, m.mobility
+        if g.shape == "tube":
+            z0, z1 = 0.0, g.domain_length
         else:
-            z0, z1 = -g["domain_length"] / 2, g["domain_length"] / 2
-        self.nz, self.nr = _cells(z1 - z0, h, "z"), _cells(g["domain_radius"], h, "r")
+            z0, z1 = -g.domain_length / 2, g.domain_length / 2
+        self.nz, self.nr = _cells(z1 - z0, h, "z"), _cells(g.domain_radius, h, "r")
         self.z = z0 + (np.arange(self.nz) + 0.5) * h
         self.r = (np.arange(self.nr) + 0.5) * h
         self.r_face = np.arange(1, self.nr) * h          # interior r-faces r_{j+1/2}
         self.mass = 2 * math.pi * self.r[None, :] * h * h * np.ones((self.nz, 1))
         self.inv_rh2 = 1.0 / (self.r * h * h)             # divergence -> Laplacian
         # reservoir: phi and mu held on the base face; open: mu = 0 held only
-        self.reservoir = p["boundary"]["base"] == "reservoir"
-        self.mu_held = p["boundary"]["base"] in ("reservoir", "open")
+        self.reservoir = p.boundary.base == "reservoir"
+        self.mu_held = p.boundary.base in ("reservoir", "open")
 
         # the FEM's units and initial condition (run.initial_phi at the cell centres)
         from . import model as fem_model, run as fem_run
@@ -105,11 +105,11 @@ class FDExplicit:
         # held base profile on the face z = z0 (reservoir)
         self.phi_base = phi0(np.stack([np.full(self.nr, z0), self.r, np.zeros(self.nr)]))
         # spontaneous curvature: constant, or C0^(0) + C0^(1) rho(x) (model.py)
-        if m["density"] == "uniform":
-            c0_H = p["derived"]["c0"] + m["c0_polymer"] * m["density_value"]
+        if m.density == "uniform":
+            c0_H = p.derived.c0 + m.c0_polymer * m.density_value
         else:
             rho = fem_run.density_function(p)(x).reshape(self.nz, self.nr)
-            c0_H = p["derived"]["c0"] + m["c0_polymer"] * rho
+            c0_H = p.derived.c0 + m.c0_polymer * rho
         self.eps_C0 = self.eps * np.asarray(c0_H) / SQRT2   # eps times the paper's C0
         self.t, self.step = 0.0, 0
         self._div = np.empty((self.nz, self.nr))
@@ -356,7 +356,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     try:
         p = scenes.load(a.scene, a.set)
-        h = a.h or p["model"]["eps"]
+        h = a.h or p.model.eps
         sim = FDExplicit(p, h)
     except (scenes.SceneError, ValueError) as e:
         print(f"dolfinx_pearl: error: {e}", file=sys.stderr)
@@ -370,7 +370,7 @@ def main(argv=None):
               f"ratio to the linearised bound {lo / bound:.3f}")
         return 0
     dt = a.dt or a.dt_factor * bound
-    t_end = p["time"]["t_end"] if a.t_end is None else a.t_end
+    t_end = p.time.t_end if a.t_end is None else a.t_end
     res = sim.run(t_end=t_end, dt=dt, record_every=a.record_every,
                   on_record=lambda r: print(f"step {r['step']:8d}  t={r['t']:.5g}  "
                                             f"E={r['energy_helfrich']:.6g}  V={r['volume']:.8g}"))
@@ -384,7 +384,7 @@ def main(argv=None):
             w.writeheader()
             w.writerows(res["history"])
         summ = {k: v for k, v in res.items() if k != "history"}
-        summ.update(scene=p["scene"]["name"], linear_dt_bound=bound, parameters=p)
+        summ.update(scene=p.scene.name, linear_dt_bound=bound, parameters=p.to_dict())
         (out / "summary.json").write_text(json.dumps(summ, indent=1, default=str))
     return 0 if res["status"] == "completed" else 1
 

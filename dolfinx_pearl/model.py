@@ -76,20 +76,20 @@ class MembraneModel:
     """
 
     def __init__(self, mesh, facet_tags, p):
-        m, b = p["model"], p["boundary"]
+        m, b = p.model, p.boundary
         self.mesh, self.p = mesh, p
-        self.eps = m["eps"]
-        self.constraint = m["area_constraint"]
+        self.eps = m.eps
+        self.constraint = m.area_constraint
         self.field_names = ["phi", "Phi", "mu"] + (["sigma"] if self.constraint == "local" else [])
-        self.W = compat.mixed_space(mesh, m["degree"], len(self.field_names))
+        self.W = compat.mixed_space(mesh, m.degree, len(self.field_names))
         self.u = fem.Function(self.W)      # current iterate / state at t_{n+1}
         self.u_n = fem.Function(self.W)    # state at t_n
         # Older states exist only when the scheme or the error estimate needs them:
         # BDF2 uses phi_{n-1}; the error estimate extrapolates from order + 1 past states.
-        tp = p["time"]
-        self.scheme = tp["scheme"]
+        tp = p.time
+        self.scheme = tp.scheme
         n_old = max(1 if self.scheme == "bdf2" else 0,
-                    timeint.history_needed(self.scheme) if tp["adaptive"] == "error" else 0)
+                    timeint.history_needed(self.scheme) if tp.adaptive == "error" else 0)
         self.u_old = [fem.Function(self.W) for _ in range(n_old)]  # [u_{n-1}, u_{n-2}]
         fields = ufl.split(self.u)
         phi, Phi, mu = fields[0], fields[1], fields[2]
@@ -102,7 +102,7 @@ class MembraneModel:
         self.dt = c(0.0)
         # BDF coefficients of the dynamics row (timeint.bdf_coefficients); BE: phi - phi_n.
         self.bdf = [c(1.0), c(-1.0), c(0.0)] if self.scheme == "bdf2" else None
-        self.mobility = c(m["mobility"])
+        self.mobility = c(m.mobility)
         eps = c(self.eps)
 
         r = ufl.SpatialCoordinate(mesh)[1]
@@ -114,7 +114,7 @@ class MembraneModel:
         # to node and its energy does not converge under refinement.
         # The vertex rule would put zero weight on axis nodes (r = 0 there), so the lumped
         # terms use the weight at each cell's centroid (a DG0 field): every lumped mass > 0.
-        if m["degree"] == 1:
+        if m.degree == 1:
             r_cell = fem.Function(compat.cellwise_constant_space(mesh))
             r_cell.interpolate(lambda x: x[1])
             wL = 2.0 * math.pi * r_cell
@@ -124,13 +124,13 @@ class MembraneModel:
 
         # Spontaneous curvature: a constant, or C0 = C0^(0) + C0^(1) rho(x) with a density field.
         self.rho = None
-        if m["density"] == "uniform":
-            self.c0 = c(p["derived"]["c0"] + m["c0_polymer"] * m["density_value"])
+        if m.density == "uniform":
+            self.c0 = c(p.derived.c0 + m.c0_polymer * m.density_value)
             C0_H = self.c0
         else:
-            self.rho = fem.Function(compat.scalar_space(mesh, m["degree"]), name="rho")
-            self.c0 = c(p["derived"]["c0"])
-            self.c0_polymer = c(m["c0_polymer"])
+            self.rho = fem.Function(compat.scalar_space(mesh, m.degree), name="rho")
+            self.c0 = c(p.derived.c0)
+            self.c0_polymer = c(m.c0_polymer)
             C0_H = self.c0 + self.c0_polymer * self.rho
         C0 = C0_H / SQRT2  # the paper's C0
 
@@ -161,7 +161,7 @@ class MembraneModel:
                     + self._phi_increment(phi, phi_n) * q_mu * wL * dxL
                     + self.dt * self.mobility * ufl.inner(ufl.grad(mu), ufl.grad(q_mu)) * w * dx)
         if self.constraint == "local":
-            self.local_rate = c(m["local_rate"])
+            self.local_rate = c(m.local_rate)
             self.area_ratio = c(1.0)  # A_0 / A[phi_n], set by the stepper each step
             a_target = self.area_ratio * area_density(phi_n)
             residual += ((sigma - sigma_n) * tests[3]
@@ -220,12 +220,12 @@ class MembraneModel:
         """No flux everywhere is natural.  A reservoir end holds the tube profile and mu = 0; an
         open end holds mu = 0 only (phi and Phi keep their natural no-flux conditions there)."""
         self.reservoir_profile = None
-        if b["base"] == "closed":
+        if b.base == "closed":
             return []
         fdim = self.mesh.topology.dim - 1
         facets = facet_tags.indices[facet_tags.values == domains.BASE]
         bcs = []
-        held = ((0, "phi"), (2, "mu")) if b["base"] == "reservoir" else ((2, "mu"),)
+        held = ((0, "phi"), (2, "mu")) if b.base == "reservoir" else ((2, "mu"),)
         for i, name in held:
             Vi, _ = self.W.sub(i).collapse()
             g = fem.Function(Vi)

@@ -32,7 +32,7 @@ class PetscOptionError(SceneError):
 def merged_options(solver_params, defaults):
     """defaults < the scene's [solver.petsc] (the command line is already in the database)."""
     merged = dict(defaults)
-    merged.update({str(k): v for k, v in solver_params.get("petsc", {}).items()})
+    merged.update({str(k): v for k, v in solver_params.petsc.items()})
     return merged
 
 
@@ -50,7 +50,7 @@ def check(comm, solver_params, defaults):
     with their dash (a shipped default a user's choice makes moot is not listed)."""
     opts = PETSc.Options()
     merged = merged_options(solver_params, defaults)
-    ours = set(defaults) - {str(k) for k in solver_params.get("petsc", {})}
+    ours = set(defaults) - {str(k) for k in solver_params.petsc}
     added = insert_missing(opts, merged)
     error = None
     try:

@@ -122,8 +122,10 @@ def restart_params(run_dir, overrides):
     scene = pathlib.Path(run_dir) / "scene.toml"
     if not scene.is_file():
         raise scenes.SceneError(f"'{run_dir}' is not a run folder (no scene.toml)")
-    base, params = scenes.load(scene), scenes.load(scene, overrides)
-    changed = [f"{s}.{k}" for s in params if s != "derived" for k in params[s] if params[s][k] != base[s][k]]
+    params = scenes.load(scene, overrides)
+    base, given = scenes.load(scene).to_dict(), params.to_dict()
+    changed = [f"{s}.{k}" for s, values in given.items() if s != "derived"
+               for k, v in values.items() if v != base[s][k]]
     bad = [c for c in changed if c not in RESTART_KEYS]
     if bad:
         raise scenes.SceneError(f"--restart cannot change {', '.join(bad)} (only {', '.join(sorted(RESTART_KEYS))})")

@@ -1,8 +1,9 @@
 """One run: build what the scene needs, step, write, report.
 
-Data flow: scene (dict) -> domain (gmsh -> dolfinx mesh) -> model (UFL forms) -> stepper
+Data flow: scene (scenes.Scene) -> domain (gmsh -> dolfinx mesh) -> model (UFL forms) -> stepper
 (SNES) -> outputs.  Everything is collective; printing and small files are rank 0's.
 """
+import dataclasses
 import math
 import os
 import pathlib
@@ -27,24 +28,24 @@ def initial_phi(p):
     perturbation.  It is a function of the coordinates only, so it is the same on any number of
     ranks."""
     from . import model as M
-    g, ini, eps = p["geometry"], p["initial"], p["model"]["eps"]
-    if g["shape"] == "sphere":
-        return M.tanh_profile(M.sphere_distance(g["radius"]), eps)
-    radius_of_z = _perturbed_radius(g, ini) if ini["perturbation"] > 0.0 else None
-    distance = M.capsule_distance(g["radius"], g["length"], g["cap"], radius_of_z)
+    g, ini, eps = p.geometry, p.initial, p.model.eps
+    if g.shape == "sphere":
+        return M.tanh_profile(M.sphere_distance(g.radius), eps)
+    radius_of_z = _perturbed_radius(g, ini) if ini.perturbation > 0.0 else None
+    distance = M.capsule_distance(g.radius, g.length, g.cap, radius_of_z)
     return M.tanh_profile(distance, eps)
 
 
 def _perturbed_radius(g, ini):
     """r0 (1 + a sum_k c_k cos(pi k z / L + theta_k)), c_k and theta_k drawn from the seed."""
-    rng = np.random.default_rng(ini["seed"])
-    k = np.arange(1, ini["modes"] + 1)
-    coeff = rng.standard_normal(ini["modes"]) / math.sqrt(ini["modes"])
-    phase = rng.uniform(0, 2 * math.pi, ini["modes"])
+    rng = np.random.default_rng(ini.seed)
+    k = np.arange(1, ini.modes + 1)
+    coeff = rng.standard_normal(ini.modes) / math.sqrt(ini.modes)
+    phase = rng.uniform(0, 2 * math.pi, ini.modes)
 
     def radius_of_z(z):
-        wave = np.cos(np.pi * np.outer(z, k) / g["length"] + phase) @ coeff
-        return g["radius"] * (1.0 + ini["perturbation"] * wave)
+        wave = np.cos(np.pi * np.outer(z, k) / g.length + phase) @ coeff
+        return g.radius * (1.0 + ini.perturbation * wave)
     return radius_of_z
 
 
@@ -59,13 +60,13 @@ def relax_profile(model, solver, p, log, stop=None):
     initial state; the run's clock starts after it.
     """
     from . import stepper as S
-    tau = p["model"]["eps"] ** 2 / p["model"]["mobility"]
-    duration = p["initial"]["relax"] * tau
+    tau = p.model.eps ** 2 / p.model.mobility
+    duration = p.initial.relax * tau
     if duration <= 0:
         return
     # backward Euler with Newton-count steps: only the end state matters, not its time accuracy
-    tp = dict(p["time"], t_end=duration, dt=0.01 * tau, dt_min=1e-4 * tau, dt_max=tau,
-              output_times=[], max_steps=0, scheme="be", adaptive="newton")
+    tp = dataclasses.replace(p.time, t_end=duration, dt=0.01 * tau, dt_min=1e-4 * tau, dt_max=tau,
+                             output_times=(), max_steps=0, scheme="be", adaptive="newton")
     relaxer = S.TimeStepper(model, solver, tp, area_target=model.assemble(model.area_form))
     if stop is not None:  # a guard.StopFlag: a signal ends the relaxation at a step boundary
         stop.watch(relaxer)
@@ -101,8 +102,8 @@ def membrane_dissolved(model):
 
 
 def density_function(p):
-    m, g = p["model"], p["geometry"]
-    return lambda x: m["density_value"] * np.exp(-np.abs(g["length"] - x[0]) / m["density_length"])
+    m, g = p.model, p.geometry
+    return lambda x: m.density_value * np.exp(-np.abs(g.length - x[0]) / m.density_length)
 
 
 def library_versions():
@@ -130,10 +131,10 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
     restart=True continues the run in ``out_dir`` from its checkpoint (see checkpoint.py).
     Bad input (PETSc options included) raises before anything is written; any failure or
     signal after the folder is the run's ends in a summary (guard.py)."""
-    if p["scene"]["kind"] == "energetics":
+    if p.scene.kind == "energetics":
         return run_energetics(p, out_dir, overwrite, comm)
     from . import petsc_check, stepper as S
-    unused = petsc_check.check(comm, p["solver"], S.default_petsc(p["solver"]))
+    unused = petsc_check.check(comm, p.solver, S.default_petsc(p.solver))
     if unused:
         log(comm, f"dolfinx_pearl: warning: PETSc option(s) {' '.join(unused)} not used by the "
                   "solver (misspelt?)", file=sys.stderr)
@@ -161,9 +162,9 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
         folder_lock.abandon()  # refused: leave no lock or folder behind
         raise
     watch = sentinel.start(comm, out_dir)  # writes the status if mpirun or SIGKILL ends us first
-    name = p["scene"]["name"]
+    name = p.scene.name
     summary = {"status": "running", "scene": name, "ranks": comm.size,
-               "parameters": p, "versions": library_versions()}
+               "parameters": p.to_dict(), "versions": library_versions()}
     if restart:
         summary.update(restarts=saved["run"]["restarts"] + 1, restarted_from_step=saved["stepper"]["step"],
                        checkpoint_ranks=saved["ranks"])
@@ -174,7 +175,7 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
         def write():
             # on a restart too: a changed time.t_end etc. holds for later restarts
             tmp = out_dir / "scene.toml.tmp"
-            tmp.write_text(scenes.to_toml(p))
+            tmp.write_text(p.to_toml())
             os.replace(tmp, out_dir / "scene.toml")
             output.write_json_atomic(out_dir / "summary.json", summary)
         guard.on_root(comm, "writing summary.json", write)
@@ -193,18 +194,18 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
     model.set_initial(initial_phi(p), density_function(p) if model.rho is not None else None)
     fem_problem = S.FEMProblem(model)
     profile = profiling.Profile(fem_problem)  # times the callbacks; before a solver attaches them
-    initial_solver = S.NewtonSolver(fem_problem, p["solver"])
+    initial_solver = S.NewtonSolver(fem_problem, p.solver)
     dofs = model.unknowns_per_field()
     summary["unknowns"] = dofs
     summary["unknowns_total"] = sum(v for k, v in dofs.items() if "data" not in k)
     log(comm, f"{name}: {summary['unknowns_total']} unknowns ({', '.join(f'{k} {v}' for k, v in dofs.items())}) "
-              f"on {comm.size} rank(s); C0 = {p['derived']['c0']:.6g} "
-              f"(C0 lambda = {p['derived']['c0_lambda']:.4g}), area constraint: {model.constraint}")
+              f"on {comm.size} rank(s); C0 = {p.derived.c0:.6g} "
+              f"(C0 lambda = {p.derived.c0_lambda:.4g}), area constraint: {model.constraint}")
 
     # tubes: pearls and necks every step (a restart replays the stored frames before its
     # checkpoint, so the order of appearance covers the whole run at the output's resolution)
-    track = p["output"]["pearls"] and p["geometry"]["shape"] == "tube"
-    tracker = PearlTracker(model, p["time"]["t_end"]) if track else None
+    track = p.output.pearls and p.geometry.shape == "tube"
+    tracker = PearlTracker(model, p.time.t_end) if track else None
     pearl_columns = output.PEARL_COLUMNS if track else ()
     if restart:
         checkpoint.load_fields(comm, saved, model)  # first: it refuses another mesh
@@ -217,7 +218,7 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
             return rows
         rows = guard.on_root(comm, "cutting the run back to its checkpoint", cut_back)
         mesh_xpath = resume.continue_series(comm, out_dir, mesh)
-        writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p["output"]["fields"],
+        writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p.output.fields,
                                     new_file=False, mesh_xpath=mesh_xpath)
         history = output.History(comm, out_dir / "history.csv", pearl_columns,
                                  resume_rows=comm.bcast(rows, root=0))
@@ -228,9 +229,9 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
                 tracker.replay(stored_frames_before(out_dir, t_saved))
             tracker(t_saved)
     else:
-        writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p["output"]["fields"])
+        writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p.output.fields)
         history = output.History(comm, out_dir / "history.csv", pearl_columns)
-    policy = checkpoint.Policy(comm, p["checkpoint"])
+    policy = checkpoint.Policy(comm, p.checkpoint)
     status, message = "completed", ""
     stepper, have_state, crashed = None, False, False
     try:
@@ -245,9 +246,9 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
             run_guard.phase("starting the time loop")  # stops here if a signal ended the relaxation
             area0 = model.assemble(model.area_form)
             volume0 = model.assemble(model.volume_form)
-        solver = (S.NewtonSolver(S.BorderedProblem(fem_problem, area0), p["solver"])
+        solver = (S.NewtonSolver(S.BorderedProblem(fem_problem, area0), p.solver)
                   if model.constraint == "global" else initial_solver)
-        stepper = S.TimeStepper(model, solver, p["time"], area_target=area0)
+        stepper = S.TimeStepper(model, solver, p.time, area_target=area0)
         if restart:
             stepper.load_state_dict(saved["stepper"])
             policy.written(stepper.step)
@@ -264,13 +265,13 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
             if tracker:
                 row.update(tracker(info["t"]))
             history.append(row)
-            if info["step"] % p["output"]["every"] == 0 or info.get("final"):
+            if info["step"] % p.output.every == 0 or info.get("final"):
                 writer.write(info["t"])
             if info["step"] > 0 and membrane_dissolved(model):
                 raise S.StepFailed(f"the membrane dissolved at t={info['t']:.6g}: no phi < 0 is "
                                    f"left (E = {e:.4g}, area {row['area_drift']:+.1%}); eps C0 is "
                                    "too large for the interface (results/stability/)")
-            if p["output"]["progress"] and info["step"] > 0:
+            if p.output.progress and info["step"] > 0:
                 log(comm, f"step {info['step']:5d}  t={info['t']:.5g}  dt={info['dt']:.3g}  "
                           f"newton={info['newton_its']}  E={e:.6g}  dA/A={row['area_drift']:+.2e}  "
                           f"dV/V={row['volume_drift']:+.2e}"
@@ -311,8 +312,8 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
         run_guard.current = "writing the final outputs"
         if stepper.stopped:
             status, message = "interrupted", f"stopped by {run_guard.agreed_signal()} at t={stepper.t:.6g}"
-        elif stepper.t < p["time"]["t_end"] * (1 - 1e-12) and p["time"]["t_end"] > 0:
-            status, message = "completed", f"stopped at time.max_steps={p['time']['max_steps']}"
+        elif stepper.t < p.time.t_end * (1 - 1e-12) and p.time.t_end > 0:
+            status, message = "completed", f"stopped at time.max_steps={p.time.max_steps}"
     except S.StepFailed as e:
         status, message = "failed", str(e)
         summary["error"] = message
@@ -323,7 +324,7 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
         last = history.rows[-1] if history.rows else None
         if crashed:
             pass
-        elif last is not None and last["step"] % p["output"]["every"] != 0:
+        elif last is not None and last["step"] % p.output.every != 0:
             writer.write(last["t"])  # the last good state is always in the series
         elif last is None and have_state:
             writer.write(0.0)  # failed while relaxing the profile: its last accepted state
@@ -375,13 +376,13 @@ def run_energetics(p, out_dir, overwrite, comm):
     from . import energetics
     wall0 = time.perf_counter()
     out_dir = output.prepare_dir(comm, out_dir, overwrite)
-    summary = {"status": "running", "scene": p["scene"]["name"], "parameters": p}
+    summary = {"status": "running", "scene": p.scene.name, "parameters": p.to_dict()}
     if comm.rank == 0:
-        (out_dir / "scene.toml").write_text(scenes.to_toml(p))
+        (out_dir / "scene.toml").write_text(p.to_toml())
         output.write_json_atomic(out_dir / "summary.json", summary)
-        result = energetics.run_energetics(p["energetics"], out_dir)
+        result = energetics.run_energetics(p.energetics, out_dir)
         summary.update(result)
         summary.update(status="completed", wall_s=time.perf_counter() - wall0)
         output.write_json_atomic(out_dir / "summary.json", summary)
-        log(comm, f"{p['scene']['name']}: completed in {summary['wall_s']:.1f} s -> {out_dir}")
+        log(comm, f"{p.scene.name}: completed in {summary['wall_s']:.1f} s -> {out_dir}")
     return comm.bcast(summary, root=0)

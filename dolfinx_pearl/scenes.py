@@ -1,4 +1,9 @@
-"""Scenes: TOML files -> validated, typed, fully resolved parameters (plain data).
+"""Scenes: TOML files -> validated, typed, fully resolved parameters (a frozen Scene).
+
+``load``/``resolve`` return a ``Scene``: one frozen dataclass per section, generated from the
+schema below (the single source of truth: keys, defaults, docs, checks), read as attributes
+(``scene.model.eps``, ``scene.derived.c0``); lists are tuples, ``solver.petsc`` a read-only
+mapping.  ``scene.to_dict()`` / ``to_toml(scene)`` give the plain data a run records.
 
 A scene file only states what differs from the defaults below.  Every key has a type and a
 range; ``--set section.key=value`` overrides take TOML syntax (``--set model.c0=0.1``,
@@ -10,7 +15,9 @@ the paper's figure captions quote C0 in those units.
 
 This module knows nothing of dolfinx.
 """
+import collections.abc
 import copy
+import dataclasses
 import math
 import os
 import pathlib
@@ -191,9 +198,8 @@ def load(name_or_path, overrides=()):
     data.setdefault("scene", {}).setdefault("name", path.stem)
     for item in overrides:
         _apply_override(data, item)
-    params = resolve(data)
-    params.setdefault("derived", {})["source"] = source
-    return params
+    scene = resolve(data)
+    return dataclasses.replace(scene, derived=dataclasses.replace(scene.derived, source=source))
 
 
 def _apply_override(data, item):
@@ -303,9 +309,9 @@ def _typed(name, key, value):
 
 
 def resolve(data):
+    """Validate a scene's raw TOML data (a dict of tables) into a frozen ``Scene``."""
     kind = data.get("scene", {}).get("kind", "pde")
     schema = ENERGETICS_SCHEMA if kind == "energetics" else PDE_SCHEMA
-    params = {}
     data = {k: v for k, v in data.items() if k != "derived"}
     for section, values in data.items():
         if section not in schema:
@@ -316,69 +322,76 @@ def resolve(data):
             if k not in schema[section]:
                 raise SceneError(f"unknown key '{section}.{k}' (known in [{section}]: "
                                  f"{', '.join(schema[section])})")
+    sections = {}
     for section, keys in schema.items():
         given = data.get(section, {})
-        params[section] = {k: _typed(f"{section}.{k}", key, given[k]) if k in given
-                           else copy.deepcopy(key.default) for k, key in keys.items()}
-    check_scene_name(params["scene"]["name"])
+        values = {k: _typed(f"{section}.{k}", key, given[k]) if k in given
+                  else copy.deepcopy(key.default) for k, key in keys.items()}
+        sections[section] = SECTION_TYPES[section](**{k: _frozen(v) for k, v in values.items()})
+    check_scene_name(sections["scene"].name)
     if kind == "pde":
-        _check_pde(params)
+        g = sections["geometry"]
+        # 0 means "from the radius"
+        sections["geometry"] = g = dataclasses.replace(
+            g, fine_radius=g.fine_radius or 1.8 * g.radius, fine_margin=g.fine_margin or 0.5 * g.radius)
+        scene = PdeScene(**sections, derived=_derived(g, sections["model"]))
+        _check_pde(scene)
     else:
-        e = params["energetics"]
-        if (len(e["n_range"]) != 2 or not all(isinstance(v, int) for v in e["n_range"])
-                or not 2 <= e["n_range"][0] < e["n_range"][1]):
+        scene = EnergeticsScene(**sections, derived=Derived())
+        n_range = scene.energetics.n_range
+        if (len(n_range) != 2 or not all(isinstance(v, int) for v in n_range)
+                or not 2 <= n_range[0] < n_range[1]):
             raise SceneError("energetics.n_range must be [N_min, N_max] with 2 <= N_min < N_max")
-    return params
+    return scene
+
+
+def _derived(g, m):
+    """lambda = V/A of the initial shape and C0 in 1/length and in units of 1/lambda:
+    recomputed on every load, ignored when read back from a file."""
+    lam = g.radius / 2.0 if g.shape == "tube" else g.radius / 3.0
+    c0_lambda = float(m.c0.split("/")[0]) if isinstance(m.c0, str) else m.c0 * lam
+    return Derived(lambda_=lam, c0=c0_lambda / lam if isinstance(m.c0, str) else m.c0,
+                   c0_lambda=c0_lambda)
 
 
 def _check_pde(p):
-    g, m, t, h = p["geometry"], p["model"], p["time"], p["mesh"]
-    eps = m["eps"]
-    if g["fine_radius"] == 0.0:
-        g["fine_radius"] = 1.8 * g["radius"]
-    if g["fine_margin"] == 0.0:
-        g["fine_margin"] = 0.5 * g["radius"]
+    g, m, t, h = p.geometry, p.model, p.time, p.mesh
+    eps = m.eps
     # the interface (a few eps wide) must fit inside the domain
     room = 3.0 * eps
-    if g["shape"] == "tube":
-        if g["radius"] + room > g["domain_radius"]:
-            raise SceneError(f"geometry.radius={g['radius']:g} does not fit: radius + 3 eps must be "
-                             f"<= geometry.domain_radius={g['domain_radius']:g}")
-        if g["cap"] and not (g["radius"] < g["length"] <= g["domain_length"] - room):
-            raise SceneError(f"geometry.length={g['length']:g} must lie in (radius, domain_length - 3 eps]")
-        lam = g["radius"] / 2.0
+    if g.shape == "tube":
+        if g.radius + room > g.domain_radius:
+            raise SceneError(f"geometry.radius={g.radius:g} does not fit: radius + 3 eps must be "
+                             f"<= geometry.domain_radius={g.domain_radius:g}")
+        if g.cap and not (g.radius < g.length <= g.domain_length - room):
+            raise SceneError(f"geometry.length={g.length:g} must lie in (radius, domain_length - 3 eps]")
     else:
-        if g["radius"] + room > min(g["domain_radius"], g["domain_length"] / 2):
-            raise SceneError(f"geometry.radius={g['radius']:g} does not fit: radius + 3 eps must be "
+        if g.radius + room > min(g.domain_radius, g.domain_length / 2):
+            raise SceneError(f"geometry.radius={g.radius:g} does not fit: radius + 3 eps must be "
                              f"<= domain_radius and <= domain_length/2")
-        if p["boundary"]["base"] != "closed":
-            raise SceneError(f"boundary.base={p['boundary']['base']} needs geometry.shape=tube")
-        lam = g["radius"] / 3.0
-    if h["h"] > h["h_far"]:
-        raise SceneError(f"mesh.h={h['h']:g} must be <= mesh.h_far={h['h_far']:g}")
-    c0 = m["c0"]
-    c0_lambda = float(c0.split("/")[0]) if isinstance(c0, str) else c0 * lam
-    # derived values: recomputed on every load, ignored when read back from a file
-    p["derived"] = {"lambda": lam, "c0": c0_lambda / lam if isinstance(c0, str) else c0,
-                    "c0_lambda": c0_lambda}
-    if not t["dt_min"] <= t["dt"] <= t["dt_max"]:
-        raise SceneError(f"time.dt={t['dt']:g} must lie in [dt_min={t['dt_min']:g}, dt_max={t['dt_max']:g}]")
-    if t["grow_below_its"] >= t["shrink_above_its"]:
+        if p.boundary.base != "closed":
+            raise SceneError(f"boundary.base={p.boundary.base} needs geometry.shape=tube")
+    if h.h > h.h_far:
+        raise SceneError(f"mesh.h={h.h:g} must be <= mesh.h_far={h.h_far:g}")
+    if not t.dt_min <= t.dt <= t.dt_max:
+        raise SceneError(f"time.dt={t.dt:g} must lie in [dt_min={t.dt_min:g}, dt_max={t.dt_max:g}]")
+    if t.grow_below_its >= t.shrink_above_its:
         raise SceneError("time.grow_below_its must be < time.shrink_above_its")
-    outside = [v for v in t["output_times"] if not 0.0 <= v <= t["t_end"]]
+    outside = [v for v in t.output_times if not 0.0 <= v <= t.t_end]
     if outside:
-        raise SceneError(f"time.output_times must lie in [0, time.t_end={t['t_end']:g}], got "
+        raise SceneError(f"time.output_times must lie in [0, time.t_end={t.t_end:g}], got "
                          f"{', '.join(f'{v:g}' for v in outside)}")
-    bad = set(p["output"]["fields"]) - OUTPUT_FIELDS
+    fields = p.output.fields
+    bad = set(fields) - OUTPUT_FIELDS
     if bad:
         raise SceneError(f"output.fields: unknown field(s) {', '.join(sorted(bad))} "
                          f"(known: {', '.join(sorted(OUTPUT_FIELDS))})")
-    if "sigma" in p["output"]["fields"] and m["area_constraint"] != "local":
+    if "sigma" in fields and m.area_constraint != "local":
         raise SceneError("output.fields: 'sigma' is a field only with model.area_constraint=local")
-    if p["solver"]["linear"] == "gmres-block" and (m["area_constraint"] == "local" or m["degree"] != 1):
+    if p.solver.linear == "gmres-block" and (m.area_constraint == "local" or m.degree != 1):
         raise SceneError("solver.linear=gmres-block needs model.degree=1 and model.area_constraint "
                          "none or global (not local)")
-    if "rho" in p["output"]["fields"] and m["density"] == "uniform":
+    if "rho" in fields and m.density == "uniform":
         raise SceneError("output.fields: 'rho' is a field only with model.density=tip")
     check_mesh(p)
 
@@ -399,17 +412,17 @@ MB_PER_RANK = 150.0     # python + dolfinx + PETSc before any mesh
 
 def estimate_nodes(p):
     """Mesh vertices gmsh will make for the scene (no gmsh needed; within a factor ~1.3)."""
-    g, m = p["geometry"], p["mesh"]
-    h, h_far = m["h"], m["h_far"]
-    if g["shape"] == "tube":
-        z_lo, z_hi, r_max = 0.0, g["domain_length"], g["domain_radius"]
-        box = (-1.0, min(g["domain_length"], g["length"] + g["fine_margin"]),
-               min(g["fine_radius"], r_max))
+    g, m = p.geometry, p.mesh
+    h, h_far = m.h, m.h_far
+    if g.shape == "tube":
+        z_lo, z_hi, r_max = 0.0, g.domain_length, g.domain_radius
+        box = (-1.0, min(g.domain_length, g.length + g.fine_margin),
+               min(g.fine_radius, r_max))
     else:
-        half, w = g["domain_length"] / 2.0, g["radius"] + g["fine_margin"]
-        z_lo, z_hi, r_max = -half, half, g["domain_radius"]
+        half, w = g.domain_length / 2.0, g.radius + g.fine_margin
+        z_lo, z_hi, r_max = -half, half, g.domain_radius
         box = (-w, w, w)
-    if m["structured"]:
+    if m.structured:
         return (round((z_hi - z_lo) / h) + 1) * (round(r_max / h) + 1)
 
     def clipped_area(grow):
@@ -424,8 +437,8 @@ def estimate_nodes(p):
 
 def estimate_unknowns(p, nodes):
     """Unknowns of the mixed system: phi, Phi, mu (+ sigma) with P_k: ~k^2 dofs per vertex."""
-    fields = 3 + (p["model"]["area_constraint"] == "local")
-    return fields * nodes * p["model"]["degree"] ** 2
+    fields = 3 + (p.model.area_constraint == "local")
+    return fields * nodes * p.model.degree ** 2
 
 
 def machine_memory_mb():
@@ -436,17 +449,17 @@ def machine_memory_mb():
 
 
 def check_mesh(p):
-    g, m, eps = p["geometry"], p["mesh"], p["model"]["eps"]
+    g, m, eps = p.geometry, p.mesh, p.model.eps
     h_max = MAX_H_OVER_EPS * eps
     # the mesh size where the initial membrane (and eps of its interface either side) lies
-    if g["shape"] == "tube":
-        covered = g["fine_radius"] >= g["radius"] + eps and (
-            not g["cap"] or g["length"] + g["fine_margin"] >= min(g["length"] + eps, g["domain_length"]))
+    if g.shape == "tube":
+        covered = g.fine_radius >= g.radius + eps and (
+            not g.cap or g.length + g.fine_margin >= min(g.length + eps, g.domain_length))
     else:
-        covered = g["fine_margin"] >= eps
-    h_membrane = m["h"] if covered or m["structured"] else max(m["h"], m["h_far"])
+        covered = g.fine_margin >= eps
+    h_membrane = m.h if covered or m.structured else max(m.h, m.h_far)
     if h_membrane > h_max:
-        where = "" if h_membrane == m["h"] else (
+        where = "" if h_membrane == m.h else (
             " at the membrane (geometry.fine_radius / fine_margin leave it outside the fine mesh)")
         raise SceneError(f"{'mesh.h' if not where else 'mesh.h_far'}={h_membrane:g}{where} cannot "
                          f"resolve the membrane: the interface needs h <= {MAX_H_OVER_EPS:g} eps = "
@@ -454,19 +467,19 @@ def check_mesh(p):
     nodes = estimate_nodes(p)
     unknowns = estimate_unknowns(p, nodes)
     need_mb = MB_PER_RANK + MB_PER_UNKNOWN * unknowns
-    limit_mb = m["max_memory_mb"] or machine_memory_mb()
+    limit_mb = m.max_memory_mb or machine_memory_mb()
     if need_mb > limit_mb:
-        raise SceneError(f"mesh.h={m['h']:g}, mesh.h_far={m['h_far']:g}: ~{nodes:.3g} mesh nodes, "
+        raise SceneError(f"mesh.h={m.h:g}, mesh.h_far={m.h_far:g}: ~{nodes:.3g} mesh nodes, "
                          f"{unknowns:.3g} unknowns need ~{need_mb:.3g} MB, more than "
-                         + (f"mesh.max_memory_mb={limit_mb:g}" if m["max_memory_mb"]
+                         + (f"mesh.max_memory_mb={limit_mb:g}" if m.max_memory_mb
                             else f"this machine's {limit_mb:.0f} MB")
                          + " (coarser h, or raise mesh.max_memory_mb to override)")
 
 
-def to_toml(params):
+def to_toml(scene):
     """The resolved parameters as TOML (what ``show`` prints and what a run records)."""
     lines = []
-    for section, values in params.items():
+    for section, values in scene.to_dict().items():
         lines.append(f"[{section}]")
         for k, v in values.items():
             if isinstance(v, dict):
@@ -487,6 +500,109 @@ def _toml_value(v):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(v, float):
         return repr(v)
-    if isinstance(v, list):
+    if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     return str(v)
+
+
+# -- the typed, frozen scene: one dataclass per schema section, generated from the schema ----
+class Table(collections.abc.Mapping):
+    """A read-only TOML table ([solver.petsc]); unlike a mappingproxy it pickles."""
+
+    def __init__(self, items):
+        self._items = dict(items)
+
+    def __getitem__(self, key):
+        return self._items[key]
+
+    def __iter__(self):
+        return iter(self._items)
+
+    def __len__(self):
+        return len(self._items)
+
+    def __hash__(self):
+        return hash(tuple(self._items.items()))
+
+    def __repr__(self):
+        return f"Table({self._items!r})"
+
+
+_FIELD_TYPES = {float: float, int: int, bool: bool, str: str, "c0": float | str,
+                list: tuple, dict: Table}
+
+
+def _frozen(value):
+    """A validated value made immutable: lists -> tuples, tables -> read-only mappings."""
+    if isinstance(value, list):
+        return tuple(_frozen(v) for v in value)
+    if isinstance(value, dict):
+        return Table({k: _frozen(v) for k, v in value.items()})
+    return value
+
+
+def _plain(value):
+    """The inverse of _frozen: the plain TOML/JSON data of a value."""
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, Table):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+def _section_to_dict(self):
+    return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+
+def _public(cls):
+    """Module-level name, so the generated classes pickle (mpi4py bcast) like written ones."""
+    cls.__module__ = __name__
+    globals()[cls.__name__] = cls
+    return cls
+
+
+def _section_class(section, keys):
+    fields = [(k, _FIELD_TYPES[key.kind],
+               dataclasses.field(default_factory=lambda d=key.default: _frozen(copy.deepcopy(d)),
+                                 metadata={"doc": key.doc}))
+              for k, key in keys.items()]
+    name = "".join(w.capitalize() for w in section.split("_")) + "Params"
+    return _public(dataclasses.make_dataclass(
+        name, fields, frozen=True, namespace={"to_dict": _section_to_dict,
+                                              "__doc__": f"[{section}] of a resolved scene."}))
+
+
+SECTION_TYPES = {section: _section_class(section, keys)
+                 for schema in (PDE_SCHEMA, ENERGETICS_SCHEMA) for section, keys in schema.items()}
+
+
+@dataclasses.dataclass(frozen=True)
+class Derived:
+    """Values computed from the scene (pde: lambda, C0; ``source``: what load() read)."""
+    lambda_: float | None = None   # "lambda" in to_dict(): V/A of the initial shape
+    c0: float | None = None        # Helfrich C0^(0) in 1/length
+    c0_lambda: float | None = None  # C0^(0) lambda
+    source: str | None = None      # the scene name or TOML path given to load()
+
+    def to_dict(self):
+        return {f.name.rstrip("_"): getattr(self, f.name) for f in dataclasses.fields(self)
+                if getattr(self, f.name) is not None}
+
+
+def _scene_to_dict(self):
+    out = {f.name: getattr(self, f.name).to_dict() for f in dataclasses.fields(self)}
+    if not out["derived"]:  # energetics resolved without load(): nothing derived
+        del out["derived"]
+    return out
+
+
+def _scene_class(name, schema):
+    fields = [(section, SECTION_TYPES[section]) for section in schema] + [("derived", Derived)]
+    return _public(dataclasses.make_dataclass(
+        name, fields, frozen=True, namespace={
+            "to_dict": _scene_to_dict, "to_toml": to_toml,
+            "__doc__": "A resolved scene: sections as attributes (scene.model.eps)."}))
+
+
+PdeScene = _scene_class("PdeScene", PDE_SCHEMA)
+EnergeticsScene = _scene_class("EnergeticsScene", ENERGETICS_SCHEMA)

@@ -35,7 +35,7 @@ DEFAULT_PETSC = {
 
 def default_petsc(solver_params):
     """The shipped PETSc options of the scene's linear solver."""
-    return DEFAULT_PETSC if solver_params.get("linear", "lu") == "lu" else block_pc.DEFAULT_PETSC
+    return DEFAULT_PETSC if solver_params.linear == "lu" else block_pc.DEFAULT_PETSC
 
 
 class FEMProblem:
@@ -195,18 +195,18 @@ class NewtonSolver:
 
     def __init__(self, problem, solver_params):
         self.problem = problem
-        linear = solver_params.get("linear", "lu")
+        linear = solver_params.linear
         petsc_check.insert_missing(PETSc.Options(),
                                    petsc_check.merged_options(solver_params, default_petsc(solver_params)))
         fem = problem.fem if isinstance(problem, BorderedProblem) else problem
         if fem.reuse is None:
-            fem.reuse = reuse.JacobianReuse(problem.model, solver_params["jacobian_reuse"],
-                                            solver_params["reuse_contraction"],
-                                            solver_params["reuse_dt_ratio"])
+            fem.reuse = reuse.JacobianReuse(problem.model, solver_params.jacobian_reuse,
+                                            solver_params.reuse_contraction,
+                                            solver_params.reuse_dt_ratio)
         self.reuse = fem.reuse
         self.snes = PETSc.SNES().create(problem.model.mesh.comm)
-        self.snes.setTolerances(rtol=solver_params["rtol"], atol=solver_params["atol"],
-                                stol=0.0, max_it=solver_params["max_it"])
+        self.snes.setTolerances(rtol=solver_params.rtol, atol=solver_params.atol,
+                                stol=0.0, max_it=solver_params.max_it)
         problem.attach(self.snes)
         self.snes.setFromOptions()
         self.block_pc = None  # gmres-block: the preconditioner acts on J (the inner solve if bordered)
@@ -280,16 +280,16 @@ class TimeStepper:
     def __init__(self, model, solver, time_params, area_target):
         self.model, self.solver = model, solver
         self.tp, self.area_target = time_params, area_target
-        self.scheme, self.adaptive = time_params["scheme"], time_params["adaptive"]
+        self.scheme, self.adaptive = time_params.scheme, time_params.adaptive
         self.order = timeint.ORDER[self.scheme]
-        self.t, self.step, self.dt = 0.0, 0, time_params["dt"]
+        self.t, self.step, self.dt = 0.0, 0, time_params.dt
         self.dt_history = []      # dt of the last accepted steps, newest first (<= len(u_old))
         self.rejected = 0         # all rejected steps (SNES failure, error above tol, energy rise)
         self.rejected_error = 0   # of which: local error estimate above time.tol
         self.error_total = 0.0    # sum of the accepted steps' local error estimates
         # a gradient flow never gains energy: reject a step that does (BDF2 can overshoot near
         # equilibrium).  Not with the local multiplier, whose dynamics are no gradient flow of E.
-        self.energy_guard = time_params["energy_guard"] and model.constraint != "local"
+        self.energy_guard = time_params.energy_guard and model.constraint != "local"
         self.energy_n = model.helfrich_energy() if self.energy_guard else None
         self.rejected_energy = 0
         self.stop_requested = False
@@ -319,8 +319,8 @@ class TimeStepper:
             self.model.sigma.value = d["sigma"]
 
     def targets(self):
-        out = sorted(t for t in self.tp["output_times"] if 0 < t < self.tp["t_end"])
-        return out + [self.tp["t_end"]]
+        out = sorted(t for t in self.tp.output_times if 0 < t < self.tp.t_end)
+        return out + [self.tp.t_end]
 
     def stop_agreed(self):
         """A signal may reach the ranks at different times: stop when any rank has one."""
@@ -334,10 +334,10 @@ class TimeStepper:
         targets = self.targets()
         arrays = model.u.x.array
         builds_before = self.solver.reuse.assemblies  # Jacobian builds per accepted step (+ its rejections)
-        while self.t < tp["t_end"] * (1 - 1e-14) and not self.stop_agreed():
+        while self.t < tp.t_end * (1 - 1e-14) and not self.stop_agreed():
             if on_boundary:
                 on_boundary()
-            if tp["max_steps"] and self.step >= tp["max_steps"]:
+            if tp.max_steps and self.step >= tp.max_steps:
                 break
             next_target = next(t for t in targets if t > self.t * (1 + 1e-14))
             dt = min(self.dt, next_target - self.t)
@@ -352,27 +352,27 @@ class TimeStepper:
             model.set_time_step(dt, self.dt_history[0]
                                 if self.dt_history and self.scheme == "bdf2" else None)
             self.before_step()
-            if tp["predictor"]:
+            if tp.predictor:
                 self.predict(dt)
             t0 = time.perf_counter()
             converged, its, lin_its, fnorm = self.solver.solve()
             wall = time.perf_counter() - t0
             finite = model.mesh.comm.allreduce(bool(np.all(np.isfinite(arrays))), op=MPI.LAND)
             if not (converged and finite):
-                self._reject(dt, tp["shrink"], on_progress,
+                self._reject(dt, tp.shrink, on_progress,
                              "not finite" if not finite else "SNES diverged")
                 continue
             error = self.local_error(dt)
-            if error is not None and error > tp["tol"]:
+            if error is not None and error > tp.tol:
                 self.rejected_error += 1
-                self._reject(dt, timeint.step_factor(error, tp["tol"], self.order), on_progress,
-                             f"error estimate {error:.2e} > tol {tp['tol']:.2e}")
+                self._reject(dt, timeint.step_factor(error, tp.tol, self.order), on_progress,
+                             f"error estimate {error:.2e} > tol {tp.tol:.2e}")
                 continue
             if self.energy_guard:
                 energy = model.helfrich_energy()
                 if energy > self.energy_n + ENERGY_SLACK * abs(self.energy_n):
                     self.rejected_energy += 1
-                    self._reject(dt, tp["shrink"], on_progress,
+                    self._reject(dt, tp.shrink, on_progress,
                                  f"energy rose by {(energy - self.energy_n) / abs(self.energy_n):.1e}")
                     continue
                 self.energy_n = energy
@@ -395,22 +395,22 @@ class TimeStepper:
         if self.adaptive == "fixed":
             return self.dt
         if self.adaptive == "newton":  # from the unclipped proposal of this step
-            if its <= tp["grow_below_its"]:
-                return min(self.dt * tp["grow"], tp["dt_max"])
-            if its >= tp["shrink_above_its"]:
-                return max(self.dt * tp["shrink"], tp["dt_min"])
+            if its <= tp.grow_below_its:
+                return min(self.dt * tp.grow, tp.dt_max)
+            if its >= tp.shrink_above_its:
+                return max(self.dt * tp.shrink, tp.dt_min)
             return self.dt
         if error is None:  # not enough history for an estimate yet: keep dt
             return self.dt
         # (Newton iteration counts do not enter: with a reused Jacobian they measure its age,
         # not the difficulty of the step; a failing Newton shows as a rejection.)
-        factor = timeint.step_factor(error, tp["tol"], self.order)
+        factor = timeint.step_factor(error, tp.tol, self.order)
         # Hysteresis: an accepted step is within tol, so dt stays unless it may grow by at least
         # time.grow.  dt (and with it the Jacobian, see reuse.py) then stays fixed for stretches.
-        if factor < tp["grow"]:
+        if factor < tp.grow:
             return self.dt
         new = factor * dt if not clipped else min(self.dt, factor * dt)
-        return min(max(new, tp["dt_min"]), tp["dt_max"])
+        return min(max(new, tp.dt_min), tp.dt_max)
 
     def predict(self, dt):
         """Newton's initial guess: the state extrapolated from the accepted past states (linear for
@@ -445,9 +445,9 @@ class TimeStepper:
         if on_progress:
             on_progress(f"step {self.step + 1} rejected at dt={dt:.3g} ({why}); retry with "
                         f"dt={self.dt:.3g}")
-        if self.dt < self.tp["dt_min"]:
+        if self.dt < self.tp.dt_min:
             raise StepFailed(f"step rejected at dt={dt:.3g} ({why}) and dt={self.dt:.3g} < "
-                             f"dt_min={self.tp['dt_min']:.3g} (t={self.t:.6g}, step {self.step + 1})")
+                             f"dt_min={self.tp.dt_min:.3g} (t={self.t:.6g}, step {self.step + 1})")
 
     # multiplier bookkeeping (global: sigma is part of the solve; local: the ratio A_0/A_n)
     def before_step(self):
@@ -467,5 +467,5 @@ class TimeStepper:
                    jacobian_assemblies=self.solver.reuse.assemblies,
                    jacobian_reused_iterations=self.solver.reuse.reused)
         if self.adaptive == "error":
-            out.update(error_estimate_total=self.error_total, tol=self.tp["tol"])
+            out.update(error_estimate_total=self.error_total, tol=self.tp.tol)
         return out

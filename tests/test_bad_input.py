@@ -366,19 +366,19 @@ def test_node_estimate_matches_gmsh(scene, sets):
     gmsh = pytest.importorskip("gmsh")
     from dolfinx_pearl import domain
     p = scenes.load(scene, sets)
-    g, m = p["geometry"], p["mesh"]
+    g, m = p.geometry, p.mesh
     gmsh.initialize()
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.model.add("estimate")
-        if g["shape"] == "tube":
-            domain.domains.tube(gmsh.model, g["radius"], g["length"], g["domain_length"],
-                                g["domain_radius"], m["h"], m["h_far"], fine_radius=g["fine_radius"],
-                                fine_margin=g["fine_margin"], structured=m["structured"])
+        if g.shape == "tube":
+            domain.domains.tube(gmsh.model, g.radius, g.length, g.domain_length,
+                                g.domain_radius, m.h, m.h_far, fine_radius=g.fine_radius,
+                                fine_margin=g.fine_margin, structured=m.structured)
         else:
-            domain.domains.sphere(gmsh.model, g["radius"], g["domain_length"] / 2, g["domain_radius"],
-                                  m["h"], m["h_far"], fine_margin=g["fine_margin"],
-                                  structured=m["structured"])
+            domain.domains.sphere(gmsh.model, g.radius, g.domain_length / 2, g.domain_radius,
+                                  m.h, m.h_far, fine_margin=g.fine_margin,
+                                  structured=m.structured)
         nodes = len(gmsh.model.mesh.getNodes()[0])
     finally:
         gmsh.finalize()
@@ -397,7 +397,7 @@ def test_every_shipped_and_studied_setup_passes_the_guard():
     scenes.load(study, ["geometry.radius=3.0", "geometry.domain_radius=8.0"])  # the thin tube
     # and the guard can be overridden
     p = scenes.load(S, ["mesh.h=0.01", "mesh.max_memory_mb=1e9"])
-    assert p["mesh"]["h"] == 0.01
+    assert p.mesh.h == 0.01
 
 
 # -- the sweep ----------------------------------------------------------------------------

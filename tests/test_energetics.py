@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from dolfinx_pearl import energetics as en
+from dolfinx_pearl import energetics as en, scenes
 
 TWO_THIRDS = 2.0 / 3.0
 INTEGER_VARIANTS = ("paper", "optimised")
@@ -202,7 +202,8 @@ def test_critical_c0_approaches_two_thirds(variant):
 
 # ----------------------------------------------------------------- driver
 def test_run_energetics(tmp_path):
-    params = dict(n_spheres=8, dc0_max=0.5, n_points=41, n_range=[2, 12])
+    params = scenes.resolve({"scene": {"kind": "energetics"}, "energetics": dict(
+        n_spheres=8, dc0_max=0.5, n_points=41, n_range=[2, 12])}).energetics
     summary = en.run_energetics(params, tmp_path)
     for f in ("delta_energy.csv", "critical_c0_vs_N.csv", "delta_energy.png", "critical_c0_vs_N.png"):
         assert (tmp_path / f).stat().st_size > 0

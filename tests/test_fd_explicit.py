@@ -132,7 +132,7 @@ def test_bad_input_is_one_line_exit_2(bad, expect, capsys):
 def test_reservoir_base_holds_the_profile():
     p = scenes.load("tip-pearling", ["geometry.radius=5", "geometry.length=20",
                                      "geometry.domain_length=30", "geometry.domain_radius=12"])
-    assert p["boundary"]["base"] == "reservoir"
+    assert p.boundary.base == "reservoir"
     sim = FDExplicit(p, 1.0)
     res = sim.run(t_end=5.0, dt=0.9 * sim.linear_dt_bound())
     assert res["status"] == "completed"

@@ -8,22 +8,22 @@ from dolfinx_pearl import scenes
 
 def test_default_scene_resolves_paper_units():
     p = scenes.load("tip-pearling")
-    assert p["geometry"]["shape"] == "tube"
+    assert p.geometry.shape == "tube"
     # C0 lambda = 0.68 with lambda = r/2 for a cylinder
-    assert math.isclose(p["derived"]["c0"], 0.68 / (p["geometry"]["radius"] / 2))
-    assert p["boundary"]["base"] == "reservoir"
+    assert math.isclose(p.derived.c0, 0.68 / (p.geometry.radius / 2))
+    assert p.boundary.base == "reservoir"
 
 
 def test_set_overrides_and_roundtrip(tmp_path):
     p = scenes.load("tip-pearling", ["model.eps=0.5", "model.area_constraint=global",
                                      "time.output_times=[1.0, 2.0]", "model.c0=0.1"])
-    assert p["model"]["eps"] == 0.5 and p["model"]["area_constraint"] == "global"
-    assert p["time"]["output_times"] == [1.0, 2.0] and p["derived"]["c0"] == 0.1
+    assert p.model.eps == 0.5 and p.model.area_constraint == "global"
+    assert p.time.output_times == (1.0, 2.0) and p.derived.c0 == 0.1
     f = tmp_path / "again.toml"
     f.write_text(scenes.to_toml(p))
     q = scenes.load(f)
     for section in ("geometry", "mesh", "model", "time", "solver", "output"):
-        assert q[section] == p[section]
+        assert getattr(q, section) == getattr(p, section)
 
 
 @pytest.mark.parametrize("override, fragment", [

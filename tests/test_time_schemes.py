@@ -1,6 +1,8 @@
 """Time schemes on a tiny problem (in-process, seconds): observed order of backward Euler and
 BDF2 against a fine-dt reference, energy decay at large dt, the local error estimate, and
 the stepper's state_dict round trip."""
+import dataclasses
+
 import numpy as np
 import pytest
 from mpi4py import MPI
@@ -25,7 +27,7 @@ def tiny_tube(scheme, adaptive="fixed", **time):
     mesh, facet_tags = domain.build_mesh(MPI.COMM_SELF, p)
     model = MembraneModel(mesh, facet_tags, p)
     model.set_initial(initial_phi(p))
-    solver = S.NewtonSolver(S.FEMProblem(model), p["solver"])
+    solver = S.NewtonSolver(S.FEMProblem(model), p.solver)
     S.compute_initial_state(model, solver)
     return p, model, solver
 
@@ -33,7 +35,7 @@ def tiny_tube(scheme, adaptive="fixed", **time):
 def run_to_end(p, model, solver, u0, **time):
     for f in [model.u, model.u_n] + model.u_old:
         f.x.array[:] = u0
-    stepper = S.TimeStepper(model, solver, dict(p["time"], **time), area_target=None)
+    stepper = S.TimeStepper(model, solver, dataclasses.replace(p.time, **time), area_target=None)
     energies = [model.helfrich_energy()]
     stepper.run(lambda info: energies.append(model.helfrich_energy()))
     return stepper, np.array(energies)
@@ -113,7 +115,7 @@ def test_state_dict_round_trip():
     stepper, _ = run_to_end(p, model, solver, model.u.x.array.copy())
     state = stepper.state_dict()
     assert set(model.state_functions()) == {"u", "u_n", "u_nm1", "u_nm2"}
-    again = S.TimeStepper(model, solver, p["time"], area_target=None)
+    again = S.TimeStepper(model, solver, p.time, area_target=None)
     again.load_state_dict(state)
     assert again.state_dict() == state and again.t == pytest.approx(5.0)
     _, be_model, _ = tiny_tube("be", t_end=0.0)

@@ -163,7 +163,7 @@ def measure(a):
         mesh, tags = domain.build_mesh(comm, p)
         model = MembraneModel(mesh, tags, p)
         problem = S.FEMProblem(model)
-        solver = S.NewtonSolver(problem, p["solver"])
+        solver = S.NewtonSolver(problem, p.solver)
         for state in a.states:
             set_state(model, problem, solver, p, state, pearled_dir)
             problem.reuse = None

@@ -68,7 +68,7 @@ def main():
     model = MembraneModel(mesh, tags, p)
     model.set_initial(R.initial_phi(p))
     problem = S.FEMProblem(model)
-    solver = S.NewtonSolver(problem, p["solver"])
+    solver = S.NewtonSolver(problem, p.solver)
     problem.reuse = None   # a fresh Jacobian at every Newton iteration and for the eigenvalue
     S.compute_initial_state(model, solver)
     R.relax_profile(model, solver, p, log=print)

@@ -74,7 +74,7 @@ def main():
     model = MembraneModel(mesh, tags, p)
     model.set_initial(initial_phi(p))
     problem = S.FEMProblem(model)
-    S.compute_initial_state(model, S.NewtonSolver(problem, p["solver"]))
+    S.compute_initial_state(model, S.NewtonSolver(problem, p.solver))
     model.set_time_step(DT)
     problem.reuse = None
     problem.F(None, problem.x, problem.b)
