@@ -55,3 +55,67 @@ def test_unknown_scene_and_bad_toml(tmp_path):
     f.write_text("[model]\neps = 1.0\nc0 = = 2\n")
     with pytest.raises(scenes.SceneError, match="line 3"):
         scenes.load(f)
+
+
+# -- the typed scene: generated from the schema, frozen, and exactly today's plain data ------
+def test_scene_sections_are_the_schema():
+    """Every schema key is an attribute of its section, in schema order, defaulting to the
+    schema's default (lists as tuples); nothing else is."""
+    import dataclasses
+    for kind, schema in (("pde", scenes.PDE_SCHEMA), ("energetics", scenes.ENERGETICS_SCHEMA)):
+        p = scenes.resolve({"scene": {"kind": kind}})
+        for section, keys in schema.items():
+            fields = dataclasses.fields(getattr(p, section))
+            assert [f.name for f in fields] == list(keys)
+            for f in fields:
+                assert f.metadata["doc"] == keys[f.name].doc
+                default = keys[f.name].default
+                if (section, f.name) in (("geometry", "fine_radius"), ("geometry", "fine_margin"),
+                                         ("scene", "kind")):
+                    continue  # resolved from the radius; given
+                assert scenes._plain(getattr(getattr(p, section), f.name)) == default
+
+
+def test_scene_is_frozen():
+    """A resolved scene cannot be changed in place: a changed copy is dataclasses.replace."""
+    import dataclasses
+    p = scenes.load("tip-pearling", ['solver.petsc={ksp_type="gmres"}', "time.output_times=[1, 2]"])
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.model.eps = 2.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.model = p.time
+    with pytest.raises(TypeError):
+        p.solver.petsc["ksp_type"] = "cg"
+    with pytest.raises(AttributeError):
+        p.time.output_times.append(3.0)
+    assert p.solver.petsc["ksp_type"] == "gmres" and p.time.output_times == (1.0, 2.0)
+    shorter = dataclasses.replace(p.time, t_end=5.0)
+    assert shorter.t_end == 5.0 and p.time.t_end != 5.0 and shorter.dt == p.time.dt
+
+
+def test_scene_pickles():
+    """mpi4py sends a scene between ranks by pickling it."""
+    import pickle
+    p = scenes.load("tip-pearling", ['solver.petsc={ksp_type="gmres"}'])
+    assert pickle.loads(pickle.dumps(p)) == p
+
+
+@pytest.mark.parametrize("name", sorted(scenes.available()))
+def test_show_prints_the_scene_dict(name):
+    """`show SCENE` prints to_toml(scene), exit 0, and that TOML reads back as scene.to_dict()
+    (derived values and the source included): the TOML and the summary's parameters agree."""
+    import tomllib
+    from conftest import cli
+    shown = cli("show", name).stdout
+    p = scenes.load(name)
+    assert shown == scenes.to_toml(p) == p.to_toml()
+    assert tomllib.loads(shown) == p.to_dict()
+
+
+def test_run_records_the_scene_dict(tiny_tube_run):
+    """A finished run's summary.json `parameters` is scene.to_dict() and its scene.toml is
+    to_toml(scene) of the scene it ran."""
+    import json
+    p = scenes.load(tiny_tube_run.parent / "tiny-tube.toml")
+    assert json.loads((tiny_tube_run / "summary.json").read_text())["parameters"] == p.to_dict()
+    assert (tiny_tube_run / "scene.toml").read_text() == p.to_toml()
