@@ -14,7 +14,7 @@ import time
 import numpy as np
 from mpi4py import MPI
 
-from . import guard, output, profiling, scenes, sentinel
+from . import guard, output, sentinel
 from .pearls import PearlTracker
 
 
@@ -147,8 +147,8 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
 def _run(p, out_dir, overwrite, comm, restart, run_guard):
     import logging
     logging.getLogger().setLevel(logging.WARNING)  # ffcx/cffi compile chatter
-    from . import checkpoint, domain, jitcache, locks, resume, stepper as S
-    from .model import MembraneModel
+    from . import checkpoint, locks, resume, stepper as S
+    from .simulation import Simulation
     wall0 = time.perf_counter()
     folder_lock = locks.FolderLock(comm, out_dir).acquire()
     try:
@@ -184,17 +184,8 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
     if not restart:
         announce()
 
-    run_guard.phase("meshing")
-    mesh, facet_tags = domain.build_mesh(comm, p)
-    run_guard.phase("compiling forms")
-    with jitcache.compile_lock(comm):  # concurrent or killed compiles cannot jam the cache
-        guard.test_pause("compiling")
-        model = MembraneModel(mesh, facet_tags, p)
-    run_guard.phase("computing the initial state")
-    model.set_initial(initial_phi(p), density_function(p) if model.rho is not None else None)
-    fem_problem = S.FEMProblem(model)
-    profile = profiling.Profile(fem_problem)  # times the callbacks; before a solver attaches them
-    initial_solver = S.NewtonSolver(fem_problem, p.solver)
+    sim = Simulation.from_scene(p, comm, phase=run_guard.phase, profile=True)
+    model = sim.model
     dofs = model.unknowns_per_field()
     summary["unknowns"] = dofs
     summary["unknowns_total"] = sum(v for k, v in dofs.items() if "data" not in k)
@@ -217,7 +208,7 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
             resume.restore_xdmf(out_dir / "fields.xdmf", saved["files"]["fields.xdmf"])
             return rows
         rows = guard.on_root(comm, "cutting the run back to its checkpoint", cut_back)
-        mesh_xpath = resume.continue_series(comm, out_dir, mesh)
+        mesh_xpath = resume.continue_series(comm, out_dir, sim.mesh)
         writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p.output.fields,
                                     new_file=False, mesh_xpath=mesh_xpath)
         history = output.History(comm, out_dir / "history.csv", pearl_columns,
@@ -239,16 +230,14 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
             area0, volume0 = saved["run"]["area0"], saved["run"]["volume0"]
             have_state = True
         else:
-            S.compute_initial_state(model, initial_solver)
+            sim.compute_initial_state()
             have_state = True  # from here on the state is a good one, even if relaxing fails
             run_guard.phase("relaxing the initial profile")
-            relax_profile(model, initial_solver, p, log=lambda m: log(comm, m), stop=run_guard.stop)
+            sim.relax(log=lambda m: log(comm, m), stop=run_guard.stop)
             run_guard.phase("starting the time loop")  # stops here if a signal ended the relaxation
             area0 = model.assemble(model.area_form)
             volume0 = model.assemble(model.volume_form)
-        solver = (S.NewtonSolver(S.BorderedProblem(fem_problem, area0), p.solver)
-                  if model.constraint == "global" else initial_solver)
-        stepper = S.TimeStepper(model, solver, p.time, area_target=area0)
+        stepper = sim.start_stepping(area_target=area0)
         if restart:
             stepper.load_state_dict(saved["stepper"])
             policy.written(stepper.step)
@@ -344,7 +333,7 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
         final_snes_residual=last.get("snes_fnorm"),
         newton_its_per_step=sum(r.get("newton_its", 0) for r in rows) / max(last.get("step", 0), 1),
         **(stepper.report() if stepper else {}),
-        timing=profile.report(last.get("step", 0)),
+        timing=sim.profile.report(last.get("step", 0)),
         energy_monotone=bool(all(b["energy_helfrich"] <= a["energy_helfrich"] * (1 + 1e-9) + 1e-12
                                  for a, b in zip(rows, rows[1:]))),
     )

@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from dolfinx_pearl import domain, scenes, stepper as S, timeint
-from dolfinx_pearl.model import MembraneModel
-from dolfinx_pearl.run import initial_phi, relax_profile
+from dolfinx_pearl import scenes, timeint
+from dolfinx_pearl.simulation import Simulation
 
 T_END = 50.0  # the perturbed tube relaxes: phi changes by ~0.4 over [0, T_END]
 
@@ -23,19 +22,16 @@ def tiny_tube(scheme, adaptive="fixed", **time):
             "time": dict(dict(t_end=T_END, dt=1.0, dt_min=1e-9, dt_max=1e6), scheme=scheme,
                          adaptive=adaptive, **time),
             "output": dict(progress=False)}
-    p = scenes.resolve(data)
-    mesh, facet_tags = domain.build_mesh(MPI.COMM_SELF, p)
-    model = MembraneModel(mesh, facet_tags, p)
-    model.set_initial(initial_phi(p))
-    solver = S.NewtonSolver(S.FEMProblem(model), p.solver)
-    S.compute_initial_state(model, solver)
-    return p, model, solver
+    sim = Simulation.from_scene(scenes.resolve(data), MPI.COMM_SELF)
+    sim.compute_initial_state()
+    return sim
 
 
-def run_to_end(p, model, solver, u0, **time):
+def run_to_end(sim, u0, **time):
+    model = sim.model
     for f in [model.u, model.u_n] + model.u_old:
         f.x.array[:] = u0
-    stepper = S.TimeStepper(model, solver, dataclasses.replace(p.time, **time), area_target=None)
+    stepper = sim.start_stepping(None, dataclasses.replace(sim.scene.time, **time))
     energies = [model.helfrich_energy()]
     stepper.run(lambda info: energies.append(model.helfrich_energy()))
     return stepper, np.array(energies)
@@ -46,11 +42,12 @@ def final_phi():
     """phi(T_END) for each scheme at dt = T/8, T/16, T/32, and a BDF2 reference at T/512."""
     out = {}
     for scheme in ("be", "bdf2"):
-        p, model, solver = tiny_tube(scheme)
+        sim = tiny_tube(scheme)
+        model = sim.model
         u0 = model.u.x.array.copy()
         dofs = model.sub_maps[0][1]
         for n in (8, 16, 32) + ((512,) if scheme == "bdf2" else ()):
-            stepper, _ = run_to_end(p, model, solver, u0, dt=T_END / n)
+            stepper, _ = run_to_end(sim, u0, dt=T_END / n)
             assert stepper.step == n and stepper.rejected == 0
             out[scheme, n] = model.u.x.array[dofs].copy()
     return out
@@ -69,8 +66,8 @@ def test_observed_order(final_phi, scheme, order):
 def test_energy_never_increases_at_large_dt(scheme):
     # dt = 100: ten steps cover the whole relaxation (E falls by 37 %); the largest dt whose
     # Newton solve still converges from the initial state in one go on this problem
-    p, model, solver = tiny_tube(scheme, t_end=1000.0, energy_guard=False)  # the scheme's own
-    stepper, e = run_to_end(p, model, solver, model.u.x.array.copy(), dt=100.0)
+    sim = tiny_tube(scheme, t_end=1000.0, energy_guard=False)  # the scheme's own
+    stepper, e = run_to_end(sim, sim.model.u.x.array.copy(), dt=100.0)
     assert stepper.step == 10 and stepper.rejected == 0
     assert np.all(np.diff(e) <= 1e-10 * e[0]), np.diff(e) / e[0]
     assert e[-1] < 0.7 * e[0]
@@ -78,16 +75,17 @@ def test_energy_never_increases_at_large_dt(scheme):
 
 @pytest.mark.parametrize("scheme", ["be", "bdf2"])
 def test_error_control_meets_tolerance_and_saves_steps(scheme):
-    p, model, solver = tiny_tube(scheme, adaptive="error", tol=1e-3, energy_guard=False)
+    sim = tiny_tube(scheme, adaptive="error", tol=1e-3, energy_guard=False)
+    model = sim.model
     u0 = model.u.x.array.copy()
-    stepper, e = run_to_end(p, model, solver, u0)
+    stepper, e = run_to_end(sim, u0)
     assert stepper.t == pytest.approx(T_END) and stepper.error_total > 0
     assert np.all(np.diff(e) <= 1e-10 * e[0])  # dt grows with ratios up to 2: still monotone
     # the estimate is honest: the final error vs a fine reference is of the order of the
     # accumulated estimate (not orders of magnitude above it)
     dofs = model.sub_maps[0][1]
     phi = model.u.x.array[dofs].copy()
-    run_to_end(p, model, solver, u0, adaptive="fixed", dt=T_END / 512)
+    run_to_end(sim, u0, adaptive="fixed", dt=T_END / 512)
     err = np.max(np.abs(phi - model.u.x.array[dofs]))
     assert err < 3 * stepper.error_total, (err, stepper.error_total)
     assert stepper.step < 50  # fewer steps than fixed dt = 1 would need
@@ -111,15 +109,14 @@ def test_bdf2_coefficients_and_milne_constants():
 
 
 def test_state_dict_round_trip():
-    p, model, solver = tiny_tube("bdf2", adaptive="error", t_end=5.0)
-    stepper, _ = run_to_end(p, model, solver, model.u.x.array.copy())
+    sim = tiny_tube("bdf2", adaptive="error", t_end=5.0)
+    stepper, _ = run_to_end(sim, sim.model.u.x.array.copy())
     state = stepper.state_dict()
-    assert set(model.state_functions()) == {"u", "u_n", "u_nm1", "u_nm2"}
-    again = S.TimeStepper(model, solver, p.time, area_target=None)
+    assert set(sim.model.state_functions()) == {"u", "u_n", "u_nm1", "u_nm2"}
+    again = sim.start_stepping(None)
     again.load_state_dict(state)
     assert again.state_dict() == state and again.t == pytest.approx(5.0)
-    _, be_model, _ = tiny_tube("be", t_end=0.0)
-    assert set(be_model.state_functions()) == {"u", "u_n"}  # BE keeps no older state
+    assert set(tiny_tube("be", t_end=0.0).model.state_functions()) == {"u", "u_n"}  # BE keeps no older state
 
 
 def test_every_run_reports_its_error_indicators(sphere_scene, tmp_path):
@@ -150,8 +147,8 @@ def test_profile_relaxation_takes_be_steps_whatever_the_scheme():
     # from another state than a BE run (here 8e-3 apart in max|u|; E 10.999 against 11.012)
     relaxed = {}
     for scheme in ("be", "bdf2"):
-        p, model, solver = tiny_tube(scheme)
-        relax_profile(model, solver, p, log=lambda message: None)
-        relaxed[scheme] = model.u.x.array.copy()
+        sim = tiny_tube(scheme)
+        sim.relax(log=lambda message: None)
+        relaxed[scheme] = sim.model.u.x.array.copy()
     # equal up to Newton's tolerance (the BDF2 model keeps u_{n-1}, so BE gets a predictor)
     assert np.max(np.abs(relaxed["bdf2"] - relaxed["be"])) < 1e-8

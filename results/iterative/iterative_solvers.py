@@ -133,11 +133,11 @@ def pearled_run(path):
     return path
 
 
-def set_state(model, problem, solver, p, state, pearled_dir):
+def set_state(sim, state, pearled_dir):
     from dolfinx import fem
-    from dolfinx_pearl import compare, stepper as S
-    from dolfinx_pearl.run import initial_phi, relax_profile
-    model.set_initial(initial_phi(p))
+    from dolfinx_pearl import compare
+    model = sim.model
+    sim.reset_initial_phi()
     if state == "pearled":
         pts, cells, phi, _ = compare.read_run_phi(pearled_dir)
         V0, dofs0 = model.sub_maps[0]
@@ -147,25 +147,23 @@ def set_state(model, problem, solver, p, state, pearled_dir):
         model.u.x.array[dofs0] = tmp.x.array
         model.u.x.scatter_forward()
         model.u_n.x.array[:] = model.u.x.array
-    S.compute_initial_state(model, solver)
+    sim.compute_initial_state()
     if state == "initial":
-        relax_profile(model, solver, p, log=print)
+        sim.relax(log=print)
 
 
 def measure(a):
-    from dolfinx_pearl import domain, scenes, stepper as S
-    from dolfinx_pearl.model import MembraneModel
+    from dolfinx_pearl import scenes
+    from dolfinx_pearl.simulation import Simulation
     comm = MPI.COMM_WORLD
     rows = []
     pearled_dir = pearled_run(pathlib.Path(a.pearled)) if "pearled" in a.states else None
     for h in a.h:
         p = scenes.load(a.scene, [f"mesh.h={h}"] + a.set)
-        mesh, tags = domain.build_mesh(comm, p)
-        model = MembraneModel(mesh, tags, p)
-        problem = S.FEMProblem(model)
-        solver = S.NewtonSolver(problem, p.solver)
+        sim = Simulation.from_scene(p, comm)
+        model, problem = sim.model, sim.problem
         for state in a.states:
-            set_state(model, problem, solver, p, state, pearled_dir)
+            set_state(sim, state, pearled_dir)
             problem.reuse = None
             for dt in a.dt:
                 model.set_time_step(dt)

@@ -20,9 +20,8 @@ import scipy.sparse.linalg as spla
 HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent.parent))
 
-from dolfinx_pearl import run as R, scenes, stepper as S  # noqa: E402
-from dolfinx_pearl import domain  # noqa: E402
-from dolfinx_pearl.model import MembraneModel  # noqa: E402
+from dolfinx_pearl import scenes  # noqa: E402
+from dolfinx_pearl.simulation import Simulation  # noqa: E402
 from mpi4py import MPI  # noqa: E402
 
 
@@ -64,14 +63,11 @@ def main():
     a = ap.parse_args()
     p = scenes.load(str(HERE / "scene.toml"), a.set)
     comm = MPI.COMM_WORLD
-    mesh, tags = domain.build_mesh(comm, p)
-    model = MembraneModel(mesh, tags, p)
-    model.set_initial(R.initial_phi(p))
-    problem = S.FEMProblem(model)
-    solver = S.NewtonSolver(problem, p.solver)
+    sim = Simulation.from_scene(p, comm)
+    model, problem, solver = sim.model, sim.problem, sim.initial_solver
     problem.reuse = None   # a fresh Jacobian at every Newton iteration and for the eigenvalue
-    S.compute_initial_state(model, solver)
-    R.relax_profile(model, solver, p, log=print)
+    sim.compute_initial_state()
+    sim.relax(log=print)
     e0 = model.helfrich_energy()
     rows, dt = [], 10.0
     while dt <= a.dt_max * (1 + 1e-12):

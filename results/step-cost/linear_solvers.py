@@ -65,16 +65,13 @@ def main():
     ap.add_argument("--set", action="append", default=[])
     ap.add_argument("--out", default=str(HERE / "linear_solvers.csv"))
     a = ap.parse_args()
-    from dolfinx_pearl import domain, scenes, stepper as S
-    from dolfinx_pearl.model import MembraneModel
-    from dolfinx_pearl.run import initial_phi
+    from dolfinx_pearl import scenes
+    from dolfinx_pearl.simulation import Simulation
     p = scenes.load("tip-pearling", a.set)
     comm = MPI.COMM_WORLD
-    mesh, tags = domain.build_mesh(comm, p)
-    model = MembraneModel(mesh, tags, p)
-    model.set_initial(initial_phi(p))
-    problem = S.FEMProblem(model)
-    S.compute_initial_state(model, S.NewtonSolver(problem, p.solver))
+    sim = Simulation.from_scene(p, comm)
+    model, problem = sim.model, sim.problem
+    sim.compute_initial_state()
     model.set_time_step(DT)
     problem.reuse = None
     problem.F(None, problem.x, problem.b)

@@ -1,0 +1,69 @@
+"""One scene's simulation objects, built in the one place: mesh -> model (initial phi set) ->
+problem -> solver -> initial state -> stepper.
+
+``Simulation.from_scene`` builds up to the initial solver; the caller then computes the
+initial state (or loads a checkpoint into ``sim.model``), optionally relaxes it, and starts
+stepping.  run.py, the time-scheme tests and the results scripts all build through it.
+"""
+from . import domain, guard, jitcache, profiling, stepper as S
+from .model import MembraneModel
+
+
+def _no_phase(name):
+    pass
+
+
+def _set_initial_phi(scene, model):
+    from .run import density_function, initial_phi
+    model.set_initial(initial_phi(scene), density_function(scene) if model.rho is not None else None)
+
+
+class Simulation:
+    def __init__(self, scene, comm, mesh, facet_tags, model, problem, initial_solver, profile=None):
+        self.scene, self.comm = scene, comm
+        self.mesh, self.facet_tags, self.model = mesh, facet_tags, model
+        self.problem = problem                # the FEMProblem (residual and Jacobian)
+        self.initial_solver = initial_solver  # SNES on the problem without the area constraint
+        self.solver = initial_solver          # the time loop's (bordered with area_constraint=global)
+        self.stepper = None
+        self.profile = profile  # a profiling.Profile of the problem's callbacks, or None
+
+    @classmethod
+    def from_scene(cls, scene, comm, phase=_no_phase, profile=False):
+        """Mesh, model with the scene's initial phi, problem and initial solver.  ``phase(name)``
+        is called as each stage starts (a run's guard reports it); ``profile``: time the
+        problem's callbacks (``sim.profile``, a profiling.Profile)."""
+        phase("meshing")
+        mesh, facet_tags = domain.build_mesh(comm, scene)
+        phase("compiling forms")
+        with jitcache.compile_lock(comm):  # concurrent or killed compiles cannot jam the cache
+            guard.test_pause("compiling")
+            model = MembraneModel(mesh, facet_tags, scene)
+        phase("computing the initial state")
+        _set_initial_phi(scene, model)
+        problem = S.FEMProblem(model)
+        timed = profiling.Profile(problem) if profile else None  # before a solver attaches them
+        return cls(scene, comm, mesh, facet_tags, model, problem,
+                   S.NewtonSolver(problem, scene.solver), timed)
+
+    def reset_initial_phi(self):
+        """phi back to the scene's initial phi (Phi, mu: compute_initial_state)."""
+        _set_initial_phi(self.scene, self.model)
+
+    def compute_initial_state(self):
+        """Phi and mu of the initial phi (one solve at dt = 0)."""
+        S.compute_initial_state(self.model, self.initial_solver)
+
+    def relax(self, log, stop=None):
+        """Let the sampled tanh profile settle (initial.relax; run.relax_profile)."""
+        from .run import relax_profile
+        relax_profile(self.model, self.initial_solver, self.scene, log=log, stop=stop)
+
+    def start_stepping(self, area_target, time_params=None):
+        """The time loop's solver and stepper (``time_params``: the scene's [time] unless given,
+        e.g. a dataclasses.replace of it)."""
+        if self.model.constraint == "global":
+            self.solver = S.NewtonSolver(S.BorderedProblem(self.problem, area_target), self.scene.solver)
+        self.stepper = S.TimeStepper(self.model, self.solver, time_params or self.scene.time,
+                                     area_target=area_target)
+        return self.stepper
