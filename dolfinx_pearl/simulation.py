@@ -19,6 +19,8 @@ def _set_initial_phi(scene, model):
 
 
 class Simulation:
+    """The objects of one scene's simulation on one communicator (see the module docstring)."""
+
     def __init__(self, scene, comm, mesh, facet_tags, model, problem, initial_solver, profile=None):
         self.scene, self.comm = scene, comm
         self.mesh, self.facet_tags, self.model = mesh, facet_tags, model
