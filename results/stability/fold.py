@@ -17,8 +17,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from mpi4py import MPI
 
-from dolfinx_pearl import domain, run as R, scenes, stepper as S
-from dolfinx_pearl.model import MembraneModel
+from dolfinx_pearl import scenes
+from dolfinx_pearl.simulation import Simulation
 
 HERE = pathlib.Path(__file__).resolve().parent
 
@@ -61,14 +61,11 @@ def main():
     a = ap.parse_args()
     p = scenes.load(str(HERE / "scene.toml"), a.set)
     comm = MPI.COMM_WORLD
-    mesh, tags = domain.build_mesh(comm, p)
-    model = MembraneModel(mesh, tags, p)
-    model.set_initial(R.initial_phi(p))
-    problem = S.FEMProblem(model)
-    solver = S.NewtonSolver(problem, p["solver"])
+    sim = Simulation.from_scene(p, comm)
+    model, problem, solver = sim.model, sim.problem, sim.initial_solver
     problem.reuse = None   # a fresh Jacobian at every Newton iteration and for the eigenvalue
-    S.compute_initial_state(model, solver)
-    R.relax_profile(model, solver, p, log=print)
+    sim.compute_initial_state()
+    sim.relax(log=print)
     e0 = model.helfrich_energy()
     rows, dt = [], 10.0
     while dt <= a.dt_max * (1 + 1e-12):
