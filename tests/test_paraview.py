@@ -30,7 +30,9 @@ pytestmark = [
 def pvpython(*args, timeout=300):
     cmd = [PVPYTHON, str(SCRIPT), *map(str, args)]
     if not os.environ.get("DISPLAY"):
-        cmd = [XVFB, "-a", "-s", "-screen 0 1600x1200x24"] + cmd
+        # -a alone starts every caller at display 99: concurrent suites race for it; start the
+        # search at a number of this process's own
+        cmd = [XVFB, "-a", "-n", str(100 + os.getpid() % 800), "-s", "-screen 0 1600x1200x24"] + cmd
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
 
