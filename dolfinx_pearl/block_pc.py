@@ -135,7 +135,7 @@ class BlockSchurPC:
         dt_mob = float(m.dt.value) * float(m.mobility.value)
         self.r, self.scale = schur_factors(2.0 * dt_mob, m.eps, self.c, a0)
         if self.r is not None:
-            self._build_factors(B["A22"], 1.0 / dt_mob)
+            self._build_factors(B["A22"], 1.0 / dt_mob, (pc.getOptionsPrefix() or "") + AMG_PREFIX)
         self.setups += 1
 
     def _check_structure(self, P):
@@ -154,11 +154,12 @@ class BlockSchurPC:
                 raise UnsupportedSystem("gmres-block: the Phi-mu coupling is not zero")
             Z.destroy()
 
-    def _build_factors(self, A22, k_scale):
-        """F_i = K + r_i M with K = A22 / (dt Mob), each with an AMG preconditioner."""
+    def _build_factors(self, A22, k_scale, prefix):
+        """F_i = K + r_i M with K = A22 / (dt Mob), each with an AMG preconditioner whose options
+        are under ``prefix`` (the owning solver's + blockpc_)."""
         while len(self.factors) < len(self.r):
             ksp = PETSc.KSP().create(A22.getComm())
-            ksp.setOptionsPrefix(AMG_PREFIX)
+            ksp.setOptionsPrefix(prefix)
             ksp.setType("preonly")
             ksp.getPC().setType("hypre")
             ksp.getPC().setHYPREType("boomeramg")

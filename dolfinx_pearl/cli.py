@@ -144,6 +144,8 @@ def main(argv=None):
     os.environ.setdefault("HDF5_USE_FILE_LOCKING", "FALSE")
     import petsc4py
     petsc4py.init([sys.argv[0]] + petsc_args)  # before dolfinx imports PETSc
+    from . import petsc_check
+    petsc_check.record_command_line()  # the top layer of every solver's options
     from mpi4py import MPI
     comm = MPI.COMM_WORLD
     from . import checkpoint, output, postprocess

@@ -1,19 +1,28 @@
-"""PETSc options checked before a run writes anything (petsc4py only, no dolfinx).
+"""The PETSc options of each solver, and their check before a run writes anything (petsc4py
+only, no dolfinx).
+
+Every solver has its own options prefix (``SolverOptions``): the defaults < the scene's
+``[solver.petsc]`` < the command line are set under that prefix only, never in the global options
+database, so two solvers in one process do not see each other's options.  The command line
+(``record_command_line``, right after ``petsc4py.init``) stays in the global database as PETSc
+read it and is copied under the prefix of every solver the process sets up: ``-ksp_type gmres``
+reaches the run's solvers, ``-blockpc_pc_type gamg`` their block preconditioner.
 
 A wrong type (``-ksp_type foo``), an unparsable value (``-snes_rtol abc``) or a solver package
 PETSc does not have fails only when a solver is set up from the options database, which in a
 run happens after meshing, with the folder already written.  ``check()`` sets a solver up the
-same way first -- SNES (+ line search, KSP, PC, factorisation) from the same merged options
-(the defaults < the scene's ``[solver.petsc]`` < the command line), on a tiny linear problem,
-with one solve so the solve-time options (monitors, viewers) are read too -- and turns PETSc's
-error into bad input: ``PetscOptionError`` (exit 2, one line naming the option).
+same way first -- SNES (+ line search, KSP, PC, factorisation) from the same layered options
+under a prefix of its own, on a tiny linear problem, with one solve so the solve-time options
+(monitors, viewers) are read too -- and turns PETSc's error into bad input:
+``PetscOptionError`` (exit 2, one line naming the option).
 
-Options still unused after that (PETSc's "options left": misspelt, ``-snes_monitr``) are
-returned for a one-line warning; those for the prefixes of the inner solvers the check does not
-build (``bordered_``, ``blockpc_``) are not listed.
+The user's options still unused after that (PETSc's "options left": misspelt, ``-snes_monitr``)
+are returned for a one-line warning; those for the prefixes of the inner solvers the check does
+not build (``bordered_``, ``blockpc_``) are not listed.
 """
 import contextlib
 import ctypes
+import itertools
 import os
 import sys
 
@@ -29,48 +38,67 @@ class PetscOptionError(SceneError):
     pass
 
 
-def merged_options(solver_params, defaults):
-    """defaults < the scene's [solver.petsc] (the command line is already in the database)."""
-    merged = dict(defaults)
-    merged.update({str(k): v for k, v in solver_params.get("petsc", {}).items()})
-    return merged
+_command_line = {}  # the user's options as PETSc read them at init (record_command_line)
+_solver_numbers = itertools.count(1)
+CHECK_PREFIX = "pearlcheck_"
 
 
-def insert_missing(opts, merged):
-    """Put the merged values the database has no value of its own for; returns their names."""
-    added = [key for key in merged if not opts.hasName(key)]
-    for key in added:
-        opts[key] = merged[key]
-    return added
+def record_command_line():
+    """Call once, right after petsc4py.init(argv): the options PETSc read then (command line,
+    PETSC_OPTIONS) become the top layer of every solver set up later in this process."""
+    global _command_line
+    _command_line = dict(PETSc.Options().getAll())
+
+
+class SolverOptions:
+    """The options of one solver under its own prefix: defaults < the scene's [solver.petsc] <
+    the command line, written to the options database under ``prefix`` only."""
+
+    def __init__(self, solver_params, defaults, prefix=None):
+        self.prefix = prefix or f"pearl{next(_solver_numbers)}_"
+        scene = {str(k): v for k, v in solver_params.get("petsc", {}).items()}
+        self.values = {**defaults, **scene, **_command_line}
+        self.user = set(scene) | set(_command_line)  # what a user chose (a default is never "unused")
+        database = PETSc.Options(self.prefix)
+        for key, value in self.values.items():
+            database[key] = value
+
+    def unused(self):
+        """The user's options (no dash) that neither this solver nor PETSc itself has read:
+        unused under this prefix and, for the command line, in the global database too."""
+        left = set(unused_options())
+        return sorted(key for key in self.user
+                      if self.prefix + key in left and (key not in _command_line or key in left))
+
+    def clear(self):
+        database = PETSc.Options(self.prefix)
+        for key in self.values:
+            database.delValue(key)
 
 
 def check(comm, solver_params, defaults):
     """Set a solver up from the options; raise PetscOptionError if PETSc refuses one.
     Collective.  Returns the user's options (command line, scene table) nothing used, sorted,
-    with their dash (a shipped default a user's choice makes moot is not listed)."""
-    opts = PETSc.Options()
-    merged = merged_options(solver_params, defaults)
-    ours = set(defaults) - {str(k) for k in solver_params.get("petsc", {})}
-    added = insert_missing(opts, merged)
+    with their dash."""
+    options = SolverOptions(solver_params, defaults, prefix=CHECK_PREFIX)
     error = None
     try:
         with _stdout_silenced():
-            _solve_tiny_problem(comm)
+            _solve_tiny_problem(comm, options.prefix)
     except PETSc.Error as e:
         error = str(e)
-    left = unused_options()
+    unused = options.unused()
+    options.clear()
+    opts = PETSc.Options()
     if not opts.hasName("options_left"):  # PETSc >= 3.19 lists them again at exit: reported here
         opts["options_left"] = "0"
-    for key in added:
-        opts.delValue(key)
     error = comm.bcast(error, root=0)
     if error:
-        raise PetscOptionError(_describe(error, opts, merged))
-    return sorted(f"-{name}" for name in left
-                  if not name.startswith(NOT_BUILT_BY_CHECK) and name not in ours)
+        raise PetscOptionError(_describe(error, options.values))
+    return [f"-{name}" for name in unused if not name.startswith(NOT_BUILT_BY_CHECK)]
 
 
-def _solve_tiny_problem(comm):
+def _solve_tiny_problem(comm, prefix):
     """F(x) = 2x - 1 on two unknowns per rank, by the configured SNES."""
     n = 2
     A = PETSc.Mat().createAIJ(((n, None), (n, None)), nnz=1, comm=comm)
@@ -88,6 +116,7 @@ def _solve_tiny_problem(comm):
         fv.axpy(-1.0, rhs)
 
     snes = PETSc.SNES().create(comm)
+    snes.setOptionsPrefix(prefix)
     snes.setFunction(residual, r)
     snes.setJacobian(lambda *args: None, A, A)
     try:
@@ -117,12 +146,11 @@ def _stdout_silenced():
         os.close(devnull)
 
 
-def _describe(error, opts, merged):
+def _describe(error, values):
     """One line: the option(s) whose value PETSc names, and PETSc's reason."""
     lines = [ln.strip().lstrip("[0123456789] ") for ln in error.splitlines() if ln.strip()]
     reason = lines[-1] if lines else error
-    given = {k: str(v) for k, v in merged.items()}
-    given.update({k: str(v) for k, v in opts.getAll().items()})
+    given = {k: str(v) for k, v in values.items()}
     named = [f"-{k} {v}" for k, v in given.items() if v and v in reason.split()]
     culprit = ", ".join(named) if named else "the PETSc options"
     return f"{culprit}: PETSc refused it: {reason}"

@@ -9,6 +9,9 @@ Two problem types share one SNES driver:
   c = dA/du / A_0; it is applied as a shell matrix and solved exactly by a shell
   preconditioner that factorises J once and uses two solves (block elimination), so the
   user's -ksp/-pc options keep acting on J itself.
+
+Each NewtonSolver has its own PETSc options prefix (petsc_check.SolverOptions); its inner
+solvers (the bordered problem's KSP on J, the block preconditioner's AMG) live under it too.
 """
 import time
 
@@ -169,12 +172,12 @@ class BorderedProblem:
         self.shell.setUp()
         snes.setFunction(self.F, self.R)
         snes.setJacobian(self.J, self.shell, self.shell)
-        # the user's -ksp_*/-pc_* options configure the inner solve with J
+        # the solver's -ksp_*/-pc_* options configure the inner solve with J
         self.inner_ksp = PETSc.KSP().create(self.comm)
         self.inner_ksp.setOptionsPrefix(snes.getOptionsPrefix())
         self.inner_ksp.setFromOptions()
         ksp = snes.getKSP()
-        ksp.setOptionsPrefix("bordered_")
+        ksp.appendOptionsPrefix("bordered_")
         ksp.setType("preonly")
         ksp.getPC().setType("python")
         ksp.getPC().setPythonContext(self)
@@ -187,17 +190,15 @@ class BorderedProblem:
 
 
 class NewtonSolver:
-    """A PETSc SNES configured from defaults < the scene's [solver.petsc] < the command line.
-
-    Command-line PETSc options are already in the options database when this runs; scene and
-    default values are only added where the database has no value of its own.
+    """A PETSc SNES configured from defaults < the scene's [solver.petsc] < the command line,
+    under an options prefix of its own (``self.options.prefix``): another solver in the same
+    process does not see these options, nor this one its.
     """
 
     def __init__(self, problem, solver_params):
         self.problem = problem
         linear = solver_params.get("linear", "lu")
-        petsc_check.insert_missing(PETSc.Options(),
-                                   petsc_check.merged_options(solver_params, default_petsc(solver_params)))
+        self.options = petsc_check.SolverOptions(solver_params, default_petsc(solver_params))
         fem = problem.fem if isinstance(problem, BorderedProblem) else problem
         if fem.reuse is None:
             fem.reuse = reuse.JacobianReuse(problem.model, solver_params["jacobian_reuse"],
@@ -205,6 +206,7 @@ class NewtonSolver:
                                             solver_params["reuse_dt_ratio"])
         self.reuse = fem.reuse
         self.snes = PETSc.SNES().create(problem.model.mesh.comm)
+        self.snes.setOptionsPrefix(self.options.prefix)  # before attach: inner solvers inherit it
         self.snes.setTolerances(rtol=solver_params["rtol"], atol=solver_params["atol"],
                                 stol=0.0, max_it=solver_params["max_it"])
         problem.attach(self.snes)
