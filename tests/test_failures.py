@@ -7,6 +7,7 @@ meshing, form compilation or the initial relaxation ends with ``status: interrup
 and ``restartable`` saying whether ``--restart`` can continue.
 """
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -74,7 +75,8 @@ def test_unused_petsc_option_is_a_one_line_warning(sphere_scene, tmp_path):
     assert "converged_reason" not in warnings[0] and "ksp_view" not in warnings[0]
     assert "mumps" not in warnings[0]  # the shipped MUMPS settings, moot with UMFPACK
     assert summary(out)["status"] == "completed"
-    assert "Nonlinear solve converged" in p.stdout and "KSP Object" in p.stdout  # they acted
+    # they acted (PETSc names the solver's options prefix: "Nonlinear pearl1_ solve converged")
+    assert re.search(r"Nonlinear (\w+ )?solve converged", p.stdout) and "KSP Object" in p.stdout
 
 
 def assert_failed(p, out, fragment):

@@ -115,3 +115,17 @@ def test_command_line_options_reach_every_solver_of_the_run(sphere_scene, tmp_pa
     assert len(prefixes) == 2, viewed  # the initial solver and the bordered one
     assert {ksp_type for _, ksp_type in viewed} == {"gmres"}, viewed
     assert "KSP Object: (pearlcheck_)" not in p.stdout  # the check's solve stays silent
+
+
+def test_check_reports_a_misspelt_scene_option_and_leaves_no_options_behind():
+    """The check (petsc_check.check) sets up its tiny solver under a prefix of its own: a
+    misspelt [solver.petsc] key is reported, a used one is not, and none stays in the database."""
+    from dolfinx_pearl import petsc_check
+    params = {"petsc": {"snes_monitr": "", "ksp_type": "gmres", "ksp_max_it": 50}}
+    unused = petsc_check.check(MPI.COMM_SELF, params, S.DEFAULT_PETSC)
+    assert unused == ["-snes_monitr"]
+    left = PETSc.Options(petsc_check.CHECK_PREFIX).getAll()
+    assert left == {}, left
+    assert_nothing_global("ksp_type", "snes_monitr", "ksp_max_it")
+    with pytest.raises(petsc_check.PetscOptionError, match="-ksp_type foo: PETSc refused it"):
+        petsc_check.check(MPI.COMM_SELF, {"petsc": {"ksp_type": "foo"}}, S.DEFAULT_PETSC)
