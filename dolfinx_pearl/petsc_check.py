@@ -58,7 +58,7 @@ class SolverOptions:
         self.prefix = prefix or f"pearl{next(_solver_numbers)}_"
         scene = {str(k): v for k, v in solver_params.get("petsc", {}).items()}
         self.values = {**defaults, **scene, **_command_line}
-        self.user = set(scene) | set(_command_line)  # what a user chose (a default is never "unused")
+        self.user = set(scene) | set(_command_line)  # a shipped default is never reported unused
         database = PETSc.Options(self.prefix)
         for key, value in self.values.items():
             database[key] = value

@@ -54,7 +54,8 @@ def assert_nothing_global(*keys):
 def test_two_solvers_do_not_see_each_others_options():
     p, model = tiny_model()
     iterative = dict(p["solver"], petsc=dict(ksp_type="gmres", pc_type="jacobi", ksp_rtol=1e-12,
-                                             ksp_atol=1e-14, ksp_max_it=5000, ksp_gmres_restart=300))
+                                             ksp_atol=1e-14, ksp_max_it=5000,
+                                             ksp_gmres_restart=300))
     # the iterative one first: before prefixes, the second solver inherited its ksp/pc types
     solver_a = S.NewtonSolver(S.FEMProblem(model), iterative)
     solver_b = S.NewtonSolver(S.FEMProblem(model), p["solver"])
