@@ -6,6 +6,7 @@ problem's KSP on J, the block preconditioner's AMG) read their options under the
 prefix; nothing is written to the global options database; command-line options still reach
 every solver of a run, the bordered problem's inner solve included.
 """
+import dataclasses
 import re
 
 import numpy as np
@@ -36,6 +37,11 @@ def tiny_model(**extra):
     return p, model
 
 
+def with_petsc(solver_params, **petsc):
+    """The [solver] section with another [solver.petsc] table."""
+    return dataclasses.replace(solver_params, petsc=scenes.Table(petsc))
+
+
 def solve_one_step(model, solver, u0):
     """From u0, one step of size DT; returns the new state."""
     model.u.x.array[:] = u0
@@ -53,12 +59,11 @@ def assert_nothing_global(*keys):
 
 def test_two_solvers_do_not_see_each_others_options():
     p, model = tiny_model()
-    iterative = dict(p["solver"], petsc=dict(ksp_type="gmres", pc_type="jacobi", ksp_rtol=1e-12,
-                                             ksp_atol=1e-14, ksp_max_it=5000,
-                                             ksp_gmres_restart=300))
+    iterative = with_petsc(p.solver, ksp_type="gmres", pc_type="jacobi", ksp_rtol=1e-12,
+                           ksp_atol=1e-14, ksp_max_it=5000, ksp_gmres_restart=300)
     # the iterative one first: before prefixes, the second solver inherited its ksp/pc types
     solver_a = S.NewtonSolver(S.FEMProblem(model), iterative)
-    solver_b = S.NewtonSolver(S.FEMProblem(model), p["solver"])
+    solver_b = S.NewtonSolver(S.FEMProblem(model), p.solver)
     assert solver_a.options.prefix != solver_b.options.prefix
     S.compute_initial_state(model, solver_b)
     u0 = model.u.x.array.copy()
@@ -80,12 +85,12 @@ def test_inner_solvers_live_under_the_owning_solvers_prefix():
     other options keeps its own."""
     p, model = tiny_model(model=dict(area_constraint="global"), solver=dict(linear="gmres-block"))
     fem = S.FEMProblem(model)
-    S.compute_initial_state(model, S.NewtonSolver(fem, p["solver"]))
+    S.compute_initial_state(model, S.NewtonSolver(fem, p.solver))
     area = model.assemble(model.area_form)
     u0 = model.u.x.array.copy()
-    jacobi_amg = dict(p["solver"], petsc=dict(blockpc_pc_type="jacobi", ksp_rtol=1e-10))
+    jacobi_amg = with_petsc(p.solver, blockpc_pc_type="jacobi", ksp_rtol=1e-10)
     solvers = [S.NewtonSolver(S.BorderedProblem(fem, area), params)
-               for params in (jacobi_amg, p["solver"])]
+               for params in (jacobi_amg, p.solver)]
     steps = []
     for solver in solvers:
         steps.append(solve_one_step(model, solver, u0)[0])
@@ -122,11 +127,11 @@ def test_check_reports_a_misspelt_scene_option_and_leaves_no_options_behind():
     """The check (petsc_check.check) sets up its tiny solver under a prefix of its own: a
     misspelt [solver.petsc] key is reported, a used one is not, and none stays in the database."""
     from dolfinx_pearl import petsc_check
-    params = {"petsc": {"snes_monitr": "", "ksp_type": "gmres", "ksp_max_it": 50}}
+    params = with_petsc(scenes.resolve({}).solver, snes_monitr="", ksp_type="gmres", ksp_max_it=50)
     unused = petsc_check.check(MPI.COMM_SELF, params, S.DEFAULT_PETSC)
     assert unused == ["-snes_monitr"]
     left = PETSc.Options(petsc_check.CHECK_PREFIX).getAll()
     assert left == {}, left
     assert_nothing_global("ksp_type", "snes_monitr", "ksp_max_it")
     with pytest.raises(petsc_check.PetscOptionError, match="-ksp_type foo: PETSc refused it"):
-        petsc_check.check(MPI.COMM_SELF, {"petsc": {"ksp_type": "foo"}}, S.DEFAULT_PETSC)
+        petsc_check.check(MPI.COMM_SELF, with_petsc(params, ksp_type="foo"), S.DEFAULT_PETSC)
