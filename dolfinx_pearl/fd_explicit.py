@@ -1,8 +1,8 @@
 r"""The paper's scheme as a reference solver: explicit Euler, second-order finite differences.
 
 Same equation, signs and parameters as the FEM model (model.py), on a uniform axisymmetric
-(z, r) lattice of spacing h; the stepping is numpy only (the initial phi and the energy units
-are taken from run.initial_phi and model.helfrich_scale, so importing this module loads dolfinx):
+(z, r) lattice of spacing h; numpy only: the initial phi and the energy units are the FEM's own
+(shapes.initial_phi, shapes.helfrich_scale), and nothing here loads dolfinx:
 
     Phi = f(phi) - eps^2 L phi,              f = (phi^2 - 1)(phi - eps C0),  C0 = C0_H / sqrt 2
     mu  = 2 f'(phi) Phi - 2 eps^2 L Phi,     f' = 3 phi^2 - 1 - 2 eps C0 phi
@@ -55,7 +55,8 @@ import time
 
 import numpy as np
 
-SQRT2 = math.sqrt(2.0)
+from . import analysis, scenes, shapes
+from .shapes import SQRT2
 
 
 class FDExplicit:
@@ -91,14 +92,13 @@ class FDExplicit:
         self.reservoir = p["boundary"]["base"] == "reservoir"
         self.mu_held = p["boundary"]["base"] in ("reservoir", "open")
 
-        # the FEM's units and initial condition (run.initial_phi at the cell centres)
-        from . import model as fem_model, run as fem_run
-        self.energy_scale = fem_model.helfrich_scale(self.eps)   # F -> Canham-Helfrich, kappa = 1
-        self.area_density = fem_model.AREA_DENSITY               # a[phi] = this * eps |grad phi|^2
+        # the FEM's units and initial condition (shapes.initial_phi at the cell centres)
+        self.energy_scale = shapes.helfrich_scale(self.eps)      # F -> Canham-Helfrich, kappa = 1
+        self.area_density = shapes.AREA_DENSITY               # a[phi] = this * eps |grad phi|^2
         Z, R = np.meshgrid(self.z, self.r, indexing="ij")
         self.points = np.stack([Z.ravel(), R.ravel()], axis=1)
         x = np.stack([Z.ravel(), R.ravel(), np.zeros(Z.size)])
-        phi0 = fem_run.initial_phi(p)
+        phi0 = shapes.initial_phi(p)
         self.phi = phi0(x).reshape(self.nz, self.nr).astype(float)
         if noise > 0:
             self.phi += noise * np.random.default_rng(seed).standard_normal(self.phi.shape)
@@ -108,7 +108,7 @@ class FDExplicit:
         if m["density"] == "uniform":
             c0_H = p["derived"]["c0"] + m["c0_polymer"] * m["density_value"]
         else:
-            rho = fem_run.density_function(p)(x).reshape(self.nz, self.nr)
+            rho = shapes.density_function(p)(x).reshape(self.nz, self.nr)
             c0_H = p["derived"]["c0"] + m["c0_polymer"] * rho
         self.eps_C0 = self.eps * np.asarray(c0_H) / SQRT2   # eps times the paper's C0
         self.t, self.step = 0.0, 0
@@ -177,7 +177,6 @@ class FDExplicit:
 
     def profile(self, z_bins=None):
         """Membrane profile r(z) of the phi = 0 contour (analysis.membrane_profile)."""
-        from . import analysis
         return analysis.membrane_profile(self.points, self.phi.ravel(), z_bins=z_bins,
                                          cells=self.cells())
 
@@ -337,7 +336,6 @@ class _Parser(argparse.ArgumentParser):
 
 
 def main(argv=None):
-    from . import scenes
     ap = _Parser(
         prog="python -m dolfinx_pearl.fd_explicit",
         description="Explicit-Euler finite-difference reference solver of the FEM model "

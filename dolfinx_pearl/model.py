@@ -54,18 +54,12 @@ import math
 import numpy as np
 import ufl
 from dolfinx import fem
+from mpi4py import MPI
 from petsc4py import PETSc
 
 from . import compat, timeint
 from .domain import domains
-
-SQRT2 = math.sqrt(2.0)
-AREA_DENSITY = 3.0 / (2.0 * SQRT2)  # a[phi] = AREA_DENSITY eps |grad phi|^2
-
-
-def helfrich_scale(eps):
-    """Factor turning F = \\int Phi^2 into the Canham-Helfrich energy with kappa = 1."""
-    return 3.0 / (4.0 * SQRT2 * eps ** 3)
+from .shapes import AREA_DENSITY, SQRT2, helfrich_scale
 
 
 class MembraneModel:
@@ -270,35 +264,5 @@ class MembraneModel:
         return helfrich_scale(self.eps) * self.assemble(self.energy_form)
 
     def assemble(self, form):
-        return self.mesh.comm.allreduce(fem.assemble_scalar(form), op=_SUM)
+        return self.mesh.comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
 
-
-from mpi4py import MPI  # noqa: E402
-
-_SUM = MPI.SUM
-
-
-def capsule_distance(radius, tip, cap=True, radius_of_z=None):
-    """Signed distance (positive outside) to a tube of ``radius`` along the axis ending at z=tip
-    with a hemispherical cap (or, with ``cap=False``, an open tube along the whole axis).
-
-    ``radius_of_z`` (optional) modulates the tube radius along z; the cap keeps the radius the
-    tube has where it starts (a distance only approximately, which is all a perturbation needs).
-    """
-    R = radius_of_z or (lambda z: radius)
-    zc = tip - radius
-
-    def d(x):
-        z, r = x[0], x[1]
-        if not cap:
-            return r - R(z)
-        return np.where(z <= zc, r - R(z), np.sqrt((z - zc) ** 2 + r ** 2) - R(np.minimum(z, zc)))
-    return d
-
-
-def sphere_distance(radius):
-    return lambda x: np.sqrt(x[0] ** 2 + x[1] ** 2) - radius
-
-
-def tanh_profile(distance, eps):
-    return lambda x: np.tanh(distance(x) / (SQRT2 * eps))

@@ -3,7 +3,6 @@
 Data flow: scene (dict) -> domain (gmsh -> dolfinx mesh) -> model (UFL forms) -> stepper
 (SNES) -> outputs.  Everything is collective; printing and small files are rank 0's.
 """
-import math
 import os
 import pathlib
 import resource
@@ -15,37 +14,12 @@ from mpi4py import MPI
 
 from . import guard, output, profiling, scenes, sentinel
 from .pearls import PearlTracker
+from .shapes import density_function, initial_phi
 
 
 def log(comm, msg, file=None):
     if comm.rank == 0:
         print(msg, file=file or sys.stdout, flush=True)
-
-
-def initial_phi(p):
-    """phi_0 = tanh(d / (sqrt2 eps)) of the scene's shape, with an optional seeded radius
-    perturbation.  It is a function of the coordinates only, so it is the same on any number of
-    ranks."""
-    from . import model as M
-    g, ini, eps = p["geometry"], p["initial"], p["model"]["eps"]
-    if g["shape"] == "sphere":
-        return M.tanh_profile(M.sphere_distance(g["radius"]), eps)
-    radius_of_z = _perturbed_radius(g, ini) if ini["perturbation"] > 0.0 else None
-    distance = M.capsule_distance(g["radius"], g["length"], g["cap"], radius_of_z)
-    return M.tanh_profile(distance, eps)
-
-
-def _perturbed_radius(g, ini):
-    """r0 (1 + a sum_k c_k cos(pi k z / L + theta_k)), c_k and theta_k drawn from the seed."""
-    rng = np.random.default_rng(ini["seed"])
-    k = np.arange(1, ini["modes"] + 1)
-    coeff = rng.standard_normal(ini["modes"]) / math.sqrt(ini["modes"])
-    phase = rng.uniform(0, 2 * math.pi, ini["modes"])
-
-    def radius_of_z(z):
-        wave = np.cos(np.pi * np.outer(z, k) / g["length"] + phase) @ coeff
-        return g["radius"] * (1.0 + ini["perturbation"] * wave)
-    return radius_of_z
 
 
 def relax_profile(model, solver, p, log, stop=None):
@@ -98,11 +72,6 @@ def membrane_dissolved(model):
     of phi, the uniform mixture phi = mean has less phase-field energy than any membrane, and
     the run relaxes into it (results/stability/, high C0): a state with no membrane left."""
     return model.mesh.comm.allreduce(float(np.min(model.field("phi"))), op=MPI.MIN) >= 0.0
-
-
-def density_function(p):
-    m, g = p["model"], p["geometry"]
-    return lambda x: m["density_value"] * np.exp(-np.abs(g["length"] - x[0]) / m["density_length"])
 
 
 def library_versions():

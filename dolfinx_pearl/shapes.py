@@ -1,0 +1,71 @@
+"""The initial membrane shapes and the model's unit constants, as plain numpy functions of the
+coordinates x = (z, r, ...): used by the FEM (model.py, run.py) and the finite-difference
+reference (fd_explicit.py) alike, so neither needs the other's libraries.  No dolfinx here."""
+import math
+
+import numpy as np
+
+SQRT2 = math.sqrt(2.0)
+AREA_DENSITY = 3.0 / (2.0 * SQRT2)  # a[phi] = AREA_DENSITY eps |grad phi|^2
+
+
+def helfrich_scale(eps):
+    """Factor turning F = \\int Phi^2 into the Canham-Helfrich energy with kappa = 1."""
+    return 3.0 / (4.0 * SQRT2 * eps ** 3)
+
+
+def initial_phi(p):
+    """phi_0 = tanh(d / (sqrt2 eps)) of the scene's shape, with an optional seeded radius
+    perturbation.  It is a function of the coordinates only, so it is the same on any number of
+    ranks."""
+    g, ini, eps = p["geometry"], p["initial"], p["model"]["eps"]
+    if g["shape"] == "sphere":
+        return tanh_profile(sphere_distance(g["radius"]), eps)
+    radius_of_z = _perturbed_radius(g, ini) if ini["perturbation"] > 0.0 else None
+    distance = capsule_distance(g["radius"], g["length"], g["cap"], radius_of_z)
+    return tanh_profile(distance, eps)
+
+
+def _perturbed_radius(g, ini):
+    """r0 (1 + a sum_k c_k cos(pi k z / L + theta_k)), c_k and theta_k drawn from the seed."""
+    rng = np.random.default_rng(ini["seed"])
+    k = np.arange(1, ini["modes"] + 1)
+    coeff = rng.standard_normal(ini["modes"]) / math.sqrt(ini["modes"])
+    phase = rng.uniform(0, 2 * math.pi, ini["modes"])
+
+    def radius_of_z(z):
+        wave = np.cos(np.pi * np.outer(z, k) / g["length"] + phase) @ coeff
+        return g["radius"] * (1.0 + ini["perturbation"] * wave)
+    return radius_of_z
+
+
+def density_function(p):
+    """The polymer density rho(x), decaying from the tube's tip (model.density = "tip")."""
+    m, g = p["model"], p["geometry"]
+    return lambda x: m["density_value"] * np.exp(-np.abs(g["length"] - x[0]) / m["density_length"])
+
+
+def capsule_distance(radius, tip, cap=True, radius_of_z=None):
+    """Signed distance (positive outside) to a tube of ``radius`` along the axis ending at z=tip
+    with a hemispherical cap (or, with ``cap=False``, an open tube along the whole axis).
+
+    ``radius_of_z`` (optional) modulates the tube radius along z; the cap keeps the radius the
+    tube has where it starts (a distance only approximately, which is all a perturbation needs).
+    """
+    R = radius_of_z or (lambda z: radius)
+    zc = tip - radius
+
+    def d(x):
+        z, r = x[0], x[1]
+        if not cap:
+            return r - R(z)
+        return np.where(z <= zc, r - R(z), np.sqrt((z - zc) ** 2 + r ** 2) - R(np.minimum(z, zc)))
+    return d
+
+
+def sphere_distance(radius):
+    return lambda x: np.sqrt(x[0] ** 2 + x[1] ** 2) - radius
+
+
+def tanh_profile(distance, eps):
+    return lambda x: np.tanh(distance(x) / (SQRT2 * eps))
