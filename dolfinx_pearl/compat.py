@@ -4,8 +4,16 @@ The rest of the package imports dolfinx only through these names or through APIs
 the same in both releases (fem.Function, fem.Constant, fem.form, fem.petsc assembly,
 io.XDMFFile, ufl).
 """
+import sys
+
 import dolfinx
+import mpi4py
+import numpy as np
+import petsc4py
 import ufl
+from dolfinx import jit
+from dolfinx.fem import petsc as fem_petsc
+from petsc4py import PETSc
 
 DOLFINX_VERSION = tuple(int(p) for p in dolfinx.__version__.split(".")[:2])
 LEGACY = DOLFINX_VERSION < (0, 7)  # 0.5/0.6: ufl elements; 0.7+: basix.ufl elements
@@ -18,7 +26,7 @@ def mixed_space(mesh, degree, n_fields):
         P = ufl.FiniteElement("Lagrange", mesh.ufl_cell(), degree)
         element = P if n_fields == 1 else ufl.MixedElement([P] * n_fields)
         return dolfinx.fem.FunctionSpace(mesh, element)
-    import basix.ufl
+    import basix.ufl  # only in 0.7+
     P = basix.ufl.element("Lagrange", mesh.basix_cell(), degree)
     element = P if n_fields == 1 else basix.ufl.mixed_element([P] * n_fields)
     return dolfinx.fem.functionspace(mesh, element)
@@ -37,7 +45,7 @@ def cellwise_constant_space(mesh):
 
 def mesh_from_gmsh(model, comm, gdim):
     """(mesh, cell_tags, facet_tags) from a gmsh model that lives on rank 0."""
-    from dolfinx.io import gmshio
+    from dolfinx.io import gmshio  # imports gmsh: only runs that mesh pay for it (run.run orders it)
     out = gmshio.model_to_mesh(model, comm, 0, gdim=gdim)
     if hasattr(out, "mesh"):  # 0.10+: a MeshData named tuple
         return out.mesh, out.cell_tags, out.facet_tags
@@ -84,18 +92,30 @@ _BC_SCALE = "scale" if DOLFINX_VERSION < (0, 8) else "alpha"
 
 def apply_lifting(b, forms, bcs, x0, scale):
     """b -= scale * A (g - x0), row by row of the Dirichlet conditions."""
-    from dolfinx.fem import petsc as fem_petsc
     fem_petsc.apply_lifting(b, forms, bcs, x0=x0, **{_BC_SCALE: scale})
 
 
 def set_bc(b, bcs, x0=None, scale=1.0):
     """b[bc rows] = scale * (g - x0)."""
-    from dolfinx.fem import petsc as fem_petsc
     fem_petsc.set_bc(b, bcs, x0, **{_BC_SCALE: scale})
 
 
 def jit_cache_dir():
     """The form compiler's cache folder (``jit.get_parameters`` was renamed ``get_options`` in 0.6)."""
-    from dolfinx import jit
     options = jit.get_parameters() if DOLFINX_VERSION < (0, 6) else jit.get_options()
     return options["cache_dir"]
+
+
+def library_versions():
+    """The versions of everything a run's numbers depend on (summary.json)."""
+    import gmsh  # run.run imports it first (gmsh 4.8 resets SIGINT at import)
+    v = {"dolfinx": dolfinx.__version__, "ufl": ufl.__version__, "petsc4py": petsc4py.__version__,
+         "petsc": ".".join(map(str, PETSc.Sys.getVersion())), "mpi4py": mpi4py.__version__,
+         "gmsh": gmsh.__version__, "numpy": np.__version__, "python": sys.version.split()[0]}
+    try:
+        import basix
+        import ffcx
+        v.update(basix=basix.__version__, ffcx=ffcx.__version__)
+    except ImportError:
+        pass
+    return v

@@ -18,9 +18,10 @@ import fcntl
 import os
 import pathlib
 
+from . import compat
+
 
 def cache_dir():
-    from dolfinx_pearl import compat
     return pathlib.Path(compat.jit_cache_dir())
 
 

@@ -12,7 +12,9 @@ import time
 import numpy as np
 from mpi4py import MPI
 
-from . import guard, output, profiling, scenes, sentinel
+from . import (checkpoint, compat, domain, energetics, guard, jitcache, locks, output, petsc_check,
+               profiling, resume, runio, scenes, sentinel, stepper as S)
+from .model import MembraneModel
 from .pearls import PearlTracker
 from .shapes import density_function, initial_phi
 
@@ -32,7 +34,6 @@ def relax_profile(model, solver, p, log, stop=None):
     so a few eps^2/M of backward Euler (no constraint, volume exactly conserved) give the
     initial state; the run's clock starts after it.
     """
-    from . import stepper as S
     tau = p["model"]["eps"] ** 2 / p["model"]["mobility"]
     duration = p["initial"]["relax"] * tau
     if duration <= 0:
@@ -58,7 +59,6 @@ def relax_profile(model, solver, p, log, stop=None):
 
 def stored_frames_before(run_dir, t):
     """The phi frames of fields.xdmf before time t (none if phi is not stored)."""
-    from . import runio
     try:
         output = runio.RunOutput(run_dir)
         steps = [s for s in output.steps("phi") if s.t < t * (1 - 1e-12)]
@@ -74,25 +74,6 @@ def membrane_dissolved(model):
     return model.mesh.comm.allreduce(float(np.min(model.field("phi"))), op=MPI.MIN) >= 0.0
 
 
-def library_versions():
-    import dolfinx
-    import gmsh
-    import mpi4py
-    import petsc4py
-    import ufl
-    from petsc4py import PETSc
-    v = {"dolfinx": dolfinx.__version__, "ufl": ufl.__version__, "petsc4py": petsc4py.__version__,
-         "petsc": ".".join(map(str, PETSc.Sys.getVersion())), "mpi4py": mpi4py.__version__,
-         "gmsh": gmsh.__version__, "numpy": np.__version__, "python": sys.version.split()[0]}
-    try:
-        import basix
-        import ffcx
-        v.update(basix=basix.__version__, ffcx=ffcx.__version__)
-    except ImportError:
-        pass
-    return v
-
-
 def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
     """Run the scene ``p`` into ``out_dir``; returns the summary dict.
 
@@ -101,7 +82,6 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
     signal after the folder is the run's ends in a summary (guard.py)."""
     if p["scene"]["kind"] == "energetics":
         return run_energetics(p, out_dir, overwrite, comm)
-    from . import petsc_check, stepper as S
     unused = petsc_check.check(comm, p["solver"], S.default_petsc(p["solver"]))
     if unused:
         log(comm, f"dolfinx_pearl: warning: PETSc option(s) {' '.join(unused)} not used by the "
@@ -115,8 +95,6 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
 def _run(p, out_dir, overwrite, comm, restart, run_guard):
     import logging
     logging.getLogger().setLevel(logging.WARNING)  # ffcx/cffi compile chatter
-    from . import checkpoint, domain, jitcache, locks, resume, stepper as S
-    from .model import MembraneModel
     wall0 = time.perf_counter()
     folder_lock = locks.FolderLock(comm, out_dir).acquire()
     try:
@@ -132,7 +110,7 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
     watch = sentinel.start(comm, out_dir)  # writes the status if mpirun or SIGKILL ends us first
     name = p["scene"]["name"]
     summary = {"status": "running", "scene": name, "ranks": comm.size,
-               "parameters": p, "versions": library_versions()}
+               "parameters": p, "versions": compat.library_versions()}
     if restart:
         summary.update(restarts=saved["run"]["restarts"] + 1, restarted_from_step=saved["stepper"]["step"],
                        checkpoint_ranks=saved["ranks"])
@@ -341,7 +319,6 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
 
 def run_energetics(p, out_dir, overwrite, comm):
     """The sharp-interface calculation of the paper's Fig. 4c: no mesh, no PDE."""
-    from . import energetics
     wall0 = time.perf_counter()
     out_dir = output.prepare_dir(comm, out_dir, overwrite)
     summary = {"status": "running", "scene": p["scene"]["name"], "parameters": p}
