@@ -24,6 +24,8 @@ summary, never in a traceback with ``status: running`` left behind (no dolfinx h
   printing ``test hook: paused in <point>`` -- so tests can signal a run in a phase that is
   otherwise too short to hit.
 """
+import ctypes
+import json
 import os
 import pathlib
 import signal
@@ -31,6 +33,8 @@ import sys
 import time
 
 from mpi4py import MPI
+
+from . import runio
 
 AGREE_TIMEOUT_S = float(os.environ.get("DOLFINX_PEARL_AGREE_TIMEOUT_S", 30.0))  # tests set it shorter
 PAUSE_ENV = "DOLFINX_PEARL_TEST_PAUSE"
@@ -106,7 +110,6 @@ def _quietly(fn):
 def loaded_libraries(fragment):
     """ctypes handles of the shared libraries in this process whose file name contains
     ``fragment`` (from /proc/self/maps: the copies already loaded, not a fresh search)."""
-    import ctypes
     paths = []
     with open("/proc/self/maps") as f:
         for line in f:
@@ -119,7 +122,6 @@ def loaded_libraries(fragment):
 def quiet_hdf5_errors():
     """HDF5 prints its whole error stack to stderr on a failed write (a full disk) before
     dolfinx raises; the RuntimeError's one line is the report.  H5Eset_auto2(H5E_DEFAULT, 0, 0)."""
-    import ctypes
     for lib in loaded_libraries("libhdf5"):
         if hasattr(lib, "H5Eset_auto2"):
             lib.H5Eset_auto2.argtypes = [ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p]
@@ -284,7 +286,7 @@ class RunGuard:
 
 def _is_refusal(exc):
     """The exceptions the command line reports as bad input (exit 2)."""
-    from . import checkpoint, output, scenes
+    from . import checkpoint, output, scenes  # checkpoint and output import guard
     return isinstance(exc, (scenes.SceneError, output.OutputError, checkpoint.CheckpointError))
 
 
@@ -292,19 +294,17 @@ def write_summary_last_resort(out_dir, summary):
     """Write summary.json on a disk that may be full: first remove the run's half-written
     temporary files, then the atomic write, then (no room for a second copy) in place.
     True if the file now holds ``summary``."""
-    from . import output
     out_dir = pathlib.Path(out_dir)
     for tmp in out_dir.glob("*.tmp"):
         _quietly(tmp.unlink)
     try:
-        output.write_json_atomic(out_dir / "summary.json", summary)
+        runio.write_json_atomic(out_dir / "summary.json", summary)
         return True
     except OSError:
         pass
     _quietly((out_dir / "summary.json.tmp").unlink)
     try:
-        import json
-        text = json.dumps(summary, indent=None, default=output._jsonable) + "\n"
+        text = json.dumps(summary, indent=None, default=runio.jsonable) + "\n"
         with open(out_dir / "summary.json", "r+") as f:  # reuses the file's own blocks
             f.truncate(0)
             f.write(text)

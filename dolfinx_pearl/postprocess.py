@@ -23,7 +23,8 @@ import time
 import numpy as np
 
 from . import analysis, runio
-from .output import write_json_atomic
+from .plots import plot_analysis
+from .runio import write_json_atomic
 
 CSV_COLUMNS = ["frame", "step", "t", "n_pearls", "min_neck", "connected", "n_gaps",
                "first_pearl_neck_ratio", "largest_pearl_radius", "smallest_pearl_radius",
@@ -155,106 +156,6 @@ def _csv_value(v):
 
 
 # --------------------------------------------------------------------------- figure
-def snapshot_frames(snapshots, max_frames=7):
-    """Frames for the strip: first, each first appearance of a new pearl count, last;
-    padded with evenly spaced frames (or thinned evenly) to at most max_frames."""
-    n = len(snapshots)
-    picks = {0, n - 1}
-    best = 0
-    for k, pa in enumerate(snapshots):
-        if pa.n_pearls > best:
-            best = pa.n_pearls
-            picks.add(k)
-    picks = sorted(picks)
-    if len(picks) > max_frames:
-        keep = np.linspace(0, len(picks) - 1, max_frames).round().astype(int)
-        picks = [picks[i] for i in keep]
-    for k in np.linspace(0, n - 1, min(n, max_frames)).round().astype(int).tolist():
-        if len(picks) >= min(n, max_frames):
-            break
-        if k not in picks:
-            picks.append(k)
-    return sorted(set(picks))
-
-
-def _mirrored(frame):
-    """The frame's triangulation and values reflected about the axis (r -> -r)."""
-    import matplotlib.tri as mtri
-    z, r, n = frame.points[:, 0], frame.points[:, 1], len(frame.points)
-    tri = mtri.Triangulation(np.concatenate([z, z]), np.concatenate([r, -r]),
-                             np.concatenate([frame.cells, frame.cells + n]))
-    return tri, np.concatenate([frame.values, frame.values])
-
-
-def plot_analysis(path, stored, profiles, snapshots, title):
-    """Strip of mirrored shapes (phi < 0 filled, pearls marked) over time + pearl count vs t;
-    each shape drawn on the mesh its frame was stored on (``stored``: the runio Frames)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    frames = snapshot_frames(snapshots)
-    z, r = stored[-1].points[:, 0], stored[-1].points[:, 1]
-    # crop to the membrane: the far field of the domain is empty
-    seg = np.concatenate([profiles[k].segments.reshape(-1, 2) for k in frames])
-    if len(seg):
-        z_hi = min(z.max(), seg[:, 0].max() + 0.1 * np.ptp(z))
-        r_hi = min(r.max(), 1.15 * seg[:, 1].max())
-    else:
-        z_hi, r_hi = z.max(), r.max()
-    z_lo = z.min()
-    width, axes_frac = 9.0, 0.82
-    row_h = float(np.clip(width * axes_frac * 2 * r_hi / max(z_hi - z_lo, 1e-12), 0.4, 3.0)) + 0.15
-    fig = plt.figure(figsize=(width, row_h * len(frames) + 3.5))
-    grid = fig.add_gridspec(len(frames) + 2, 1, height_ratios=[row_h] * len(frames) + [0.5, 2.6],
-                            left=0.14, right=0.9, top=0.97, bottom=0.06, hspace=0.12)
-    for row, k in enumerate(frames):
-        ax = fig.add_subplot(grid[row])
-        pa = snapshots[k]
-        mirrored, both = _mirrored(stored[k])
-        ax.tricontourf(mirrored, both, levels=[-1e9, 0.0], colors=["#9ecae1"])
-        ax.tricontour(mirrored, both, levels=[0.0], colors="k", linewidths=0.8)
-        if pa.pearls:
-            pz, pr = np.array(pa.pearls).T
-            ax.plot(pz, pr, "v", color="#d62728", ms=4)
-        if pa.necks:
-            nz, nr = np.array(pa.necks).T
-            ax.plot(nz, nr, "^", color="#2ca02c", ms=4)
-        ax.set_xlim(z_lo, z_hi)
-        ax.set_ylim(-r_hi, r_hi)
-        ax.set_aspect("equal")
-        ax.set_yticks([])
-        ax.tick_params(labelbottom=row == len(frames) - 1)
-        ax.set_ylabel(f"t={pa.t:.3g}\n{pa.n_pearls} pearl{'s' if pa.n_pearls != 1 else ''}",
-                      rotation=0, ha="right", va="center", fontsize=8)
-        if row == 0:
-            ax.set_title(f"{title}: membrane (phi < 0 filled), pearls v, necks ^")
-    ax.set_xlabel("z", labelpad=1)
-    ax = fig.add_subplot(grid[-1])
-    t = np.array([pa.t for pa in snapshots])
-    count = np.array([pa.n_pearls for pa in snapshots])
-    neck = np.array([np.nan if pa.min_neck_radius is None else pa.min_neck_radius
-                     for pa in snapshots])
-    log_t = len(t) > 2 and t[-1] > 0 and (t > 0).sum() >= 2
-    sel = t > 0 if log_t else np.ones_like(t, dtype=bool)
-    ax.step(t[sel], count[sel], where="post", color="#d62728", label="pearls")
-    ax.set_ylabel("number of pearls", color="#d62728")
-    ax.set_xlabel("t (log)" if log_t else "t")
-    if log_t:
-        ax.set_xscale("log")
-    ax.yaxis.get_major_locator().set_params(integer=True)
-    ax.grid(alpha=0.3)
-    if np.isfinite(neck).any():
-        ax2 = ax.twinx()
-        ax2.plot(t[sel], neck[sel], "o-", ms=2, color="#2ca02c")
-        ax2.set_ylabel("smallest neck radius", color="#2ca02c")
-        ax2.set_ylim(bottom=0)
-    path = pathlib.Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    os.replace(tmp, path)
-
-
 # --------------------------------------------------------------------------- command
 def analyze(run_dir, out=None, **find_pearls_kwargs):
     """Analyse a run folder and write analysis.json/.csv/.png (serial).  Returns the report."""

@@ -13,7 +13,7 @@ import numpy as np
 from mpi4py import MPI
 
 from . import (checkpoint, compat, domain, energetics, guard, jitcache, locks, output, petsc_check,
-               profiling, resume, runio, scenes, sentinel, stepper as S)
+               plots, profiling, resume, runio, scenes, sentinel, stepper as S)
 from .model import MembraneModel
 from .pearls import PearlTracker
 from .shapes import density_function, initial_phi
@@ -123,7 +123,7 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
             tmp = out_dir / "scene.toml.tmp"
             tmp.write_text(scenes.to_toml(p))
             os.replace(tmp, out_dir / "scene.toml")
-            output.write_json_atomic(out_dir / "summary.json", summary)
+            runio.write_json_atomic(out_dir / "summary.json", summary)
         guard.on_root(comm, "writing summary.json", write)
         run_guard.announced()
 
@@ -301,13 +301,13 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
     def figures_and_summary():
         title = f"{name}: t = {summary['t']:.4g}" + (
             f", E = {summary['energy_helfrich']:.4g}" if rows else " (no state computed)")
-        output.plot_shape(out_dir / "shape.png", points, phi, title)
-        output.plot_energy(out_dir / "energy.png", rows, name)
+        plots.plot_shape(out_dir / "shape.png", points, phi, title)
+        plots.plot_energy(out_dir / "energy.png", rows, name)
         if tracker and rows:  # no rows: the initial state or its relaxation failed
-            output.plot_strip(out_dir / "strip.png", tracker.snapshots, f"{name}: membrane over time")
-            output.plot_pearls(out_dir / "pearls.png", rows, name)
+            plots.plot_strip(out_dir / "strip.png", tracker.snapshots, f"{name}: membrane over time")
+            plots.plot_pearls(out_dir / "pearls.png", rows, name)
         summary["restartable"] = checkpoint.exists(out_dir)
-        output.write_json_atomic(out_dir / "summary.json", summary)
+        runio.write_json_atomic(out_dir / "summary.json", summary)
     guard.on_root(comm, "writing the figures and summary.json", figures_and_summary)
     if watch is not None:
         watch.close()
@@ -324,10 +324,10 @@ def run_energetics(p, out_dir, overwrite, comm):
     summary = {"status": "running", "scene": p["scene"]["name"], "parameters": p}
     if comm.rank == 0:
         (out_dir / "scene.toml").write_text(scenes.to_toml(p))
-        output.write_json_atomic(out_dir / "summary.json", summary)
+        runio.write_json_atomic(out_dir / "summary.json", summary)
         result = energetics.run_energetics(p["energetics"], out_dir)
         summary.update(result)
         summary.update(status="completed", wall_s=time.perf_counter() - wall0)
-        output.write_json_atomic(out_dir / "summary.json", summary)
+        runio.write_json_atomic(out_dir / "summary.json", summary)
         log(comm, f"{p['scene']['name']}: completed in {summary['wall_s']:.1f} s -> {out_dir}")
     return comm.bcast(summary, root=0)

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import json
+import os
 import pathlib
 import re
 import time
@@ -298,3 +300,19 @@ class _H5Files:
 
 def first_line(e):
     return str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+
+
+def write_json_atomic(path, data):
+    """Write JSON (summary.json, analysis.json) whole: readers see the old file or the new one."""
+    path = pathlib.Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=jsonable) + "\n")
+    os.replace(tmp, path)
+
+
+def jsonable(v):
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    return str(v)

@@ -10,6 +10,7 @@ import pytest
 
 from conftest import cli, history, stored_frames, summary
 from dolfinx_pearl import analysis as an
+from dolfinx_pearl import plots
 from dolfinx_pearl import postprocess as pp
 
 
@@ -261,6 +262,6 @@ def test_pinch_narrower_than_the_station_spacing_is_seen(monkeypatch):
 def test_snapshot_frames_pick_first_appearances():
     snaps = [an.PearlAnalysis(n_pearls=n, t=float(k)) for k, n in
              enumerate([0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3])]
-    frames = pp.snapshot_frames(snaps, max_frames=7)
+    frames = plots.snapshot_frames(snaps, max_frames=7)
     assert {0, 3, 7, 10, 19} <= set(frames) and len(frames) == 7
-    assert pp.snapshot_frames(snaps[:2]) == [0, 1]
+    assert plots.snapshot_frames(snaps[:2]) == [0, 1]
