@@ -24,6 +24,7 @@ import os
 import pathlib
 import time
 
+import h5py
 import numpy as np
 from mpi4py import MPI
 
@@ -76,7 +77,6 @@ def save(comm, run_dir, model, stepper, run_state, files=()):
 
     ``files``: small text files of the run folder to snapshot with it (fields.xdmf: the XDMF
     index as it is at this step, which a SIGKILL in a later step may leave half-written)."""
-    import h5py
     functions = model.state_functions()
     gathered = {}
     coords = None
@@ -157,7 +157,6 @@ def read(comm, run_dir):
     check_exists(comm, run_dir)
     data, error = None, None
     if comm.rank == 0:
-        import h5py
         try:
             with h5py.File(pathlib.Path(run_dir) / FILENAME, "r") as f:
                 data = {"ranks": int(f.attrs["ranks"]), "key": f["vertex/key"][()], "xy": f["vertex/xy"][()],

@@ -11,6 +11,8 @@ import os
 import pathlib
 import sys
 
+from . import resume, scenes
+
 DEFAULT_SCENE = "tip-pearling"
 
 
@@ -81,7 +83,6 @@ def _split_petsc(argv):
 
 
 def _names_a_scene(word):
-    from . import scenes
     return word in scenes.available() or word.endswith(".toml") or pathlib.Path(word).is_file()
 
 
@@ -103,7 +104,6 @@ def check_run_args(argv):
     """Everything about a command line that needs no MPI, PETSc or dolfinx: parse it and
     resolve and validate the scene.  Returns (args, params or None, PETSc args); raises
     ArgumentError or scenes.SceneError.  The sweep checks each planned run with it."""
-    from . import scenes
     cli_args, petsc_args = _split_petsc(argv)
     if not cli_args or cli_args[0] not in ("run", "list", "show", "analyze", "-h", "--help"):
         cli_args = ["run"] + cli_args
@@ -113,7 +113,6 @@ def check_run_args(argv):
         if args.scene or args.out or args.overwrite:
             raise ArgumentError("--restart RUN_DIR takes the scene and folder of that run: "
                                 "no SCENE, --out or --overwrite")
-        from . import resume
         params = resume.restart_params(args.restart, args.set)
     elif args.command in ("run", "show"):
         params = scenes.load(args.scene or DEFAULT_SCENE, args.set)
@@ -122,7 +121,6 @@ def check_run_args(argv):
 
 def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
-    from . import scenes
     rank = _rank()
     # Bad input is refused here, before MPI, PETSc or dolfinx are imported (fast, and nothing
     # is written); only the output folder is checked later, by rank 0 alone.
@@ -146,7 +144,7 @@ def main(argv=None):
     petsc4py.init([sys.argv[0]] + petsc_args)  # before dolfinx imports PETSc
     from mpi4py import MPI
     comm = MPI.COMM_WORLD
-    from . import checkpoint, output, postprocess
+    from . import checkpoint, output, postprocess  # MPI, HDF5: past the door
     try:
         if args.command == "analyze":
             report = postprocess.analyze_collective(comm, args.run_dir, args.out)
@@ -158,7 +156,7 @@ def main(argv=None):
             checkpoint.check_exists(comm, out)
         else:
             output.check_dir(comm, out, args.overwrite)
-        from . import run
+        from . import run  # dolfinx, gmsh: only for a run
         summary = run.run(params, out, overwrite=args.overwrite, comm=comm, restart=bool(args.restart))
     except (ArgumentError, scenes.SceneError, output.OutputError, checkpoint.CheckpointError,
             postprocess.AnalysisError) as e:

@@ -11,13 +11,15 @@
 """
 import math
 
+import matplotlib.tri as mtri
 import numpy as np
+
+from . import runio
 
 
 def read_run_phi(run_dir, t=None):
     """(points (n, 2), cells (m, 3), phi (n,), t) of a FEM run: the last stored time, or the
     stored time closest to ``t``, on the mesh that step was written on (runio)."""
-    from . import runio
     output = runio.RunOutput(run_dir)
     frame = output.read(output.nearest(t))
     return frame.points, frame.cells, frame.values, frame.t
@@ -25,7 +27,6 @@ def read_run_phi(run_dir, t=None):
 
 def interpolate(src_points, src_cells, src_values, points):
     """The P1 interpolant of (src_points, src_cells, src_values) at ``points`` (n, 2)."""
-    import matplotlib.tri as mtri
     tri = mtri.Triangulation(src_points[:, 0], src_points[:, 1], src_cells)
     lo, hi = src_points.min(axis=0), src_points.max(axis=0)
     q = np.clip(points[:, :2], lo, hi)

@@ -6,6 +6,10 @@ works from any current directory, while each script there still runs on its own.
 import importlib.util
 import pathlib
 
+import gmsh
+
+from . import compat, guard
+
 GEOMETRY_DIR = pathlib.Path(__file__).resolve().parent.parent / "geometry"
 
 
@@ -22,8 +26,6 @@ domains = _load("domains")
 
 def build_mesh(comm, p):
     """gmsh on rank 0, distributed by dolfinx: (mesh, facet_tags)."""
-    import gmsh
-    from . import compat, guard
     g, h = p["geometry"], p["mesh"]
     if comm.rank == 0:
         gmsh.initialize()

@@ -314,7 +314,7 @@ def _write_csv(path, header, rows):
 def run_energetics(params: dict, out_dir: pathlib.Path) -> dict:
     """Fig. 4c: dE(c0 - 2/3) for N spheres and C0c(N).  Writes delta_energy.csv, critical_c0_vs_N.csv,
     delta_energy.png, critical_c0_vs_N.png into out_dir and returns a JSON-serialisable summary."""
-    import matplotlib
+    import matplotlib  # only when drawing: pyplot costs ~0.7 s of start-up
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

@@ -1,17 +1,14 @@
-"""What a run writes: an XDMF time series, history.csv, summary.json and two PNGs.
+"""What a run writes besides its fields (fieldio.py) and pictures (plots.py): the output folder,
+history.csv and summary.json (runio.write_json_atomic).  No dolfinx.
 
 Files are written collectively (XDMF) or by rank 0 (CSV, JSON, PNG).  summary.json is written
 at the start with status "running" and replaced atomically (temporary name, then rename) at the
 end, so a folder never looks like a completed run when it is not.
 """
-import contextlib
 import csv
-import json
 import os
 import pathlib
 import shutil
-
-import numpy as np
 
 from . import guard, runio
 
@@ -122,81 +119,3 @@ def _fmt(v):
     if isinstance(v, float):
         return repr(v)
     return v
-
-
-@contextlib.contextmanager
-def published_xdmf(comm, path, mode):
-    """dolfinx's XDMFFile for ``path`` (mode "w" or "a", collective) whose result readers only
-    ever see whole: dolfinx rewrites the XML in place after every write, before its HDF5 is
-    closed, so a reader could find it empty or naming data not yet on disk.  Here it writes a
-    copy, ``fields.xdmf-pending`` (the same stem, so its data still goes to fields.h5 and the
-    DataItems say so), the HDF5 is closed, and only then is the copy renamed over the index --
-    all under runio's exclusive lock, so runio readers never read the HDF5 mid-write."""
-    from . import compat  # dolfinx: only runs that have a mesh import it
-    path = pathlib.Path(path)
-    pending = path.with_name(path.name + "-pending")
-    with runio.writing(path.parent) if comm.rank == 0 else contextlib.nullcontext():
-        if mode == "a":  # every rank's XDMFFile loads the copy; a failure to make it stops all
-            guard.on_root(comm, f"copying {path.name}", shutil.copyfile, path, pending)
-        with compat.xdmf_file(comm, pending, mode) as f:
-            yield f
-        if comm.rank == 0:  # the HDF5 is closed (collectively): publish the index
-            os.replace(pending, path)
-
-
-class FieldWriter:
-    """XDMF series of the fields the scene asks for, each a P1 function with a stable name.
-
-    The file is closed after every step and reopened in append mode for the next one, and each
-    step is published whole (published_xdmf): h5py (through runio) and ParaView can read a run
-    that is still going (dolfinx 0.5's XDMFFile has no flush).
-    """
-
-    def __init__(self, comm, path, model, names, new_file=True,
-                 mesh_xpath="/Xdmf/Domain/Grid[@GridType='Uniform'][1]"):
-        """new_file=False continues an existing series (a restart), on the mesh block at
-        ``mesh_xpath``."""
-        from dolfinx import fem
-        self.comm, self.path, self.model, self.mesh_xpath = comm, path, model, mesh_xpath
-        self.functions = {}
-        for name in names:
-            if name == "rho":
-                self.functions[name] = model.rho
-                continue
-            V, _ = model.sub_maps[model.field_names.index(name)]
-            self.functions[name] = fem.Function(V, name=name)
-        if new_file:
-            with published_xdmf(comm, path, "w") as f:
-                f.write_mesh(model.mesh)
-
-    def write(self, t):
-        guard.on_all(self.comm, f"writing {self.path.name}", self._write, t)
-
-    def _write(self, t):
-        with published_xdmf(self.comm, self.path, "a") as f:
-            for name, fn in self.functions.items():
-                if name != "rho":
-                    fn.x.array[:] = self.model.field(name)
-                f.write_function(fn, t, self.mesh_xpath)
-
-
-def gather_phi(model):
-    """(points (n,2), phi (n,), triangles (m,3)) of the whole P1 phi on rank 0, in global dof
-    numbering (None elsewhere): what the shape analysis and the plots need."""
-    from . import compat
-    V, dofs = model.sub_maps[0]
-    im = V.dofmap.index_map
-    n = im.size_local
-    l2g = im.local_to_global(np.arange(n + im.num_ghosts, dtype=np.int32))
-    ncells = model.mesh.topology.index_map(model.mesh.topology.dim).size_local
-    parts = (l2g[:n], V.tabulate_dof_coordinates()[:n, :2], model.u.x.array[dofs[:n]],
-             l2g[compat.cell_dofs(V)[:ncells]])
-    gathered = model.mesh.comm.gather(parts, root=0)
-    if gathered is None:
-        return None, None, None
-    idx = np.concatenate([g[0] for g in gathered])
-    points = np.empty((im.size_global, 2))
-    phi = np.empty(im.size_global)
-    points[idx] = np.concatenate([g[1] for g in gathered])
-    phi[idx] = np.concatenate([g[2] for g in gathered])
-    return points, phi, np.concatenate([g[3] for g in gathered])

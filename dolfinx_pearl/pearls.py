@@ -7,7 +7,7 @@ for the strip figure.  A restart replays the stored frames up to its checkpoint 
 """
 import numpy as np
 
-from . import analysis, output
+from . import analysis, fieldio
 
 
 class PearlTracker:
@@ -20,7 +20,7 @@ class PearlTracker:
 
     def __call__(self, t):
         """Analyse the current state; the history columns (blank on ranks > 0)."""
-        points, phi, cells = output.gather_phi(self.model)
+        points, phi, cells = fieldio.gather_phi(self.model)
         if points is None:
             return {}
         return self._record(points, phi, cells, t)

@@ -18,6 +18,7 @@ import json
 import math
 import os
 import pathlib
+import sys
 import time
 
 import numpy as np
@@ -228,7 +229,6 @@ def _wait(comm):
 
 def print_report(report, stream=None):
     """A few human lines about the final state."""
-    import sys
     stream = stream or sys.stdout
     ratio = report["first_pearl_neck_ratio"]
     ratio_s = "pinched" if report["first_neck_pinched"] else (f"{ratio:.3g}" if ratio else "-")

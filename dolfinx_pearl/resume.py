@@ -14,6 +14,8 @@ import os
 import pathlib
 import xml.etree.ElementTree as ET
 
+from . import runio, scenes
+
 
 INT_COLUMNS = {"step", "newton_its", "linear_its", "rejected_steps", "n_pearls"}
 
@@ -55,8 +57,7 @@ def _typed(column, value):
 def restore_xdmf(xdmf_path, text):
     """Put back the XDMF index saved with the checkpoint (rank 0) and delete the HDF5
     datasets of later steps, which it does not reference (the continued run rewrites them)."""
-    import h5py
-    from . import runio
+    import h5py  # not at import: the cli imports this module before it sets HDF5_USE_FILE_LOCKING
     xdmf_path = pathlib.Path(xdmf_path)
     referenced = {item.text.strip().split(":", 1)[1] for item in ET.fromstring(text).iter("DataItem")}
     with runio.writing(xdmf_path.parent), h5py.File(xdmf_path.with_suffix(".h5"), "a") as f:
@@ -68,57 +69,11 @@ def restore_xdmf(xdmf_path, text):
                     del group[key]
 
 
-def mesh_block(comm, run_dir, mesh):
-    """Name of the mesh block in fields.h5 whose node order is this partition's, or None.
-
-    The partition's order is what dolfinx would write: write it to a probe file and compare."""
-    import h5py
-    import numpy as np
-    from . import compat
-    run_dir = pathlib.Path(run_dir)
-    probe = run_dir / ".mesh-probe.xdmf"
-    with compat.xdmf_file(comm, probe, "w") as f:
-        f.write_mesh(mesh)
-    name = None
-    if comm.rank == 0:
-        with h5py.File(probe.with_suffix(".h5"), "r") as p, h5py.File(run_dir / "fields.h5", "r") as f:
-            ours = {k: p["Mesh/mesh"][k][()] for k in ("geometry", "topology")}
-            for candidate in f["Mesh"]:
-                theirs = f["Mesh"][candidate]
-                if all(theirs[k].shape == v.shape and np.array_equal(theirs[k][()], v) for k, v in ours.items()):
-                    name = candidate
-                    break
-        probe.unlink()
-        probe.with_suffix(".h5").unlink()
-    return comm.bcast(name, root=0)
-
-
-def continue_series(comm, run_dir, mesh):
-    """The mesh_xpath the continued run's steps must point at (adds a mesh block if needed)."""
-    import h5py
-    from . import output
-    name = mesh_block(comm, run_dir, mesh)
-    if name == "mesh":
-        return "/Xdmf/Domain/Grid[@GridType='Uniform'][1]"  # dolfinx's default: the first mesh
-    if name is None:  # another partition: add its mesh under a new name
-        if comm.rank == 0:
-            with h5py.File(pathlib.Path(run_dir) / "fields.h5", "r") as f:
-                name = f"mesh_{len(f['Mesh'])}"
-        name = comm.bcast(name, root=0)
-        old = mesh.name
-        mesh.name = name
-        with output.published_xdmf(comm, pathlib.Path(run_dir) / "fields.xdmf", "a") as f:
-            f.write_mesh(mesh)
-        mesh.name = old
-    return f"/Xdmf/Domain/Grid[@Name='{name}']"
-
-
 RESTART_KEYS = {"time.t_end", "time.max_steps", "output.progress", "checkpoint.every", "checkpoint.minutes"}
 
 
 def restart_params(run_dir, overrides):
     """The run's own scene.toml plus overrides that keep it the same run (no dolfinx)."""
-    from . import scenes
     scene = pathlib.Path(run_dir) / "scene.toml"
     if not scene.is_file():
         raise scenes.SceneError(f"'{run_dir}' is not a run folder (no scene.toml)")

@@ -3,6 +3,7 @@
 Data flow: scene (dict) -> domain (gmsh -> dolfinx mesh) -> model (UFL forms) -> stepper
 (SNES) -> outputs.  Everything is collective; printing and small files are rank 0's.
 """
+import logging
 import os
 import pathlib
 import resource
@@ -12,8 +13,9 @@ import time
 import numpy as np
 from mpi4py import MPI
 
-from . import (checkpoint, compat, domain, energetics, guard, jitcache, locks, output, petsc_check,
-               plots, profiling, resume, runio, scenes, sentinel, stepper as S)
+# domain imports gmsh, which (4.8) resets SIGINT at import: here, before the guard's handlers
+from . import (checkpoint, compat, domain, energetics, fieldio, guard, jitcache, locks, output,
+               petsc_check, plots, profiling, resume, runio, scenes, sentinel, stepper as S)
 from .model import MembraneModel
 from .pearls import PearlTracker
 from .shapes import density_function, initial_phi
@@ -86,14 +88,12 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
     if unused:
         log(comm, f"dolfinx_pearl: warning: PETSc option(s) {' '.join(unused)} not used by the "
                   "solver (misspelt?)", file=sys.stderr)
-    import gmsh  # noqa: F401 -- gmsh 4.8 resets SIGINT at import: before the guard's handlers
     with guard.RunGuard(comm) as run_guard:
         return _run(p, out_dir, overwrite, comm, restart, run_guard)
     return run_guard.summary  # the guard turned a failure or a signal into this summary
 
 
 def _run(p, out_dir, overwrite, comm, restart, run_guard):
-    import logging
     logging.getLogger().setLevel(logging.WARNING)  # ffcx/cffi compile chatter
     wall0 = time.perf_counter()
     folder_lock = locks.FolderLock(comm, out_dir).acquire()
@@ -163,8 +163,8 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
             resume.restore_xdmf(out_dir / "fields.xdmf", saved["files"]["fields.xdmf"])
             return rows
         rows = guard.on_root(comm, "cutting the run back to its checkpoint", cut_back)
-        mesh_xpath = resume.continue_series(comm, out_dir, mesh)
-        writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p["output"]["fields"],
+        mesh_xpath = fieldio.continue_series(comm, out_dir, mesh)
+        writer = fieldio.FieldWriter(comm, out_dir / "fields.xdmf", model, p["output"]["fields"],
                                     new_file=False, mesh_xpath=mesh_xpath)
         history = output.History(comm, out_dir / "history.csv", pearl_columns,
                                  resume_rows=comm.bcast(rows, root=0))
@@ -175,7 +175,7 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
                 tracker.replay(stored_frames_before(out_dir, t_saved))
             tracker(t_saved)
     else:
-        writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p["output"]["fields"])
+        writer = fieldio.FieldWriter(comm, out_dir / "fields.xdmf", model, p["output"]["fields"])
         history = output.History(comm, out_dir / "history.csv", pearl_columns)
     policy = checkpoint.Policy(comm, p["checkpoint"])
     status, message = "completed", ""
@@ -296,7 +296,7 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
     )
     if tracker:
         summary.update(comm.bcast(tracker.finish(summary["t"]) if comm.rank == 0 else None))
-    points, phi, _ = output.gather_phi(model)
+    points, phi, _ = fieldio.gather_phi(model)
 
     def figures_and_summary():
         title = f"{name}: t = {summary['t']:.4g}" + (

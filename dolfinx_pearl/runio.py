@@ -8,7 +8,7 @@ step is read with *its own* geometry and topology: after a restart on another nu
 later steps live on another mesh block (``mesh_1``, other vertex order), and reading them
 against ``/Mesh/mesh`` gives silently wrong shapes.
 
-Readers of a live run.  The writer (output.published_xdmf) publishes a step by writing and
+Readers of a live run.  The writer (fieldio.published_xdmf) publishes a step by writing and
 closing the HDF5, then renaming a complete new fields.xdmf over the old one, while it holds an
 exclusive flock on ``.fields.lock``; the reader here parses whatever fields.xdmf is there
 (always complete) and reads HDF5 data under the shared lock, so it never sees a half-written
@@ -284,7 +284,7 @@ class _H5Files:
 
     def open(self, path):
         if path not in self._open:
-            import h5py
+            import h5py  # not at import: the cli sets HDF5_USE_FILE_LOCKING first
             if not path.is_file():
                 raise RunOutputError(f"{path} does not exist")
             try:

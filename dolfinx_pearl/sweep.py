@@ -36,6 +36,9 @@ import subprocess
 import sys
 import time
 
+from . import cli, scenes
+from .resume import RESTART_KEYS
+
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 COLUMNS = ["status", "steps", "t", "wall_s", "energy_helfrich", "n_pearls", "min_neck",
            "area_drift", "volume_drift", "exit_code", "run_dir"]
@@ -93,7 +96,6 @@ def command(scene, assignments, run_dir, action, ranks, run_options):
     if action == "restart":
         # the run's own scene.toml holds the swept values and options; pass on only what a
         # restart may change (time.t_end, ...) and PETSc options
-        from .resume import RESTART_KEYS
         kept, i = [], 0
         while i < len(run_options):
             if run_options[i] == "--set" and i + 1 < len(run_options):
@@ -195,7 +197,7 @@ def _number(v):
 
 def plot(out_dir, keys, rows):
     """sweep.png: energy, pearls, smallest neck, drifts and wall time against the first key."""
-    import matplotlib
+    import matplotlib  # only when drawing: pyplot costs ~0.7 s of start-up
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     key, second = keys[0], (keys[1] if len(keys) > 1 else None)
@@ -263,7 +265,6 @@ def validate(planned):
     """Check every planned run's command line exactly as ``run`` would (scene, keys, values,
     options) before anything is launched or written; SweepError names the first bad run.
     ``planned``: (run folder, command) pairs."""
-    from . import cli, scenes
     for run_dir, cmd in planned:
         try:
             cli.check_run_args(cmd[cmd.index("run"):])
