@@ -156,8 +156,11 @@ def main(argv=None):
             checkpoint.check_exists(comm, out)
         else:
             output.check_dir(comm, out, args.overwrite)
-        from . import run  # dolfinx, gmsh: only for a run
-        summary = run.run(params, out, overwrite=args.overwrite, comm=comm, restart=bool(args.restart))
+        if params["scene"]["kind"] == "energetics":  # no mesh: the FEM stack is never loaded
+            from . import energetics_run as runner
+        else:
+            from . import run as runner  # dolfinx, gmsh: only for a FEM run
+        summary = runner.run(params, out, overwrite=args.overwrite, comm=comm, restart=bool(args.restart))
     except (ArgumentError, scenes.SceneError, output.OutputError, checkpoint.CheckpointError,
             postprocess.AnalysisError) as e:
         return _refuse(e, comm.rank)

@@ -14,7 +14,7 @@ import numpy as np
 from mpi4py import MPI
 
 # domain imports gmsh, which (4.8) resets SIGINT at import: here, before the guard's handlers
-from . import (checkpoint, compat, domain, energetics, fieldio, guard, jitcache, locks, output,
+from . import (checkpoint, compat, domain, energetics_run, fieldio, guard, jitcache, locks, output,
                petsc_check, plots, profiling, resume, runio, scenes, sentinel, stepper as S)
 from .model import MembraneModel
 from .pearls import PearlTracker
@@ -83,7 +83,7 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
     Bad input (PETSc options included) raises before anything is written; any failure or
     signal after the folder is the run's ends in a summary (guard.py)."""
     if p["scene"]["kind"] == "energetics":
-        return run_energetics(p, out_dir, overwrite, comm)
+        return energetics_run.run(p, out_dir, overwrite, comm)
     unused = petsc_check.check(comm, p["solver"], S.default_petsc(p["solver"]))
     if unused:
         log(comm, f"dolfinx_pearl: warning: PETSc option(s) {' '.join(unused)} not used by the "
@@ -315,19 +315,3 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
     log(comm, f"{name}: {status}{' (' + message + ')' if message else ''}; {summary['steps']} steps, "
               f"t={summary['t']:.6g}, wall {summary['wall_s']:.1f} s -> {out_dir}")
     return summary
-
-
-def run_energetics(p, out_dir, overwrite, comm):
-    """The sharp-interface calculation of the paper's Fig. 4c: no mesh, no PDE."""
-    wall0 = time.perf_counter()
-    out_dir = output.prepare_dir(comm, out_dir, overwrite)
-    summary = {"status": "running", "scene": p["scene"]["name"], "parameters": p}
-    if comm.rank == 0:
-        (out_dir / "scene.toml").write_text(scenes.to_toml(p))
-        runio.write_json_atomic(out_dir / "summary.json", summary)
-        result = energetics.run_energetics(p["energetics"], out_dir)
-        summary.update(result)
-        summary.update(status="completed", wall_s=time.perf_counter() - wall0)
-        runio.write_json_atomic(out_dir / "summary.json", summary)
-        log(comm, f"{p['scene']['name']}: completed in {summary['wall_s']:.1f} s -> {out_dir}")
-    return comm.bcast(summary, root=0)
