@@ -7,6 +7,10 @@ path so that a run works from any current directory, while each script there sti
 import importlib.util
 import pathlib
 
+import gmsh
+
+from . import compat, guard
+
 _HERE = pathlib.Path(__file__).resolve().parent
 GEOMETRY_DIR = next(d for d in (_HERE / "geometry", _HERE.parent / "geometry") if d.is_dir())
 
@@ -24,8 +28,6 @@ domains = _load("domains")
 
 def build_mesh(comm, p):
     """gmsh on rank 0, distributed by dolfinx: (mesh, facet_tags)."""
-    import gmsh
-    from . import compat, guard
     g, h = p.geometry, p.mesh
     if comm.rank == 0:
         gmsh.initialize()

@@ -4,7 +4,7 @@ Data flow: scene (scenes.Scene) -> domain (gmsh -> dolfinx mesh) -> model (UFL f
 (SNES) -> outputs.  Everything is collective; printing and small files are rank 0's.
 """
 import dataclasses
-import math
+import logging
 import os
 import pathlib
 import resource
@@ -14,39 +14,17 @@ import time
 import numpy as np
 from mpi4py import MPI
 
-from . import guard, output, sentinel
+# domain imports gmsh, which (4.8) resets SIGINT at import: here, before the guard's handlers
+from . import (checkpoint, compat, domain, energetics_run, fieldio, guard, jitcache, locks, output,
+               petsc_check, plots, profiling, resume, runio, scenes, sentinel, stepper as S)
+from .simulation import Simulation
 from .pearls import PearlTracker
+from .shapes import density_function, initial_phi
 
 
 def log(comm, msg, file=None):
     if comm.rank == 0:
         print(msg, file=file or sys.stdout, flush=True)
-
-
-def initial_phi(p):
-    """phi_0 = tanh(d / (sqrt2 eps)) of the scene's shape, with an optional seeded radius
-    perturbation.  It is a function of the coordinates only, so it is the same on any number of
-    ranks."""
-    from . import model as M
-    g, ini, eps = p.geometry, p.initial, p.model.eps
-    if g.shape == "sphere":
-        return M.tanh_profile(M.sphere_distance(g.radius), eps)
-    radius_of_z = _perturbed_radius(g, ini) if ini.perturbation > 0.0 else None
-    distance = M.capsule_distance(g.radius, g.length, g.cap, radius_of_z)
-    return M.tanh_profile(distance, eps)
-
-
-def _perturbed_radius(g, ini):
-    """r0 (1 + a sum_k c_k cos(pi k z / L + theta_k)), c_k and theta_k drawn from the seed."""
-    rng = np.random.default_rng(ini.seed)
-    k = np.arange(1, ini.modes + 1)
-    coeff = rng.standard_normal(ini.modes) / math.sqrt(ini.modes)
-    phase = rng.uniform(0, 2 * math.pi, ini.modes)
-
-    def radius_of_z(z):
-        wave = np.cos(np.pi * np.outer(z, k) / g.length + phase) @ coeff
-        return g.radius * (1.0 + ini.perturbation * wave)
-    return radius_of_z
 
 
 def relax_profile(model, solver, p, log, stop=None):
@@ -59,7 +37,6 @@ def relax_profile(model, solver, p, log, stop=None):
     so a few eps^2/M of backward Euler (no constraint, volume exactly conserved) give the
     initial state; the run's clock starts after it.
     """
-    from . import stepper as S
     tau = p.model.eps ** 2 / p.model.mobility
     duration = p.initial.relax * tau
     if duration <= 0:
@@ -85,7 +62,6 @@ def relax_profile(model, solver, p, log, stop=None):
 
 def stored_frames_before(run_dir, t):
     """The phi frames of fields.xdmf before time t (none if phi is not stored)."""
-    from . import runio
     try:
         output = runio.RunOutput(run_dir)
         steps = [s for s in output.steps("phi") if s.t < t * (1 - 1e-12)]
@@ -101,30 +77,6 @@ def membrane_dissolved(model):
     return model.mesh.comm.allreduce(float(np.min(model.field("phi"))), op=MPI.MIN) >= 0.0
 
 
-def density_function(p):
-    m, g = p.model, p.geometry
-    return lambda x: m.density_value * np.exp(-np.abs(g.length - x[0]) / m.density_length)
-
-
-def library_versions():
-    import dolfinx
-    import gmsh
-    import mpi4py
-    import petsc4py
-    import ufl
-    from petsc4py import PETSc
-    v = {"dolfinx": dolfinx.__version__, "ufl": ufl.__version__, "petsc4py": petsc4py.__version__,
-         "petsc": ".".join(map(str, PETSc.Sys.getVersion())), "mpi4py": mpi4py.__version__,
-         "gmsh": gmsh.__version__, "numpy": np.__version__, "python": sys.version.split()[0]}
-    try:
-        import basix
-        import ffcx
-        v.update(basix=basix.__version__, ffcx=ffcx.__version__)
-    except ImportError:
-        pass
-    return v
-
-
 def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
     """Run the scene ``p`` into ``out_dir``; returns the summary dict.
 
@@ -132,23 +84,18 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
     Bad input (PETSc options included) raises before anything is written; any failure or
     signal after the folder is the run's ends in a summary (guard.py)."""
     if p.scene.kind == "energetics":
-        return run_energetics(p, out_dir, overwrite, comm)
-    from . import petsc_check, stepper as S
+        return energetics_run.run(p, out_dir, overwrite, comm)
     unused = petsc_check.check(comm, p.solver, S.default_petsc(p.solver))
     if unused:
         log(comm, f"dolfinx_pearl: warning: PETSc option(s) {' '.join(unused)} not used by the "
                   "solver (misspelt?)", file=sys.stderr)
-    import gmsh  # noqa: F401 -- gmsh 4.8 resets SIGINT at import: before the guard's handlers
     with guard.RunGuard(comm) as run_guard:
         return _run(p, out_dir, overwrite, comm, restart, run_guard)
     return run_guard.summary  # the guard turned a failure or a signal into this summary
 
 
 def _run(p, out_dir, overwrite, comm, restart, run_guard):
-    import logging
     logging.getLogger().setLevel(logging.WARNING)  # ffcx/cffi compile chatter
-    from . import checkpoint, locks, resume, stepper as S
-    from .simulation import Simulation
     wall0 = time.perf_counter()
     folder_lock = locks.FolderLock(comm, out_dir).acquire()
     try:
@@ -164,7 +111,7 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
     watch = sentinel.start(comm, out_dir)  # writes the status if mpirun or SIGKILL ends us first
     name = p.scene.name
     summary = {"status": "running", "scene": name, "ranks": comm.size,
-               "parameters": p.to_dict(), "versions": library_versions()}
+               "parameters": p.to_dict(), "versions": compat.library_versions()}
     if restart:
         summary.update(restarts=saved["run"]["restarts"] + 1, restarted_from_step=saved["stepper"]["step"],
                        checkpoint_ranks=saved["ranks"])
@@ -177,7 +124,7 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
             tmp = out_dir / "scene.toml.tmp"
             tmp.write_text(p.to_toml())
             os.replace(tmp, out_dir / "scene.toml")
-            output.write_json_atomic(out_dir / "summary.json", summary)
+            runio.write_json_atomic(out_dir / "summary.json", summary)
         guard.on_root(comm, "writing summary.json", write)
         run_guard.announced()
 
@@ -208,8 +155,8 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
             resume.restore_xdmf(out_dir / "fields.xdmf", saved["files"]["fields.xdmf"])
             return rows
         rows = guard.on_root(comm, "cutting the run back to its checkpoint", cut_back)
-        mesh_xpath = resume.continue_series(comm, out_dir, sim.mesh)
-        writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p.output.fields,
+        mesh_xpath = fieldio.continue_series(comm, out_dir, sim.mesh)
+        writer = fieldio.FieldWriter(comm, out_dir / "fields.xdmf", model, p.output.fields,
                                     new_file=False, mesh_xpath=mesh_xpath)
         history = output.History(comm, out_dir / "history.csv", pearl_columns,
                                  resume_rows=comm.bcast(rows, root=0))
@@ -220,7 +167,7 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
                 tracker.replay(stored_frames_before(out_dir, t_saved))
             tracker(t_saved)
     else:
-        writer = output.FieldWriter(comm, out_dir / "fields.xdmf", model, p.output.fields)
+        writer = fieldio.FieldWriter(comm, out_dir / "fields.xdmf", model, p.output.fields)
         history = output.History(comm, out_dir / "history.csv", pearl_columns)
     policy = checkpoint.Policy(comm, p.checkpoint)
     status, message = "completed", ""
@@ -339,18 +286,18 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
     )
     if tracker:
         summary.update(comm.bcast(tracker.finish(summary["t"]) if comm.rank == 0 else None))
-    points, phi, _ = output.gather_phi(model)
+    points, phi, _ = fieldio.gather_phi(model)
 
     def figures_and_summary():
         title = f"{name}: t = {summary['t']:.4g}" + (
             f", E = {summary['energy_helfrich']:.4g}" if rows else " (no state computed)")
-        output.plot_shape(out_dir / "shape.png", points, phi, title)
-        output.plot_energy(out_dir / "energy.png", rows, name)
+        plots.plot_shape(out_dir / "shape.png", points, phi, title)
+        plots.plot_energy(out_dir / "energy.png", rows, name)
         if tracker and rows:  # no rows: the initial state or its relaxation failed
-            output.plot_strip(out_dir / "strip.png", tracker.snapshots, f"{name}: membrane over time")
-            output.plot_pearls(out_dir / "pearls.png", rows, name)
+            plots.plot_strip(out_dir / "strip.png", tracker.snapshots, f"{name}: membrane over time")
+            plots.plot_pearls(out_dir / "pearls.png", rows, name)
         summary["restartable"] = checkpoint.exists(out_dir)
-        output.write_json_atomic(out_dir / "summary.json", summary)
+        runio.write_json_atomic(out_dir / "summary.json", summary)
     guard.on_root(comm, "writing the figures and summary.json", figures_and_summary)
     if watch is not None:
         watch.close()
@@ -358,20 +305,3 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
     log(comm, f"{name}: {status}{' (' + message + ')' if message else ''}; {summary['steps']} steps, "
               f"t={summary['t']:.6g}, wall {summary['wall_s']:.1f} s -> {out_dir}")
     return summary
-
-
-def run_energetics(p, out_dir, overwrite, comm):
-    """The sharp-interface calculation of the paper's Fig. 4c: no mesh, no PDE."""
-    from . import energetics
-    wall0 = time.perf_counter()
-    out_dir = output.prepare_dir(comm, out_dir, overwrite)
-    summary = {"status": "running", "scene": p.scene.name, "parameters": p.to_dict()}
-    if comm.rank == 0:
-        (out_dir / "scene.toml").write_text(p.to_toml())
-        output.write_json_atomic(out_dir / "summary.json", summary)
-        result = energetics.run_energetics(p.energetics, out_dir)
-        summary.update(result)
-        summary.update(status="completed", wall_s=time.perf_counter() - wall0)
-        output.write_json_atomic(out_dir / "summary.json", summary)
-        log(comm, f"{p.scene.name}: completed in {summary['wall_s']:.1f} s -> {out_dir}")
-    return comm.bcast(summary, root=0)

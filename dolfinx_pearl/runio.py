@@ -8,7 +8,7 @@ step is read with *its own* geometry and topology: after a restart on another nu
 later steps live on another mesh block (``mesh_1``, other vertex order), and reading them
 against ``/Mesh/mesh`` gives silently wrong shapes.
 
-Readers of a live run.  The writer (output.published_xdmf) publishes a step by writing and
+Readers of a live run.  The writer (fieldio.published_xdmf) publishes a step by writing and
 closing the HDF5, then renaming a complete new fields.xdmf over the old one, while it holds an
 exclusive flock on ``.fields.lock``; the reader here parses whatever fields.xdmf is there
 (always complete) and reads HDF5 data under the shared lock, so it never sees a half-written
@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import json
+import os
 import pathlib
 import re
 import time
@@ -282,7 +284,7 @@ class _H5Files:
 
     def open(self, path):
         if path not in self._open:
-            import h5py
+            import h5py  # not at import: the cli sets HDF5_USE_FILE_LOCKING first
             if not path.is_file():
                 raise RunOutputError(f"{path} does not exist")
             try:
@@ -298,3 +300,19 @@ class _H5Files:
 
 def first_line(e):
     return str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+
+
+def write_json_atomic(path, data):
+    """Write JSON (summary.json, analysis.json) whole: readers see the old file or the new one."""
+    path = pathlib.Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=jsonable) + "\n")
+    os.replace(tmp, path)
+
+
+def jsonable(v):
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    return str(v)

@@ -14,7 +14,7 @@ def _no_phase(name):
 
 
 def _set_initial_phi(scene, model):
-    from .run import density_function, initial_phi
+    from .shapes import density_function, initial_phi
     model.set_initial(initial_phi(scene), density_function(scene) if model.rho is not None else None)
 
 
