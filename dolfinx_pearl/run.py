@@ -15,11 +15,10 @@ import numpy as np
 from mpi4py import MPI
 
 # domain imports gmsh, which (4.8) resets SIGINT at import: here, before the guard's handlers
-from . import (checkpoint, compat, domain, energetics_run, fieldio, guard, jitcache, locks, output,
-               petsc_check, plots, profiling, resume, runio, scenes, sentinel, stepper as S)
+from . import (checkpoint, compat, domain, energetics_run, fieldio, guard, locks, output,  # noqa: F401
+               petsc_check, plots, resume, runio, sentinel, stepper as S)
 from .simulation import Simulation
 from .pearls import PearlTracker
-from .shapes import density_function, initial_phi
 
 
 def log(comm, msg, file=None):

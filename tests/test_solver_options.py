@@ -17,7 +17,7 @@ from petsc4py import PETSc
 from conftest import cli, summary
 from dolfinx_pearl import domain, scenes, stepper as S
 from dolfinx_pearl.model import MembraneModel
-from dolfinx_pearl.run import initial_phi
+from dolfinx_pearl.shapes import initial_phi
 
 DT = 0.5  # small enough for Jacobi-preconditioned GMRES on the mixed system
 
