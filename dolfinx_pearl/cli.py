@@ -94,10 +94,15 @@ def _rank():
     return 0
 
 
-def _refuse(message, rank):
+def _refuse(message, rank, mpi_up=True):
+    """One line on rank 0, exit 2.  Before MPI is up the other ranks exit 0, silently: a rank that
+    exits non-zero makes the launcher kill the job, and Open MPI 5 did so before rank 0 had
+    printed; mpirun's status is still rank 0's 2.  Once MPI is up, MPI_Finalize at exit keeps
+    every rank until rank 0 has printed."""
     if rank == 0:
         print(f"dolfinx_pearl: error: {message}", file=sys.stderr, flush=True)
-    return 2
+        return 2
+    return 2 if mpi_up else 0
 
 
 def check_run_args(argv):
@@ -127,7 +132,7 @@ def main(argv=None):
     try:
         args, params, petsc_args = check_run_args(argv)
     except (ArgumentError, scenes.SceneError) as e:
-        return _refuse(e, rank)
+        return _refuse(e, rank, mpi_up=False)
     if args.command == "list":
         if rank == 0:
             for name, desc in scenes.available().items():

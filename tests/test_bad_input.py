@@ -269,6 +269,19 @@ def test_bad_input_under_mpirun_is_one_line(tmp_path, argv):
     assert "Traceback" not in p.stderr and tree(tmp_path) == before
 
 
+def test_bad_input_under_mpirun_when_rank_0_is_last():
+    """The race the door must not lose: rank 0 slower than the others (Open MPI 5 killed it
+    before it had printed when another rank exited non-zero first)."""
+    slow_rank_0 = ('[ "${OMPI_COMM_WORLD_RANK:-$PMIX_RANK}" = 0 ] && sleep 1; '
+                   f'exec {sys.executable} -m dolfinx_pearl run {S} --set model.c0=nan')
+    p = subprocess.run(["mpirun", "-n", "2", "--oversubscribe", "sh", "-c", slow_rank_0],
+                       capture_output=True, text=True, timeout=120, cwd=ROOT,
+                       env=dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1",
+                                OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1"))
+    ours = [line for line in p.stderr.splitlines() if line.startswith("dolfinx_pearl")]
+    assert p.returncode == 2 and len(ours) == 1 and ours[0].startswith("dolfinx_pearl: error: ")
+
+
 def test_refused_before_petsc_is_imported():
     code = ("import sys\nfrom dolfinx_pearl import cli\n"
             "rc = cli.main(['run', 'tip-pearling', '--set', 'model.c0=nan'])\n"
