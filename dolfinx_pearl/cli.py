@@ -1,4 +1,4 @@
-"""python -m dolfinx_pearl [run SCENE|FILE.toml] [--set K=V ...] [--out DIR] [--overwrite] [PETSc options]
+"""python -m dolfinx_pearl [run SCENE|FILE.toml] [--set K=V ...] [--out DIR] [--overwrite] [-v] [PETSc options]
    python -m dolfinx_pearl analyze RUN_DIR [--out FILE]
    python -m dolfinx_pearl run --restart RUN_DIR [--set time.t_end=...] [PETSc options]
 
@@ -7,6 +7,7 @@ Arguments with a single leading dash that this CLI does not know (-snes_monitor,
 -ksp_type gmres, ...) are handed to PETSc.
 """
 import argparse
+import logging
 import os
 import pathlib
 import sys
@@ -37,6 +38,8 @@ def _parser():
     r.add_argument("--overwrite", action="store_true", help="replace the run in a non-empty --out")
     r.add_argument("--restart", default=None, metavar="RUN_DIR",
                    help="continue the run in RUN_DIR from its checkpoint (its own scene.toml)")
+    r.add_argument("-v", "--verbose", action="store_true",
+                   help="show the form compiler's build log (hidden by default)")
     sub.add_parser("list", help="the shipped scenes")
     s = sub.add_parser("show", help="print the resolved parameters of a scene as TOML")
     s.add_argument("scene")
@@ -55,7 +58,7 @@ def _split_petsc(argv):
     ``run`` has no scene yet, a PETSc option followed by a shipped scene's name or a .toml file
     is ambiguous (``run -snes_converged_reason onset``: flag and scene, or option and value?)
     and refused, naming the fix."""
-    known_flags = {"--set", "--out", "--overwrite", "--restart", "-h", "--help"}
+    known_flags = {"--set", "--out", "--overwrite", "--restart", "-h", "--help", "-v", "--verbose"}
     takes_value = {"--set", "--out", "--restart"}
     cli, petsc, i = [], [], 0
     positionals = []
@@ -152,6 +155,10 @@ def main(argv=None):
     from mpi4py import MPI
     comm = MPI.COMM_WORLD
     from . import checkpoint, output, postprocess  # MPI, HDF5: past the door
+    if not getattr(args, "verbose", False):
+        # ffcx builds each form's C with cffi, whose distutils logger puts the root logger
+        # back to INFO and logs every compiler command there: a filter, not a level, holds
+        logging.getLogger().addFilter(lambda record: record.levelno >= logging.WARNING)
     try:
         if args.command == "analyze":
             report = postprocess.analyze_collective(comm, args.run_dir, args.out)

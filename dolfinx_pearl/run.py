@@ -4,7 +4,6 @@ Data flow: scene (scenes.Scene) -> domain (gmsh -> dolfinx mesh) -> model (UFL f
 (SNES) -> outputs.  Everything is collective; printing and small files are rank 0's.
 """
 import dataclasses
-import logging
 import os
 import pathlib
 import resource
@@ -94,7 +93,6 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
 
 
 def _run(p, out_dir, overwrite, comm, restart, run_guard):
-    logging.getLogger().setLevel(logging.WARNING)  # ffcx/cffi compile chatter
     wall0 = time.perf_counter()
     folder_lock = locks.FolderLock(comm, out_dir).acquire()
     try:

@@ -50,3 +50,20 @@ def test_no_sys_path_or_pythonpath_edits_in_the_tree():
                  if f.name != "test_package.py"
                  for i, line in enumerate(f.read_text().splitlines(), 1) if edits.search(line)]
     assert offenders == []
+
+
+def test_form_compiler_build_log_hidden_unless_verbose(tmp_path):
+    """A first run (an empty form cache: every form is compiled) prints no compiler commands;
+    ``-v`` shows them (cffi's distutils logger resets the root level, so a level would not hold)."""
+    args = [sys.executable, "-m", "dolfinx_pearl", "run", "tip-pearling", "--set", "geometry.radius=5",
+            "--set", "geometry.length=20", "--set", "geometry.domain_length=30",
+            "--set", "geometry.domain_radius=10", "--set", "mesh.h=1", "--set", "mesh.h_far=2",
+            "--set", "time.t_end=0", "--set", "initial.relax=0"]
+    env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
+    quiet = subprocess.run(args + ["--out", tmp_path / "quiet"], env=env, capture_output=True, text=True)
+    assert quiet.returncode == 0, quiet.stderr[-2000:]
+    assert any((tmp_path / "cache").rglob("*.so")), "nothing was compiled: the test proves nothing"
+    assert not re.search(r"^INFO|gcc ", quiet.stdout + quiet.stderr, re.M), quiet.stderr[-2000:]
+    env["XDG_CACHE_HOME"] = str(tmp_path / "cache-2")
+    loud = subprocess.run(args + ["--out", tmp_path / "loud", "-v"], env=env, capture_output=True, text=True)
+    assert loud.returncode == 0 and re.search(r"^INFO", loud.stderr, re.M), loud.stderr[-2000:]
