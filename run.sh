@@ -3,7 +3,7 @@
 # then runs the main job, the test suite, or any CLI command.
 #
 #   ./run.sh                 main job: mpirun -n 2 python -m dolfinx_pearl (default scene)
-#   ./run.sh test            the whole test suite (serial, then MPI tests under mpirun -n 2)
+#   ./run.sh test [ARGS]     the test suite (serial, then MPI tests under mpirun -n 2); ARGS: pytest's
 #   ./run.sh bench           benchmark of the default run -> results/benchmark/
 #   ./run.sh py ARGS...      python -m dolfinx_pearl ARGS... (serial)
 #   ./run.sh mpi N ARGS...   mpirun -n N python -m dolfinx_pearl ARGS...
@@ -144,8 +144,14 @@ case "$cmd" in
   main)  exec mpirun -n 2 python -m dolfinx_pearl "$@" ;;
   test)
     ensure_paraview
-    python -m pytest -q -m "not mpi" tests "$@"
-    mpirun -n 2 python -m pytest -q -m mpi -p no:cacheprovider tests "$@"
+    # ./run.sh test [PYTEST ARGS]: the whole suite, or only the tests/files named in the args
+    targets=(tests)
+    for a in "$@"; do [ -e "${a%%::*}" ] && { targets=(); break; }; done
+    python -m pytest -q -m "not mpi" "${targets[@]}" "$@"
+    # (rc 5 from collecting: the named tests hold no MPI test)
+    if python -m pytest -q -m mpi -p no:cacheprovider --collect-only "${targets[@]}" "$@" >/dev/null; then
+      mpirun -n 2 python -m pytest -q -m mpi -p no:cacheprovider "${targets[@]}" "$@"
+    fi
     ;;
   bench) exec python results/benchmark/benchmark.py "$@" ;;
   py)    exec python -m dolfinx_pearl "$@" ;;
