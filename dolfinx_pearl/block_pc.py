@@ -1,6 +1,9 @@
-r"""An iterative linear solver for the Newton matrix: GMRES with a block preconditioner
-(``solver.linear = "gmres-block"``) whose only inner solves are AMG V-cycles on
-(K + r M)-type operators, which is what scales to 3D where LU does not.
+r"""Iterative linear solvers for the Newton matrix: GMRES with a block preconditioner.
+``solver.linear = "gmres-block"`` (BlockSchurPC): the Schur model freezes f', its only inner
+solves are AMG V-cycles on (K + r M)-type operators; converges for dt <~ 10-100 only.
+``solver.linear = "gmres-fprime"`` (FPrimeSchurPC, below): the Schur model keeps f'(phi); one
+AMG V-cycle and one solve with the fourth-order phi block per application; 22-24 iterations
+at every h and dt measured (results/scaling/).
 
 The Newton matrix (rows = test functions, columns = unknowns, fields phi, Phi, mu; P1,
 mass-lumped, so M is diagonal; K the stiffness; both carry the 2 pi r weight):
@@ -54,6 +57,14 @@ DEFAULT_PETSC = {
 }
 BULK_FPRIME = 2.0  # f'(+-1) of f = (phi^2 - 1)(phi - eps C0) for eps C0 -> 0
 AMG_PREFIX = "blockpc_"
+# solver.linear = "gmres-fprime" (FPrimeSchurPC): the same outer solve, FGMRES in case a user
+# makes the inner solve of the fourth-order factor a Krylov method (-blockpc_g_ksp_type gmres)
+FPRIME_PETSC = {**DEFAULT_PETSC, "ksp_type": "fgmres"}
+# c of the f'-Schur model (FPrimeSchurPC): r = 1/(c eps^2), s^2 = c a0 eps^2 / tau.  Measured on
+# the small tube with exact factor solves (c = 0.5, 1, 2, 4, 8): 78, 58, 42, 31, 24 GMRES
+# iterations at dt = 1e5 and 25, 20, 17, 17, 21 at dt = 1 (results/scaling/README.md).
+FPRIME_SHIFT = 8.0
+G_PREFIX = "blockpc_g_"   # the fourth-order factor's solver (MUMPS LU unless the options say)
 
 
 class UnsupportedSystem(ValueError):
@@ -76,7 +87,7 @@ def field_index_sets(model):
     """Global index sets of the owned dofs: (phi free, Phi, mu free, Dirichlet), phi free and
     mu free node by node in the same order (so A02 and A20 are diagonal matrices)."""
     if model.field_names != ["phi", "Phi", "mu"]:
-        raise UnsupportedSystem("solver.linear = gmres-block supports the fields (phi, Phi, mu) only "
+        raise UnsupportedSystem("the block preconditioners (solver.linear = gmres-*) support the fields (phi, Phi, mu) only "
                                 "(area_constraint none or global, not local)")
     W = model.W
     imap, bs = W.dofmap.index_map, W.dofmap.index_map_bs
@@ -90,11 +101,11 @@ def field_index_sets(model):
     d0, d1, d2 = (np.asarray(d) for d in (d0, d1, d2))
     # the collapsed phi and mu spaces come from identical sub-elements: dof k is one vertex
     if not (d0.size == d2.size and np.array_equal(d0 < n_own, d2 < n_own)):
-        raise UnsupportedSystem("gmres-block: the phi and mu dofs do not pair up vertex by vertex")
+        raise UnsupportedSystem("block preconditioner: the phi and mu dofs do not pair up vertex by vertex")
     own = d0 < n_own
     p0, p2 = d0[own], d2[own]
     if not np.array_equal(bc[p0], bc[p2]) or np.any(bc[d1[d1 < n_own]]):
-        raise UnsupportedSystem("gmres-block needs the Dirichlet conditions on phi and mu at the "
+        raise UnsupportedSystem("the block preconditioners need the Dirichlet conditions on phi and mu at the "
                                 "same vertices and none on Phi")
     free = ~bc[p0]
     comm = model.mesh.comm
@@ -119,24 +130,27 @@ class BlockSchurPC:
 
     # -- set-up: whenever J changed ----------------------------------------------------
     def setUp(self, pc):
+        a0, dt_mob = self._extract_blocks(pc)
+        self.r, self.scale = schur_factors(2.0 * dt_mob, self.model.eps, self.c, a0)
+        if self.r is not None:
+            self._build_factors(self.blocks["A22"], 1.0 / dt_mob, (pc.getOptionsPrefix() or "") + AMG_PREFIX)
+        self.setups += 1
+
+    def _extract_blocks(self, pc):
+        """The blocks of J (reusing last set-up's matrices) and the diagonals; returns (a0, dt Mob)."""
         _, P = pc.getOperators()
         i0, i1, i2, _ = self.sets
         names = [("A00", i0, i0), ("A01", i0, i1), ("A02", i0, i2), ("A10", i1, i0),
                  ("A11", i1, i1), ("A20", i2, i0), ("A22", i2, i2)]
         old = self.blocks or {}
         self.blocks = {k: P.createSubMatrix(r, c, submat=old.get(k)) for k, r, c in names}
-        B = self.blocks
         if self.setups == 0:  # the structure the elimination relies on (checked once)
             self._check_structure(P)
-        self.d11 = B["A11"].getDiagonal()      # -2 M (all vertices)
-        self.m02 = B["A02"].getDiagonal()      # M (free vertices), the pivot of the mu elimination
+        self.d11 = self.blocks["A11"].getDiagonal()  # -2 M (all vertices)
+        self.m02 = self.blocks["A02"].getDiagonal()  # M (free vertices), the pivot of the mu elimination
         m = self.model
         a0 = float(m.bdf[0].value) if m.bdf is not None else 1.0
-        dt_mob = float(m.dt.value) * float(m.mobility.value)
-        self.r, self.scale = schur_factors(2.0 * dt_mob, m.eps, self.c, a0)
-        if self.r is not None:
-            self._build_factors(B["A22"], 1.0 / dt_mob, (pc.getOptionsPrefix() or "") + AMG_PREFIX)
-        self.setups += 1
+        return a0, float(m.dt.value) * float(m.mobility.value)
 
     def _check_structure(self, P):
         i0, i1, i2, _ = self.sets
@@ -145,13 +159,13 @@ class BlockSchurPC:
             off = B[name].copy()
             off.setDiagonal(off.getDiagonal() * 0.0)
             if off.norm() > 1e-12 * max(B[name].norm(), 1e-300):
-                raise UnsupportedSystem(f"gmres-block: block {name} is not diagonal "
+                raise UnsupportedSystem(f"block preconditioner: block {name} is not diagonal "
                                         "(needs P1 with mass lumping: model.degree = 1)")
             off.destroy()
         for r, c in ((i1, i2), (i2, i1)):
             Z = P.createSubMatrix(r, c)
             if Z.norm() > 0.0:
-                raise UnsupportedSystem("gmres-block: the Phi-mu coupling is not zero")
+                raise UnsupportedSystem("block preconditioner: the Phi-mu coupling is not zero")
             Z.destroy()
 
     def _build_factors(self, A22, k_scale, prefix):
@@ -230,9 +244,95 @@ class BlockSchurPC:
                            f"S_P factors r = {self.r}, scale = {self.scale}\n")
 
 
-def attach(ksp, model):
-    """Make ``ksp``'s preconditioner the block PC of ``model``; returns the context."""
-    ctx = BlockSchurPC(model)
+class FPrimeSchurPC(BlockSchurPC):
+    r"""The same elimination with a Schur model that keeps f'(phi) and D, rebuilt with J.
+
+    With B = L M^-1 L + D (the fourth-order block, taken from J: B = -(A00 - A01 A11^-1 A10) / 2),
+    S = a0 M + tau K M^-1 B, and the model is the two-factor product
+
+        S_F = tau (K + r M) M^-1 (B + s^2 M),   r = 1 / (c eps^2),   s^2 = c a0 eps^2 / tau,
+
+    (the cross terms of (L + i s M) M^-1 (L - i s M) cancel: no commuting assumption), so with
+    tau r s^2 = a0 the a0 M of S becomes a0 (c eps^2 K + B / (c eps^2)): of the size of a0 M on
+    the bulk's smooth modes (B ~ f'^2 M = 4 M) and on the membrane's soft modes (B ~ 0 there, but
+    eps^2 K ~ M across the interface), and small against tau K M^-1 B on the rest.  The frozen
+    S_P has no B, so it cannot be small on the soft modes (L ~ 0 there, f' ~ -1); S_F is,
+    because B keeps f'(phi) and D exactly.
+
+    S_F^-1 = (1/tau) (B + s^2 M)^-1 M (K + r M)^-1: one AMG V-cycle on the SPD K + r M (options
+    ``blockpc_``) and a solve with B + s^2 M (options ``blockpc_g_``; MUMPS LU by default: AMG
+    on this fourth-order operator with the membrane's near-null space needs 50-300 inner
+    iterations at dt >= 1e4, results/scaling/README.md).
+    """
+
+    def __init__(self, model, c=FPRIME_SHIFT):
+        super().__init__(model, c=c)
+        self.G = None
+
+    def setUp(self, pc):
+        a0, dt_mob = self._extract_blocks(pc)
+        self.tau = 2.0 * dt_mob
+        self.r, self.scale = None, a0  # dt = 0: S = a0 M exactly (schur_solve)
+        if self.tau > 0.0:
+            eps, prefix = self.model.eps, pc.getOptionsPrefix() or ""
+            self.r, self.scale = [1.0 / (self.c * eps ** 2)], self.tau
+            self._build_factors(self.blocks["A22"], 1.0 / dt_mob, prefix + AMG_PREFIX)
+            self._build_g(self.c * a0 * eps ** 2 / self.tau, prefix + G_PREFIX)
+        self.setups += 1
+
+    def _build_g(self, s2, prefix):
+        """G = B + s^2 M = (A01 A11^-1 A10 - A00) / 2 + s^2 M, and its solver."""
+        B = self.blocks
+        inv11 = self.d11.copy()
+        inv11.reciprocal()
+        T = B["A10"].copy()
+        T.diagonalScale(L=inv11)
+        G = B["A01"].matMult(T)
+        G.axpy(-1.0, B["A00"], structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+        G.scale(0.5)
+        G.setDiagonal(self.m02 * s2, addv=PETSc.InsertMode.ADD_VALUES)
+        T.destroy()
+        if self.G is None:
+            ksp = PETSc.KSP().create(G.getComm())
+            ksp.setOptionsPrefix(prefix)
+            ksp.setType("preonly")
+            ksp.getPC().setType("lu")
+            ksp.getPC().setFactorSolverType("mumps")
+            ksp.setFromOptions()
+            self.g_ksp, self.g_its = ksp, 0
+        else:
+            self.G.destroy()
+        self.G = G
+        self.g_ksp.setOperators(G)
+        self.g_ksp.setUp()
+
+    def schur_solve(self, rhs):
+        """S_F^-1 rhs = (1/tau) G^-1 M (K + r M)^-1 rhs."""
+        if self.y0 is None:
+            self.y0, self.v0 = rhs.duplicate(), rhs.duplicate()
+        y, v = self.y0, self.v0
+        if self.r is None:
+            y.pointwiseDivide(rhs, self.m02)
+        else:
+            self.factors[0][1].solve(rhs, v)
+            v.pointwiseMult(v, self.m02)
+            self.g_ksp.solve(v, y)
+            self.g_its += self.g_ksp.getIterationNumber()
+        y.scale(1.0 / self.scale)
+        return y
+
+    def view(self, pc, viewer):
+        viewer.printfASCII(f"f'-Schur block PC (phi | Phi, mu eliminated), c = {self.c}, "
+                           f"tau = {self.tau}\n")
+
+
+PRECONDITIONERS = {"gmres-block": BlockSchurPC, "gmres-fprime": FPrimeSchurPC}
+PETSC_DEFAULTS = {"gmres-block": DEFAULT_PETSC, "gmres-fprime": FPRIME_PETSC}
+
+
+def attach(ksp, model, linear="gmres-block"):
+    """Make ``ksp``'s preconditioner the block PC ``linear`` of ``model``; returns the context."""
+    ctx = PRECONDITIONERS[linear](model)
     pc = ksp.getPC()
     pc.setType("python")
     pc.setPythonContext(ctx)

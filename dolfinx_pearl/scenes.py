@@ -134,9 +134,12 @@ PDE_SCHEMA = {
                                  "rebuild a reused J when ||F|| falls by less than this factor"),
         "reuse_dt_ratio": Key(1.0, float, (lambda v: v >= 1, "must be >= 1"),
                               "jacobian_reuse=dt: a J built at dt_J serves dt in [dt_J/r, r dt_J] (1: equal dt only)"),
-        "linear": Key("lu", str, choices=["lu", "gmres-block"],
-                      doc="Newton's linear solver: MUMPS LU, or GMRES with the block preconditioner "
-                          "of block_pc.py (AMG inner solves; fields phi, Phi, mu with P1)"),
+        "linear": Key("lu", str, choices=["lu", "gmres-block", "gmres-fprime"],
+                      doc="Newton's linear solver: MUMPS LU; GMRES with the block preconditioner "
+                          "of block_pc.py whose phi Schur model freezes f' (gmres-block: three AMG "
+                          "V-cycles, dt <~ 10-100 only) or keeps f'(phi) (gmres-fprime: one AMG "
+                          "V-cycle and one MUMPS LU of the fourth-order phi block, options "
+                          "blockpc_g_; fields phi, Phi, mu with P1)"),
         "petsc": Key({}, dict, doc="PETSc options without the leading '-' (values: strings, numbers, "
                                    "true/false)"),
     },
@@ -388,8 +391,8 @@ def _check_pde(p):
                          f"(known: {', '.join(sorted(OUTPUT_FIELDS))})")
     if "sigma" in fields and m.area_constraint != "local":
         raise SceneError("output.fields: 'sigma' is a field only with model.area_constraint=local")
-    if p.solver.linear == "gmres-block" and (m.area_constraint == "local" or m.degree != 1):
-        raise SceneError("solver.linear=gmres-block needs model.degree=1 and model.area_constraint "
+    if p.solver.linear != "lu" and (m.area_constraint == "local" or m.degree != 1):
+        raise SceneError(f"solver.linear={p.solver.linear} needs model.degree=1 and model.area_constraint "
                          "none or global (not local)")
     if "rho" in fields and m.density == "uniform":
         raise SceneError("output.fields: 'rho' is a field only with model.density=tip")

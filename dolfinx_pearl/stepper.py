@@ -38,7 +38,7 @@ DEFAULT_PETSC = {
 
 def default_petsc(solver_params):
     """The shipped PETSc options of the scene's linear solver."""
-    return DEFAULT_PETSC if solver_params.linear == "lu" else block_pc.DEFAULT_PETSC
+    return DEFAULT_PETSC if solver_params.linear == "lu" else block_pc.PETSC_DEFAULTS[solver_params.linear]
 
 
 class FEMProblem:
@@ -211,10 +211,10 @@ class NewtonSolver:
                                 stol=0.0, max_it=solver_params.max_it)
         problem.attach(self.snes)
         self.snes.setFromOptions()
-        self.block_pc = None  # gmres-block: the preconditioner acts on J (the inner solve if bordered)
-        if linear == "gmres-block":
+        self.block_pc = None  # gmres-*: the preconditioner acts on J (the inner solve if bordered)
+        if linear != "lu":
             ksp = problem.inner_ksp if isinstance(problem, BorderedProblem) else self.snes.getKSP()
-            self.block_pc = block_pc.attach(ksp, problem.model)
+            self.block_pc = block_pc.attach(ksp, problem.model, linear)
 
     def solve(self):
         """Returns (converged, newton iterations, linear iterations, final residual norm)."""
