@@ -292,18 +292,20 @@ class FPrimeSchurPC(BlockSchurPC):
         G.scale(0.5)
         G.setDiagonal(self.m02 * s2, addv=PETSc.InsertMode.ADD_VALUES)
         T.destroy()
+        G.setOption(PETSc.Mat.Option.SYMMETRIC, True)  # L M^-1 L, D and sigma a'' all are
         if self.G is None:
             ksp = PETSc.KSP().create(G.getComm())
             ksp.setOptionsPrefix(prefix)
             ksp.setType("preonly")
-            ksp.getPC().setType("lu")
+            ksp.getPC().setType("cholesky")  # MUMPS LDL^T: G may be indefinite (D)
             ksp.getPC().setFactorSolverType("mumps")
             ksp.setFromOptions()
-            self.g_ksp, self.g_its = ksp, 0
-        else:
-            self.G.destroy()
-        self.G = G
-        self.g_ksp.setOperators(G)
+            self.G, self.g_ksp, self.g_its = G, ksp, 0
+        else:  # into the same matrix: MUMPS keeps its symbolic factorisation
+            self.G.zeroEntries()
+            self.G.axpy(1.0, G, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+            G.destroy()
+        self.g_ksp.setOperators(self.G)
         self.g_ksp.setUp()
 
     def schur_solve(self, rhs):

@@ -1,21 +1,26 @@
-"""Krylov iterations per linear solve of solver.linear = "gmres-fprime" over whole short runs,
-against the mesh size h and the time step dt, and the time per step against MUMPS LU on the
-default scene's mesh (issue 15, section 1).
+"""Krylov iterations per linear solve of solver.linear = "gmres-fprime" over whole runs, against
+the mesh size h and the time step dt, and the time per step against MUMPS LU on the default
+scene's mesh (issue 15, section 1).
 
-* grid: the small capped tube of results/iterative (small-tube.toml, reservoir base), h = eps,
-  eps/2, eps/4, fixed dt = 1 ... 1e5, STEPS steps each (after the scene's own profile
-  relaxation, whose solves count too), serial.  Every linear solve's iteration count is read
-  from PETSc's -ksp_converged_reason lines of the run (the outer GMRES; the initial dt = 0
-  solve included).
-* default: tip-pearling as shipped (h = eps/2) with lu and with gmres-fprime, the first
-  DEFAULT_STEPS steps, serial, one run after the other: wall time per step, Newton and
-  Krylov iterations, the energies of the two runs step by step.
+* grid: the small capped tube of results/iterative (small-tube.toml, reservoir base) at h = eps,
+  eps/2, eps/4, one whole run each with the shipped adaptive stepper (dt from 1, x1.5 per easy
+  step, up to dt_max = 1e5) to t = T_END, serial.  (Fixed dt >= 1e3 is no test of the linear
+  solver on this scene: Newton itself fails there from the initial state, also with LU,
+  results/stability/, and the stepper halves dt.)  Every linear solve's iteration count comes
+  from PETSc's -ksp_converged_reason lines; each is attributed to the step (or rejected
+  attempt) whose progress line follows it, so to its dt; the initial state and the profile
+  relaxation are a bin of their own ("relax").
+* default: tip-pearling as shipped (h = eps/2) with lu and with gmres-fprime to t = DEFAULT_T,
+  serial, one run after the other: wall time per step, Newton and Krylov iterations, the
+  energies of the two runs step by step.
 
-Writes scaling.csv, default_scene.csv and scaling.png next to this file (run folders under
-runs/, not committed).  Usage: python scaling.py [--dry-run] [--only grid|default] [--plot]
+Writes scaling.csv (one row per h and dt decade), default_scene.csv and scaling.png next to
+this file (run folders under runs/, not committed).
+Usage: python scaling.py [--dry-run] [--only grid|default] [--plot]
 """
 import argparse
 import csv
+import math
 import pathlib
 import re
 import statistics
@@ -26,53 +31,71 @@ HERE = pathlib.Path(__file__).resolve().parent
 RUNS = HERE / "runs"
 SMALL_TUBE = HERE.parent / "iterative" / "small-tube.toml"
 HS = [1.0, 0.5, 0.25]
-DTS = [1.0, 10.0, 1e2, 1e3, 1e4, 1e5]
-STEPS = 4
-DEFAULT_STEPS = 20
-QUIET = {"output.pearls": False, "checkpoint.every": 0, "output.progress": False}
+T_END = 1e6
+DEFAULT_T = 3e5
+QUIET = {"output.pearls": False, "checkpoint.every": 0}
 SOLVE = re.compile(r"Linear (\S+) solve (converged|did not converge|diverged) due to (\S+) iterations (\d+)")
+STEP = re.compile(r"^step +\d+ +(?:t=\S+ +dt=(\S+)|rejected at dt=([^ ]+) )")
 
 
-def krylov_counts(stdout):
-    """(iterations, converged) of every outer linear solve in a run's output (the bordered
-    system's exact outer solve, prefix ..._bordered_, is not a Krylov solve and is left out)."""
-    return [(int(m[4]), m[2] == "converged") for m in SOLVE.finditer(stdout)
-            if "bordered" not in m[1]]
+def solves_by_dt(stdout):
+    """[(dt or None for the relaxation, iterations, converged, rejected)] of every outer linear
+    solve in a run's output (the bordered system's exact outer solve is left out)."""
+    out, pending = [], []
+    for line in stdout.splitlines():
+        m = SOLVE.search(line)
+        if m and "bordered" not in m[1]:
+            pending.append((int(m[4]), m[2] == "converged"))
+            continue
+        if line.startswith("initial profile relaxed"):
+            out += [(None, its, ok, False) for its, ok in pending]
+            pending = []
+        step = STEP.match(line)
+        if step:
+            dt = float(step[1] or step[2])
+            out += [(dt, its, ok, step[2] is not None) for its, ok in pending]
+            pending = []
+    return out
 
 
 def grid_runs():
-    return [study.Run(f"h{h:g}-dt{dt:g}", str(SMALL_TUBE),
-                      {"mesh.h": h, "time.dt": dt, "time.dt_max": dt, "time.t_end": STEPS * dt,
-                       "time.adaptive": "fixed", "solver.linear": "gmres-fprime", **QUIET},
-                      RUNS / f"h{h:g}-dt{dt:g}", options=("-ksp_converged_reason",))
-            for h in HS for dt in DTS]
+    return [study.Run(f"h{h:g}", str(SMALL_TUBE),
+                      {"mesh.h": h, "time.t_end": T_END, "solver.linear": "gmres-fprime", **QUIET},
+                      RUNS / f"h{h:g}", options=("-ksp_converged_reason",)) for h in HS]
 
 
 def default_runs():
     return [study.Run(f"default-{linear}", "tip-pearling",
-                      {"solver.linear": linear, "time.max_steps": DEFAULT_STEPS, **QUIET},
+                      {"solver.linear": linear, "time.t_end": DEFAULT_T, **QUIET},
                       RUNS / f"default-{linear}", options=("-ksp_converged_reason",))
             for linear in ("lu", "gmres-fprime")]
 
 
-def run_row(done):
-    s, counts = done.summary or {}, krylov_counts(done.stdout)
-    its = [n for n, _ in counts]
-    return dict(name=done.run.name, status=s.get("status", f"exit {done.returncode}"),
-                unknowns=s.get("unknowns_total", ""), steps=s.get("steps", ""), t=s.get("t", ""),
-                rejected_steps=s.get("rejected_steps", ""), linear_solves=len(its),
-                its_mean=round(statistics.mean(its), 2) if its else "",
+def its_stats(solves):
+    its = [n for _, n, _, _ in solves]
+    return dict(linear_solves=len(its), its_mean=round(statistics.mean(its), 2) if its else "",
                 its_median=statistics.median(its) if its else "", its_max=max(its, default=""),
-                not_converged=sum(not ok for _, ok in counts), wall_s=s.get("wall_s", ""),
-                pc_setup_s=s.get("timing", {}).get("seconds", {}).get("pc_setup", ""),
-                ksp_solve_s=s.get("timing", {}).get("seconds", {}).get("ksp_solve", ""))
+                not_converged=sum(not ok for _, _, ok, _ in solves),
+                in_rejected_attempts=sum(rej for _, _, _, rej in solves))
+
+
+def decade(dt):
+    return "relax" if dt is None else f"{10 ** math.floor(math.log10(dt) + 1e-9):g}"
 
 
 def grid():
     rows = []
-    for done, (h, dt) in zip(study.run_all(grid_runs(), ok=None), [(h, dt) for h in HS for dt in DTS]):
-        rows.append(dict(h=h, dt=dt, **run_row(done)))
-        print(rows[-1], flush=True)
+    for done, h in zip(study.run_all(grid_runs(), ok=None), HS):
+        s, solves = done.summary or {}, solves_by_dt(done.stdout)
+        common = dict(h=h, unknowns=s.get("unknowns_total", ""), status=s.get("status", ""),
+                      steps=s.get("steps", ""), rejected_steps=s.get("rejected_steps", ""),
+                      t=s.get("t", ""), wall_s=s.get("wall_s", ""))
+        bins = ["relax"] + [f"{10.0 ** k:g}" for k in range(-3, 6)]
+        for b in bins + ["all"]:
+            sel = [x for x in solves if b == "all" or decade(x[0]) == b]
+            if sel:
+                rows.append(dict(common, dt_decade=b, **its_stats(sel)))
+                print(rows[-1], flush=True)
     study.write_csv(HERE / "scaling.csv", rows)
 
 
@@ -92,7 +115,13 @@ def default():
         same = min(len(h), len(lu))
         energy_diff = max(abs(float(a["energy_helfrich"]) / float(b["energy_helfrich"]) - 1)
                           for a, b in zip(h[:same], lu[:same]))
-        row = run_row(d)
+        sm = d.summary or {}
+        row = dict(name=d.run.name, status=sm.get("status", f"exit {d.returncode}"),
+                   unknowns=sm.get("unknowns_total", ""), steps=sm.get("steps", ""), t=sm.get("t", ""),
+                   rejected_steps=sm.get("rejected_steps", ""), **its_stats(solves_by_dt(d.stdout)),
+                   wall_s=sm.get("wall_s", ""),
+                   pc_setup_s=sm.get("timing", {}).get("seconds", {}).get("pc_setup", ""),
+                   ksp_solve_s=sm.get("timing", {}).get("seconds", {}).get("ksp_solve", ""))
         row.update(newton_its=sum(int(r["newton_its"]) for r in steps),
                    s_per_step=round(row["wall_s"] / max(row["steps"], 1), 3) if row["wall_s"] != "" else "",
                    final_energy=h[-1]["energy_helfrich"], max_rel_energy_diff_vs_lu=energy_diff,
@@ -103,31 +132,37 @@ def default():
 
 
 def plot():
+    """Mean and largest iterations per solve against the dt decade (one line per h) and the
+    mean against h (one line per decade)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     with open(HERE / "scaling.csv") as f:
-        rows = list(csv.DictReader(f))
+        rows = [r for r in csv.DictReader(f) if r["dt_decade"] not in ("relax", "all")]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for h in HS:
-        sel = [r for r in rows if float(r["h"]) == h and r["its_mean"]]
-        dt = [float(r["dt"]) for r in sel]
-        axes[0].semilogx(dt, [float(r["its_mean"]) for r in sel], "o-",
-                         label=f"h = {h:g} eps ({sel[0]['unknowns'] if sel else '?'} unknowns), mean")
-        axes[0].semilogx(dt, [float(r["its_max"]) for r in sel], "v:", color=axes[0].lines[-1].get_color(),
-                         label=f"h = {h:g} eps, max")
-    axes[0].set(xlabel="dt (fixed)", ylabel="GMRES iterations per linear solve (rtol 1e-8)",
-                title="gmres-fprime over whole runs vs dt", ylim=(0, None))
-    for dt in DTS:
-        sel = [r for r in rows if float(r["dt"]) == dt and r["its_mean"]]
+        sel = sorted((r for r in rows if float(r["h"]) == h), key=lambda r: float(r["dt_decade"]))
+        if not sel:
+            continue
+        dt = [float(r["dt_decade"]) for r in sel]
+        line, = axes[0].semilogx(dt, [float(r["its_mean"]) for r in sel], "o-",
+                                 label=f"h = {h:g} eps ({sel[0]['unknowns']} unknowns): mean")
+        axes[0].semilogx(dt, [float(r["its_max"]) for r in sel], "v:", color=line.get_color(),
+                         label=f"h = {h:g} eps: largest")
+    axes[0].set(xlabel="dt decade of the step (adaptive dt, whole runs to t = 1e6)",
+                ylabel="GMRES iterations per linear solve (rtol 1e-8)", yscale="log",
+                title="gmres-fprime on the small tube, vs dt")
+    decades = sorted({r["dt_decade"] for r in rows}, key=float)
+    for d in decades:
+        sel = sorted((r for r in rows if r["dt_decade"] == d), key=lambda r: -float(r["h"]))
         axes[1].semilogx([float(r["h"]) for r in sel], [float(r["its_mean"]) for r in sel], "o-",
-                         label=f"dt = {dt:g}")
+                         label=f"dt in [{d}, {float(d) * 10:g})")
     axes[1].set_xticks(HS)
     axes[1].set_xticklabels([f"{h:g}" for h in HS])
     axes[1].minorticks_off()
     axes[1].invert_xaxis()
     axes[1].set(xlabel="h / eps", ylabel="mean GMRES iterations per linear solve",
-                title="vs mesh size", ylim=(0, None))
+                title="vs mesh size", ylim=(0, 60))
     for ax in axes:
         ax.axhline(30, color="k", lw=0.5)
         ax.legend(fontsize=7)
