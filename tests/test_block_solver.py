@@ -83,6 +83,12 @@ def krylov_iterations(scene_file, h, linear, dts):
         problem.A.mult(x, r)
         r.axpy(-1.0, problem.b)
         out[dt] = (ksp.getIterationNumber(), r.norm() / problem.b.norm())
+    pc, prefix = sim.initial_solver.block_pc, sim.initial_solver.options.prefix
+    # the inner solvers read their options under the solver's own prefix
+    assert all(k.getOptionsPrefix() == prefix + "blockpc_" for _, k in pc.factors)
+    if linear == "gmres-fprime":
+        assert pc.g_ksp.getOptionsPrefix() == prefix + "blockpc_g_"
+        assert pc.g_ksp.getPC().getFactorSolverType() == "mumps"
     return out
 
 
