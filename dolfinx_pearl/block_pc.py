@@ -2,8 +2,9 @@ r"""Iterative linear solvers for the Newton matrix: GMRES with a block precondit
 ``solver.linear = "gmres-block"`` (BlockSchurPC): the Schur model freezes f', its only inner
 solves are AMG V-cycles on (K + r M)-type operators; converges for dt <~ 10-100 only.
 ``solver.linear = "gmres-fprime"`` (FPrimeSchurPC, below): the Schur model keeps f'(phi); one
-AMG V-cycle and one solve with the fourth-order phi block per application; 22-24 iterations
-at every h and dt measured (results/scaling/).
+AMG V-cycle and one MUMPS solve with the fourth-order phi block per application; over whole
+runs a mean of 21-30 GMRES iterations per solve at h = eps ... eps/4, dt = 1 ... 1e5
+(results/scaling/).
 
 The Newton matrix (rows = test functions, columns = unknowns, fields phi, Phi, mu; P1,
 mass-lumped, so M is diagonal; K the stiffness; both carry the 2 pi r weight):
@@ -64,7 +65,7 @@ FPRIME_PETSC = {**DEFAULT_PETSC, "ksp_type": "fgmres"}
 # the small tube with exact factor solves (c = 0.5, 1, 2, 4, 8): 78, 58, 42, 31, 24 GMRES
 # iterations at dt = 1e5 and 25, 20, 17, 17, 21 at dt = 1 (results/scaling/README.md).
 FPRIME_SHIFT = 8.0
-G_PREFIX = "blockpc_g_"   # the fourth-order factor's solver (MUMPS LU unless the options say)
+G_PREFIX = "blockpc_g_"   # the fourth-order factor's solver (MUMPS LDL^T unless the options say)
 
 
 class UnsupportedSystem(ValueError):
@@ -87,8 +88,8 @@ def field_index_sets(model):
     """Global index sets of the owned dofs: (phi free, Phi, mu free, Dirichlet), phi free and
     mu free node by node in the same order (so A02 and A20 are diagonal matrices)."""
     if model.field_names != ["phi", "Phi", "mu"]:
-        raise UnsupportedSystem("the block preconditioners (solver.linear = gmres-*) support the fields (phi, Phi, mu) only "
-                                "(area_constraint none or global, not local)")
+        raise UnsupportedSystem("the block preconditioners (solver.linear = gmres-*) support the "
+                                "fields (phi, Phi, mu) only (area_constraint none or global, not local)")
     W = model.W
     imap, bs = W.dofmap.index_map, W.dofmap.index_map_bs
     n_own = imap.size_local * bs
@@ -105,8 +106,8 @@ def field_index_sets(model):
     own = d0 < n_own
     p0, p2 = d0[own], d2[own]
     if not np.array_equal(bc[p0], bc[p2]) or np.any(bc[d1[d1 < n_own]]):
-        raise UnsupportedSystem("the block preconditioners need the Dirichlet conditions on phi and mu at the "
-                                "same vertices and none on Phi")
+        raise UnsupportedSystem("the block preconditioners need the Dirichlet conditions on phi and "
+                                "mu at the same vertices and none on Phi")
     free = ~bc[p0]
     comm = model.mesh.comm
 
@@ -260,7 +261,7 @@ class FPrimeSchurPC(BlockSchurPC):
     because B keeps f'(phi) and D exactly.
 
     S_F^-1 = (1/tau) (B + s^2 M)^-1 M (K + r M)^-1: one AMG V-cycle on the SPD K + r M (options
-    ``blockpc_``) and a solve with B + s^2 M (options ``blockpc_g_``; MUMPS LU by default: AMG
+    ``blockpc_``) and a solve with B + s^2 M (options ``blockpc_g_``; MUMPS LDL^T by default: AMG
     on this fourth-order operator with the membrane's near-null space needs 50-300 inner
     iterations at dt >= 1e4, results/scaling/README.md).
     """
