@@ -3,8 +3,8 @@ r"""Iterative linear solvers for the Newton matrix: GMRES with a block precondit
 solves are AMG V-cycles on (K + r M)-type operators; converges for dt <~ 10-100 only.
 ``solver.linear = "gmres-fprime"`` (FPrimeSchurPC, below): the Schur model keeps f'(phi); one
 AMG V-cycle and one MUMPS solve with the fourth-order phi block per application; over whole
-runs a mean of 21-30 GMRES iterations per solve at h = eps ... eps/4, dt = 1 ... 1e5
-(results/scaling/).
+runs of the small tube a mean of 21-30 GMRES iterations per solve at h = eps ... eps/4 and
+dt = 1 ... 1e5; on the default scene ~150 at dt >= 1e4 (results/scaling/).
 
 The Newton matrix (rows = test functions, columns = unknowns, fields phi, Phi, mu; P1,
 mass-lumped, so M is diagonal; K the stiffness; both carry the 2 pi r weight):

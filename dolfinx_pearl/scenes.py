@@ -139,7 +139,8 @@ PDE_SCHEMA = {
                           "of block_pc.py whose phi Schur model freezes f' (gmres-block: three AMG "
                           "V-cycles, dt <~ 10-100 only) or keeps f'(phi) (gmres-fprime: one AMG "
                           "V-cycle and one MUMPS LDL^T of the fourth-order phi block, options "
-                          "blockpc_g_; fields phi, Phi, mu with P1)"),
+                          "blockpc_g_; counts grow at dt >= 1e4 on the default scene; fields phi, "
+                          "Phi, mu with P1)"),
         "petsc": Key({}, dict, doc="PETSc options without the leading '-' (values: strings, numbers, "
                                    "true/false)"),
     },
