@@ -1,9 +1,11 @@
-"""One run: build what the scene needs, step, write, report.
+"""One run: the scene's simulation (simulation.py) and its observers (observers.py) in a run
+folder, under the guard (guard.py).  ``_run`` is the whole story on one screen; a restart builds
+the same simulation and then loads its state (``load_checkpoint``), nothing else differs.
 
-Data flow: scene (scenes.Scene) -> domain (gmsh -> dolfinx mesh) -> model (UFL forms) -> stepper
-(SNES) -> outputs.  Everything is collective; printing and small files are rank 0's.
+Everything is collective; printing and small files are rank 0's.
 """
 import dataclasses
+import functools
 import logging
 import os
 import pathlib
@@ -11,69 +13,13 @@ import resource
 import sys
 import time
 
-import numpy as np
 from mpi4py import MPI
 
 # domain imports gmsh, which (4.8) resets SIGINT at import: here, before the guard's handlers
 from . import (checkpoint, compat, domain, energetics_run, fieldio, guard, locks, output,  # noqa: F401
                petsc_check, plots, resume, runio, sentinel, stepper as S)
+from .observers import Baseline, FieldSeries, HistoryFile, Pearls, build as build_observers, log
 from .simulation import Simulation
-from .pearls import PearlTracker
-
-
-def log(comm, msg, file=None):
-    if comm.rank == 0:
-        print(msg, file=file or sys.stdout, flush=True)
-
-
-def relax_profile(model, solver, p, log, stop=None):
-    """Let the sampled tanh profile settle into the mesh's own equilibrium profile.
-
-    A tanh sampled at the nodes is not a discrete equilibrium: its discrete Phi is O((h/eps)^2)
-    across the whole membrane, a spurious energy proportional to the area that swamps the
-    bending energy as eps/R falls (results/oracles/).  The model's own dynamics removes it on
-    the interface time scale eps^2/M, while the shape moves on the far slower scale R^6/(M eps^4),
-    so a few eps^2/M of backward Euler (no constraint, volume exactly conserved) give the
-    initial state; the run's clock starts after it.
-    """
-    tau = p.model.eps ** 2 / p.model.mobility
-    duration = p.initial.relax * tau
-    if duration <= 0:
-        return
-    # backward Euler with Newton-count steps: only the end state matters, not its time accuracy
-    tp = dataclasses.replace(p.time, t_end=duration, dt=0.01 * tau, dt_min=1e-4 * tau, dt_max=tau,
-                             output_times=(), max_steps=0, scheme="be", adaptive="newton")
-    relaxer = S.TimeStepper(model, solver, tp, area_target=model.assemble(model.area_form))
-    if stop is not None:  # a guard.StopFlag: a signal ends the relaxation at a step boundary
-        stop.watch(relaxer)
-    guard.test_pause("relaxing")
-    e0 = model.helfrich_energy()
-    try:
-        relaxer.run(lambda info: None)
-    except S.StepFailed as e:
-        raise S.StepFailed(f"relaxing the initial profile failed ({e}); initial.relax = 0 "
-                           "starts from the sampled profile") from None
-    if relaxer.stopped:
-        return
-    log(f"initial profile relaxed for {duration:.3g} ({relaxer.step} steps): "
-        f"E {e0:.6g} -> {model.helfrich_energy():.6g}")
-
-
-def stored_frames_before(run_dir, t):
-    """The phi frames of fields.xdmf before time t (none if phi is not stored)."""
-    try:
-        output = runio.RunOutput(run_dir)
-        steps = [s for s in output.steps("phi") if s.t < t * (1 - 1e-12)]
-    except runio.RunOutputError:
-        return []
-    return (output.read(s) for s in steps)
-
-
-def membrane_dissolved(model):
-    """True when the inside phase is gone: phi >= 0 everywhere.  With eps C0 close to the mean
-    of phi, the uniform mixture phi = mean has less phase-field energy than any membrane, and
-    the run relaxes into it (results/stability/, high C0): a state with no membrane left."""
-    return model.mesh.comm.allreduce(float(np.min(model.field("phi"))), op=MPI.MIN) >= 0.0
 
 
 def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
@@ -96,159 +42,31 @@ def run(p, out_dir, overwrite=False, comm=MPI.COMM_WORLD, restart=False):
 def _run(p, out_dir, overwrite, comm, restart, run_guard):
     logging.getLogger().setLevel(logging.WARNING)  # ffcx/cffi compile chatter
     wall0 = time.perf_counter()
-    folder_lock = locks.FolderLock(comm, out_dir).acquire()
-    try:
-        if restart:
-            out_dir = pathlib.Path(out_dir)
-            saved = checkpoint.read(comm, out_dir)
-            wall0 -= saved["run"]["wall_s"]  # wall time counts on from the checkpoint
-        else:
-            out_dir = output.prepare_dir(comm, out_dir, overwrite)
-    except (output.OutputError, checkpoint.CheckpointError):
-        folder_lock.abandon()  # refused: leave no lock or folder behind
-        raise
+    out_dir, lock, saved = open_folder(comm, out_dir, overwrite, restart)
     watch = sentinel.start(comm, out_dir)  # writes the status if mpirun or SIGKILL ends us first
-    name = p.scene.name
-    summary = {"status": "running", "scene": name, "ranks": comm.size,
-               "parameters": p.to_dict(), "versions": compat.library_versions()}
-    if restart:
-        summary.update(restarts=saved["run"]["restarts"] + 1, restarted_from_step=saved["stepper"]["step"],
-                       checkpoint_ranks=saved["ranks"])
-
-    run_guard.folder(out_dir, summary, folder_lock, watch)
-
-    def announce():
-        def write():
-            # on a restart too: a changed time.t_end etc. holds for later restarts
-            tmp = out_dir / "scene.toml.tmp"
-            tmp.write_text(p.to_toml())
-            os.replace(tmp, out_dir / "scene.toml")
-            runio.write_json_atomic(out_dir / "summary.json", summary)
-        guard.on_root(comm, "writing summary.json", write)
-        run_guard.announced()
-
+    base, summary = starting_baseline(wall0, saved), starting_summary(p, comm, saved)
+    run_guard.folder(out_dir, summary, lock, watch)
+    announce = functools.partial(write_announcement, p, out_dir, summary, run_guard)
     if not restart:
         announce()
-
     sim = Simulation.from_scene(p, comm, phase=run_guard.phase, profile=True)
-    model = sim.model
-    dofs = model.unknowns_per_field()
-    summary["unknowns"] = dofs
-    summary["unknowns_total"] = sum(v for k, v in dofs.items() if "data" not in k)
-    log(comm, f"{name}: {summary['unknowns_total']} unknowns ({', '.join(f'{k} {v}' for k, v in dofs.items())}) "
-              f"on {comm.size} rank(s); C0 = {p.derived.c0:.6g} "
-              f"(C0 lambda = {p.derived.c0_lambda:.4g}), area constraint: {model.constraint}")
-
-    # tubes: pearls and necks every step (a restart replays the stored frames before its
-    # checkpoint, so the order of appearance covers the whole run at the output's resolution)
-    track = p.output.pearls and p.geometry.shape == "tube"
-    tracker = PearlTracker(model, p.time.t_end) if track else None
-    pearl_columns = output.PEARL_COLUMNS if track else ()
-    if restart:
-        checkpoint.load_fields(comm, saved, model)  # first: it refuses another mesh
-        announce()
-        # drop what was written after the checkpoint; the continued run writes it again
-        t_saved, step_saved = saved["stepper"]["t"], saved["stepper"]["step"]
-        def cut_back():
-            rows = resume.truncate_history(out_dir / "history.csv", step_saved)
-            resume.restore_xdmf(out_dir / "fields.xdmf", saved["files"]["fields.xdmf"])
-            return rows
-        rows = guard.on_root(comm, "cutting the run back to its checkpoint", cut_back)
-        mesh_xpath = fieldio.continue_series(comm, out_dir, sim.mesh)
-        writer = fieldio.FieldWriter(comm, out_dir / "fields.xdmf", model, p.output.fields,
-                                    new_file=False, mesh_xpath=mesh_xpath)
-        history = output.History(comm, out_dir / "history.csv", pearl_columns,
-                                 resume_rows=comm.bcast(rows, root=0))
-        log(comm, f"{name}: continuing from the checkpoint at step {step_saved}, t={t_saved:.6g} "
-                  f"(written on {saved['ranks']} rank(s))")
-        if tracker:  # the record so far from the stored frames, then the restored state
-            if comm.rank == 0:
-                tracker.replay(stored_frames_before(out_dir, t_saved))
-            tracker(t_saved)
-    else:
-        writer = fieldio.FieldWriter(comm, out_dir / "fields.xdmf", model, p.output.fields)
-        history = output.History(comm, out_dir / "history.csv", pearl_columns)
-    policy = checkpoint.Policy(comm, p.checkpoint)
-    status, message = "completed", ""
-    stepper, have_state, crashed = None, False, False
+    report_unknowns(sim, summary)
+    resumed = load_checkpoint(sim, saved, out_dir, announce) if restart else None
+    observers = build_observers(sim, out_dir, base, summary, resumed)
+    status, message, crashed = "completed", "", False
     try:
-        if restart:
-            area0, volume0 = saved["run"]["area0"], saved["run"]["volume0"]
-            have_state = True
-        else:
-            sim.compute_initial_state()
-            have_state = True  # from here on the state is a good one, even if relaxing fails
-            run_guard.phase("relaxing the initial profile")
-            sim.relax(log=lambda m: log(comm, m), stop=run_guard.stop)
-            run_guard.phase("starting the time loop")  # stops here if a signal ended the relaxation
-            area0 = model.assemble(model.area_form)
-            volume0 = model.assemble(model.volume_form)
-        stepper = sim.start_stepping(area_target=area0)
-        if restart:
-            stepper.load_state_dict(saved["stepper"])
-            policy.written(stepper.step)
-
-        def record(info):
-            e = model.helfrich_energy()
-            a = model.assemble(model.area_form)
-            v = model.assemble(model.volume_form)
-            row = dict(info, energy_helfrich=e, area=a, volume=v,
-                       area_drift=(a - area0) / area0, volume_drift=(v - volume0) / volume0,
-                       sigma=float(model.sigma.value) if model.sigma is not None else "",
-                       wall_s=time.perf_counter() - wall0,
-                       rejected_steps=info.get("rejected", 0))
-            if tracker:
-                row.update(tracker(info["t"]))
-            history.append(row)
-            if info["step"] % p.output.every == 0 or info.get("final"):
-                writer.write(info["t"])
-            if info["step"] > 0 and membrane_dissolved(model):
-                raise S.StepFailed(f"the membrane dissolved at t={info['t']:.6g}: no phi < 0 is "
-                                   f"left (E = {e:.4g}, area {row['area_drift']:+.1%}); eps C0 is "
-                                   "too large for the interface (results/stability/)")
-            if p.output.progress and info["step"] > 0:
-                log(comm, f"step {info['step']:5d}  t={info['t']:.5g}  dt={info['dt']:.3g}  "
-                          f"newton={info['newton_its']}  E={e:.6g}  dA/A={row['area_drift']:+.2e}  "
-                          f"dV/V={row['volume_drift']:+.2e}"
-                          + (f"  pearls={row['n_pearls']}" if "n_pearls" in row else ""))
-            return row
-
-        cost = {"checkpoints": 0, "checkpoint_s": 0.0}
-
-        def write_checkpoint():
-            t0 = time.perf_counter()
-            checkpoint.save(comm, out_dir, model, stepper, dict(
-                area0=area0, volume0=volume0, wall_s=time.perf_counter() - wall0,
-                energy_helfrich_initial=summary["energy_helfrich_initial"],
-                restarts=summary.get("restarts", 0)), files=["fields.xdmf"])
-            policy.written(stepper.step)
-            # A restart cannot restore an LU factor: the continued run starts with a fresh
-            # Jacobian, so the uninterrupted one does too after every checkpoint, and both take
-            # the same Newton path (exact restarts; with checkpoint.every = 1 the factor is
-            # reused within a step only -- see README "Long runs").
-            stepper.solver.reuse.invalidate()
-            cost["checkpoints"] += 1
-            cost["checkpoint_s"] += time.perf_counter() - t0
-            summary.update(cost)  # this run's checkpoints (not those before a restart)
-
-        if restart:
-            summary.update(energy_helfrich_initial=saved["run"]["energy_helfrich_initial"],
-                           area_initial=area0, volume_initial=volume0)
-        else:
-            first = record(dict(step=0, t=0.0, dt=0.0, newton_its=0, linear_its=0, snes_fnorm=0.0))
-            summary.update(energy_helfrich_initial=first["energy_helfrich"], area_initial=area0,
-                           volume_initial=volume0)
+        if resumed is None:
+            initial_state(sim, run_guard, observers, base)
+        summary.update(energy_helfrich_initial=base.energy0, area_initial=base.area0,
+                       volume_initial=base.volume0)
+        stepper = sim.start_stepping(area_target=base.area0, state=resumed and resumed.stepper_state)
         run_guard.stop.watch(stepper)
         run_guard.current = "stepping"
-        stepper.run(record, on_progress=lambda m: log(comm, m),
-                    on_boundary=lambda: policy.due(stepper.step) and write_checkpoint())
-        if policy.last_step != stepper.step:
-            write_checkpoint()  # the state a run ends with can always be continued
+        stepper.run(observers.record, on_progress=lambda m: log(comm, m),
+                    on_boundary=observers.on_boundary)
+        observers.on_end()
         run_guard.current = "writing the final outputs"
-        if stepper.stopped:
-            status, message = "interrupted", f"stopped by {run_guard.agreed_signal()} at t={stepper.t:.6g}"
-        elif stepper.t < p.time.t_end * (1 - 1e-12) and p.time.t_end > 0:
-            status, message = "completed", f"stopped at time.max_steps={p.time.max_steps}"
+        status, message = end_status(stepper, run_guard, p.time)
     except S.StepFailed as e:
         status, message = "failed", str(e)
         summary["error"] = message
@@ -256,51 +74,168 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
         crashed = True  # the guard reports it; writing more on the way out could only fail again
         raise
     finally:
-        last = history.rows[-1] if history.rows else None
-        if crashed:
-            pass
-        elif last is not None and last["step"] % p.output.every != 0:
-            writer.write(last["t"])  # the last good state is always in the series
-        elif last is None and have_state:
-            writer.write(0.0)  # failed while relaxing the profile: its last accepted state
-        history.close()
+        observers.close(crashed)
+    final_summary(sim, observers, summary, status, message, base)
+    write_figures_and_summary(sim, observers, summary, out_dir)
+    if watch is not None:
+        watch.close()
+    lock.release()
+    log(comm, f"{p.scene.name}: {status}{' (' + message + ')' if message else ''}; "
+              f"{summary['steps']} steps, t={summary['t']:.6g}, wall {summary['wall_s']:.1f} s -> {out_dir}")
+    return summary
 
+
+def open_folder(comm, out_dir, overwrite, restart):
+    """(folder, its lock, the checkpoint's contents on a restart else None).  A refusal leaves
+    no lock or folder behind."""
+    lock = locks.FolderLock(comm, out_dir).acquire()
+    try:
+        if restart:
+            return pathlib.Path(out_dir), lock, checkpoint.read(comm, out_dir)
+        return output.prepare_dir(comm, out_dir, overwrite), lock, None
+    except (output.OutputError, checkpoint.CheckpointError):
+        lock.abandon()
+        raise
+
+
+def starting_baseline(wall0, saved):
+    """A new run's baseline (its area, volume and energy follow with the initial state), or a
+    restart's from its checkpoint: the wall time counts on from it."""
+    if saved is None:
+        return Baseline(wall0)
+    was = saved["run"]
+    return Baseline(wall0 - was["wall_s"], was["restarts"] + 1, was["area0"], was["volume0"],
+                    was["energy_helfrich_initial"])
+
+
+def starting_summary(p, comm, saved):
+    """summary.json as the run starts (a restart's: with its counts)."""
+    summary = {"status": "running", "scene": p.scene.name, "ranks": comm.size,
+               "parameters": p.to_dict(), "versions": compat.library_versions()}
+    if saved is not None:
+        summary.update(restarts=saved["run"]["restarts"] + 1, restarted_from_step=saved["stepper"]["step"],
+                       checkpoint_ranks=saved["ranks"])
+    return summary
+
+
+def write_announcement(p, out_dir, summary, run_guard):
+    """scene.toml and the running summary.json (on a restart too: a changed time.t_end etc.
+    holds for later restarts); from here on the folder is the run's own."""
+    def write():
+        tmp = out_dir / "scene.toml.tmp"
+        tmp.write_text(p.to_toml())
+        os.replace(tmp, out_dir / "scene.toml")
+        runio.write_json_atomic(out_dir / "summary.json", summary)
+    guard.on_root(run_guard.comm, "writing summary.json", write)
+    run_guard.announced()
+
+
+def report_unknowns(sim, summary):
+    p, model = sim.scene, sim.model
+    dofs = model.unknowns_per_field()
+    summary["unknowns"] = dofs
+    summary["unknowns_total"] = sum(v for k, v in dofs.items() if "data" not in k)
+    log(sim.comm, f"{p.scene.name}: {summary['unknowns_total']} unknowns "
+                  f"({', '.join(f'{k} {v}' for k, v in dofs.items())}) on {sim.comm.size} rank(s); "
+                  f"C0 = {p.derived.c0:.6g} (C0 lambda = {p.derived.c0_lambda:.4g}), "
+                  f"area constraint: {model.constraint}")
+
+
+@dataclasses.dataclass
+class Resumed:
+    """A run continued from its checkpoint: where it stood, and its files cut back to it."""
+    t: float
+    step: int
+    stepper_state: dict  # for TimeStepper.load_state_dict
+    rows: list           # history.csv's rows up to the checkpoint, typed
+    mesh_xpath: str      # the XDMF mesh block the continued steps point at
+
+
+def load_checkpoint(sim, saved, out_dir, announce):
+    """The state of a restart, into the simulation just built: the checkpoint's fields (first:
+    they refuse another mesh, before anything is written), then history.csv and fields.xdmf
+    cut back to the checkpoint -- the continued run writes what came after it again."""
+    comm = sim.comm
+    checkpoint.load_fields(comm, saved, sim.model)
+    announce()
+    t, step = saved["stepper"]["t"], saved["stepper"]["step"]
+
+    def cut_back():
+        rows = resume.truncate_history(out_dir / "history.csv", step)
+        resume.restore_xdmf(out_dir / "fields.xdmf", saved["files"]["fields.xdmf"])
+        return rows
+    rows = comm.bcast(guard.on_root(comm, "cutting the run back to its checkpoint", cut_back), root=0)
+    mesh_xpath = fieldio.continue_series(comm, out_dir, sim.mesh)
+    log(comm, f"{sim.scene.scene.name}: continuing from the checkpoint at step {step}, t={t:.6g} "
+              f"(written on {saved['ranks']} rank(s))")
+    return Resumed(t, step, saved["stepper"], rows, mesh_xpath)
+
+
+def initial_state(sim, run_guard, observers, base):
+    """A new run's state at t = 0: Phi and mu of the initial phi, the relaxed profile, the
+    baseline's area and volume, the step-0 row."""
+    model = sim.model
+    sim.compute_initial_state()
+    observers.of(FieldSeries).have_state(0.0)  # a good state from here on, even if relaxing fails
+    run_guard.phase("relaxing the initial profile")
+    sim.relax(log=lambda m: log(sim.comm, m), stop=run_guard.stop)
+    run_guard.phase("starting the time loop")  # stops here if a signal ended the relaxation
+    base.area0 = model.assemble(model.area_form)
+    base.volume0 = model.assemble(model.volume_form)
+    first = observers.record(dict(step=0, t=0.0, dt=0.0, newton_its=0, linear_its=0, snes_fnorm=0.0))
+    base.energy0 = first["energy_helfrich"]
+
+
+def end_status(stepper, run_guard, time_params):
+    """(status, message) of a loop that ended without a failure."""
+    if stepper.stopped:
+        return "interrupted", f"stopped by {run_guard.agreed_signal()} at t={stepper.t:.6g}"
+    if stepper.t < time_params.t_end * (1 - 1e-12) and time_params.t_end > 0:
+        return "completed", f"stopped at time.max_steps={time_params.max_steps}"
+    return "completed", ""
+
+
+def final_summary(sim, observers, summary, status, message, base):
+    """The run's numbers into the summary (collective)."""
+    comm, stepper = sim.comm, sim.stepper
     mem = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.SUM)
-    rows = history.rows
+    rows = observers.of(HistoryFile).rows
     last = rows[-1] if rows else {}
+    newton_total = sum(r.get("newton_its", 0) for r in rows)
     summary.update(
         status=status, message=message, steps=last.get("step", 0), t=last.get("t", 0.0),
-        wall_s=time.perf_counter() - wall0, peak_memory_mb=mem,
+        wall_s=time.perf_counter() - base.wall0, peak_memory_mb=mem,
         energy_helfrich=last.get("energy_helfrich"), area=last.get("area"),
         volume=last.get("volume"), area_drift=last.get("area_drift"),
         volume_drift=last.get("volume_drift"),
         rejected_steps=stepper.rejected if stepper else 0,
-        newton_its_total=int(sum(r.get("newton_its", 0) for r in rows)),
+        newton_its_total=int(newton_total),
         final_snes_residual=last.get("snes_fnorm"),
-        newton_its_per_step=sum(r.get("newton_its", 0) for r in rows) / max(last.get("step", 0), 1),
+        newton_its_per_step=newton_total / max(last.get("step", 0), 1),
         **(stepper.report() if stepper else {}),
         timing=sim.profile.report(last.get("step", 0)),
         energy_monotone=bool(all(b["energy_helfrich"] <= a["energy_helfrich"] * (1 + 1e-9) + 1e-12
                                  for a, b in zip(rows, rows[1:]))),
     )
-    if tracker:
-        summary.update(comm.bcast(tracker.finish(summary["t"]) if comm.rank == 0 else None))
-    points, phi, _ = fieldio.gather_phi(model)
+    pearls = observers.of(Pearls)
+    if pearls:
+        summary.update(pearls.report(comm, summary["t"]))
 
-    def figures_and_summary():
+
+def write_figures_and_summary(sim, observers, summary, out_dir):
+    """shape.png, energy.png (strip.png and pearls.png with the pearl analysis), summary.json."""
+    name, comm = sim.scene.scene.name, sim.comm
+    points, phi, _ = fieldio.gather_phi(sim.model)
+    rows, pearls = observers.of(HistoryFile).rows, observers.of(Pearls)
+
+    def write():
         title = f"{name}: t = {summary['t']:.4g}" + (
             f", E = {summary['energy_helfrich']:.4g}" if rows else " (no state computed)")
         plots.plot_shape(out_dir / "shape.png", points, phi, title)
         plots.plot_energy(out_dir / "energy.png", rows, name)
-        if tracker and rows:  # no rows: the initial state or its relaxation failed
-            plots.plot_strip(out_dir / "strip.png", tracker.snapshots, f"{name}: membrane over time")
+        if pearls and rows:  # no rows: the initial state or its relaxation failed
+            plots.plot_strip(out_dir / "strip.png", pearls.tracker.snapshots, f"{name}: membrane over time")
             plots.plot_pearls(out_dir / "pearls.png", rows, name)
         summary["restartable"] = checkpoint.exists(out_dir)
         runio.write_json_atomic(out_dir / "summary.json", summary)
-    guard.on_root(comm, "writing the figures and summary.json", figures_and_summary)
-    if watch is not None:
-        watch.close()
-    folder_lock.release()
-    log(comm, f"{name}: {status}{' (' + message + ')' if message else ''}; {summary['steps']} steps, "
-              f"t={summary['t']:.6g}, wall {summary['wall_s']:.1f} s -> {out_dir}")
-    return summary
+    guard.on_root(comm, "writing the figures and summary.json", write)

@@ -5,6 +5,8 @@ problem -> solver -> initial state -> stepper.
 initial state (or loads a checkpoint into ``sim.model``), optionally relaxes it, and starts
 stepping.  run.py, the time-scheme tests and the results scripts all build through it.
 """
+import dataclasses
+
 from . import domain, guard, jitcache, profiling, stepper as S
 from .model import MembraneModel
 
@@ -57,15 +59,50 @@ class Simulation:
         S.compute_initial_state(self.model, self.initial_solver)
 
     def relax(self, log, stop=None):
-        """Let the sampled tanh profile settle (initial.relax; run.relax_profile)."""
-        from .run import relax_profile
+        """Let the sampled tanh profile settle (initial.relax; relax_profile)."""
         relax_profile(self.model, self.initial_solver, self.scene, log=log, stop=stop)
 
-    def start_stepping(self, area_target, time_params=None):
+    def start_stepping(self, area_target, time_params=None, state=None):
         """The time loop's solver and stepper (``time_params``: the scene's [time] unless given,
-        e.g. a dataclasses.replace of it)."""
+        e.g. a dataclasses.replace of it; ``state``: a checkpoint's stepper state_dict, loaded
+        after the model's fields)."""
         if self.model.constraint == "global":
             self.solver = S.NewtonSolver(S.BorderedProblem(self.problem, area_target), self.scene.solver)
         self.stepper = S.TimeStepper(self.model, self.solver, time_params or self.scene.time,
                                      area_target=area_target)
+        if state is not None:
+            self.stepper.load_state_dict(state)
         return self.stepper
+
+
+def relax_profile(model, solver, p, log, stop=None):
+    """Let the sampled tanh profile settle into the mesh's own equilibrium profile.
+
+    A tanh sampled at the nodes is not a discrete equilibrium: its discrete Phi is O((h/eps)^2)
+    across the whole membrane, a spurious energy proportional to the area that swamps the
+    bending energy as eps/R falls (results/oracles/).  The model's own dynamics removes it on
+    the interface time scale eps^2/M, while the shape moves on the far slower scale R^6/(M eps^4),
+    so a few eps^2/M of backward Euler (no constraint, volume exactly conserved) give the
+    initial state; the run's clock starts after it.
+    """
+    tau = p.model.eps ** 2 / p.model.mobility
+    duration = p.initial.relax * tau
+    if duration <= 0:
+        return
+    # backward Euler with Newton-count steps: only the end state matters, not its time accuracy
+    tp = dataclasses.replace(p.time, t_end=duration, dt=0.01 * tau, dt_min=1e-4 * tau, dt_max=tau,
+                             output_times=(), max_steps=0, scheme="be", adaptive="newton")
+    relaxer = S.TimeStepper(model, solver, tp, area_target=model.assemble(model.area_form))
+    if stop is not None:  # a guard.StopFlag: a signal ends the relaxation at a step boundary
+        stop.watch(relaxer)
+    guard.test_pause("relaxing")
+    e0 = model.helfrich_energy()
+    try:
+        relaxer.run(lambda info: None)
+    except S.StepFailed as e:
+        raise S.StepFailed(f"relaxing the initial profile failed ({e}); initial.relax = 0 "
+                           "starts from the sampled profile") from None
+    if relaxer.stopped:
+        return
+    log(f"initial profile relaxed for {duration:.3g} ({relaxer.step} steps): "
+        f"E {e0:.6g} -> {model.helfrich_energy():.6g}")

@@ -350,7 +350,7 @@ class TimeStepper:
                 dt = next_target - self.t
             clipped = dt < self.dt * (1 - 1e-12)
             # the stepper's scheme, not the model's: a BE stepper on a BDF2 model (the profile
-            # relaxation, run.relax_profile) takes BE steps (dt_prev None: BE coefficients)
+            # relaxation, simulation.relax_profile) takes BE steps (dt_prev None: BE coefficients)
             model.set_time_step(dt, self.dt_history[0]
                                 if self.dt_history and self.scheme == "bdf2" else None)
             self.before_step()

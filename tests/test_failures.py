@@ -187,14 +187,14 @@ INJECTED = '''
 in the time loop on RANKS ("all" or one rank number): a numeric failure after start."""
 import sys
 from mpi4py import MPI
-from dolfinx_pearl import cli, run
-real, which, calls = run.membrane_dissolved, sys.argv[1], []
+from dolfinx_pearl import cli, observers
+real, which, calls = observers.membrane_dissolved, sys.argv[1], []
 def failing(model):
     calls.append(1)
     if len(calls) > 3 and which in ("all", str(MPI.COMM_WORLD.rank)):
         1 / 0
     return real(model)
-run.membrane_dissolved = failing
+observers.membrane_dissolved = failing
 sys.exit(cli.main(sys.argv[2:]))
 '''
 

@@ -142,7 +142,7 @@ def test_every_run_reports_its_error_indicators(sphere_scene, tmp_path):
 
 
 def test_profile_relaxation_takes_be_steps_whatever_the_scheme():
-    # run.relax_profile runs a BE stepper on the scene's model; on a BDF2 model it took BDF2
+    # simulation.relax_profile runs a BE stepper on the scene's model; on a BDF2 model it took BDF2
     # steps after the first (the model's scheme set the coefficients), so a BDF2 run started
     # from another state than a BE run (here 8e-3 apart in max|u|; E 10.999 against 11.012)
     relaxed = {}
