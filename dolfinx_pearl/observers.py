@@ -33,9 +33,9 @@ class Baseline:
     the step-0 row (or from the checkpoint)."""
     wall0: float
     restarts: int = 0
-    area0: float = None
-    volume0: float = None
-    energy0: float = None
+    area0: float | None = None
+    volume0: float | None = None
+    energy0: float | None = None
 
     def run_state(self):
         """The run's bookkeeping saved with a checkpoint (checkpoint.save's run_state)."""
