@@ -314,18 +314,38 @@ def _write_csv(path, header, rows):
 def run_energetics(params, out_dir: pathlib.Path) -> dict:
     """Fig. 4c: dE(c0 - 2/3) for N spheres and C0c(N).  Writes delta_energy.csv, critical_c0_vs_N.csv,
     delta_energy.png, critical_c0_vs_N.png into out_dir and returns a JSON-serialisable summary."""
-    import matplotlib  # only when drawing: pyplot costs ~0.7 s of start-up
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     N, dc0_max, n_points = params.n_spheres, params.dc0_max, params.n_points  # [energetics]
     n_lo, n_hi = params.n_range
 
-    # --- dE curve
     dc0 = np.linspace(0.0, dc0_max, n_points)
-    rows, curves = [], {v: np.empty(n_points) for v in VARIANTS}
+    curves = _delta_energy_curves(N, dc0, out_dir / "delta_energy.csv")
+    crit = {v: critical_c0(N, v) for v in VARIANTS}
+    at_crit = {v: delta_energy(crit[v] * (1 + 1e-12), N, v) for v in VARIANTS}
+    Ns = list(range(max(n_lo, 2), n_hi + 1))
+    n_series = _critical_c0_series(Ns, out_dir / "critical_c0_vs_N.csv")
+    _plot_delta_energy(out_dir / "delta_energy.png", N, dc0, curves, crit, dc0_max)
+    _plot_critical_c0(out_dir / "critical_c0_vs_N.png", n_series)
+
+    return {
+        "n_spheres": N,
+        "units": "kappa = 1, lambda = V/A = 1 (homogeneous sphere radius 3)",
+        "sign_convention": "dE = E_hom - E_inh; dE > 0 -> inhomogeneous (small spheres + one large) favoured",
+        "critical_c0": crit,
+        "critical_dc0": {v: crit[v] - C0_CHAIN for v in VARIANTS},
+        "critical_c0_continuum_exact": critical_c0_continuum_exact(N),
+        "paper_crossings": [[c, sgn] for c, sgn in paper_crossings(N)],
+        "config_at_critical": {v: {k: at_crit[v][k] for k in ("n_small", "r_s", "R_L")} for v in VARIANTS},
+        "N_series": n_series,
+        "files": ["delta_energy.csv", "critical_c0_vs_N.csv", "delta_energy.png", "critical_c0_vs_N.png"],
+    }
+
+
+def _delta_energy_curves(N, dc0, csv_path):
+    """dE of every variant at c0 = 2/3 + dc0 (written with E_inh and the configuration to
+    ``csv_path``): {variant: array}."""
+    rows, curves = [], {v: np.empty(len(dc0)) for v in VARIANTS}
     for j, d in enumerate(dc0):
         c0 = C0_CHAIN + d
         res = {v: delta_energy(c0, N, v) for v in VARIANTS}
@@ -338,13 +358,13 @@ def run_energetics(params, out_dir: pathlib.Path) -> dict:
     header = ["dc0", "c0", "E_hom"]
     for v in VARIANTS:
         header += [f"dE_{v}", f"E_inh_{v}", f"n_{v}", f"r_s_{v}", f"R_L_{v}"]
-    _write_csv(out_dir / "delta_energy.csv", header, rows)
+    _write_csv(csv_path, header, rows)
+    return curves
 
-    crit = {v: critical_c0(N, v) for v in VARIANTS}
-    at_crit = {v: delta_energy(crit[v] * (1 + 1e-12), N, v) for v in VARIANTS}
 
-    # --- C0c(N)
-    Ns = list(range(max(n_lo, 2), n_hi + 1))
+def _critical_c0_series(Ns, csv_path):
+    """C0c(N) of every variant and the closed form over ``Ns`` (also written to ``csv_path``):
+    the summary's "N_series"."""
     series = {v: [critical_c0(k, v) for k in Ns] for v in VARIANTS}
     exact = [critical_c0_continuum_exact(k) for k in Ns]
     # c0 above which dE_paper > 0 throughout (checked up to 2/3 + 2); differs from C0c by a sawtooth
@@ -352,7 +372,7 @@ def run_energetics(params, out_dir: pathlib.Path) -> dict:
                   for cr in (paper_crossings(k) for k in Ns)]
     n_opt = [delta_energy(c * (1 + 1e-12), k, "optimised")["n_small"]
              for c, k in zip(series["optimised"], Ns)]
-    _write_csv(out_dir / "critical_c0_vs_N.csv",
+    _write_csv(csv_path,
                ["N", "c0c_paper", "c0c_optimised", "c0c_continuum", "c0c_continuum_exact",
                 "dc0c_paper", "dc0c_optimised", "dc0c_continuum", "n_small_optimised_at_c0c",
                 "c0_paper_last_crossing"],
@@ -360,14 +380,28 @@ def run_energetics(params, out_dir: pathlib.Path) -> dict:
                  series["paper"][i] - C0_CHAIN, series["optimised"][i] - C0_CHAIN,
                  series["continuum"][i] - C0_CHAIN, n_opt[i], paper_last[i]]
                 for i, k in enumerate(Ns)])
+    return {"N": Ns, **{f"c0c_{v}": series[v] for v in VARIANTS},
+            "c0c_continuum_exact": exact, "n_small_optimised": n_opt,
+            "c0_paper_last_crossing": paper_last}
 
-    # --- plots
-    style = {"paper": ("C0", "-", "paper: integer n, $r_s$ closest to $2/\\mathsf{C}_0$"),
-             "optimised": ("C1", "--", "optimised: integer n minimising $E_{inh}$"),
-             "continuum": ("C2", ":", "continuum: $r_s=2/\\mathsf{C}_0$, real n")}
+
+_STYLE = {"paper": ("C0", "-", "paper: integer n, $r_s$ closest to $2/\\mathsf{C}_0$"),
+          "optimised": ("C1", "--", "optimised: integer n minimising $E_{inh}$"),
+          "continuum": ("C2", ":", "continuum: $r_s=2/\\mathsf{C}_0$, real n")}
+
+
+def _pyplot():
+    import matplotlib  # only when drawing: pyplot costs ~0.7 s of start-up
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _plot_delta_energy(path, N, dc0, curves, crit, dc0_max):
+    plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     for v in VARIANTS:
-        col, ls, lab = style[v]
+        col, ls, lab = _STYLE[v]
         ax.plot(dc0, curves[v], color=col, ls=ls, label=lab)
         if crit[v] - C0_CHAIN <= dc0_max:
             ax.axvline(crit[v] - C0_CHAIN, color=col, lw=0.7, ls=ls)
@@ -377,33 +411,23 @@ def run_energetics(params, out_dir: pathlib.Path) -> dict:
     ax.set_title(f"N = {N} spheres, $\\kappa = \\lambda = 1$")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out_dir / "delta_energy.png", dpi=150)
+    fig.savefig(path, dpi=150)
     plt.close(fig)
 
+
+def _plot_critical_c0(path, n_series):
+    plt = _pyplot()
+    Ns = n_series["N"]
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     for v in VARIANTS:
-        col, ls, lab = style[v]
-        ax.loglog(Ns, np.array(series[v]) - C0_CHAIN, color=col, ls=ls, marker=".", ms=3, label=lab)
-    ax.loglog(Ns, np.array(exact) - C0_CHAIN, color="k", lw=0.6,
+        col, ls, lab = _STYLE[v]
+        ax.loglog(Ns, np.array(n_series[f"c0c_{v}"]) - C0_CHAIN, color=col, ls=ls, marker=".", ms=3,
+                  label=lab)
+    ax.loglog(Ns, np.array(n_series["c0c_continuum_exact"]) - C0_CHAIN, color="k", lw=0.6,
               label="$(2/3)N^{-1/4}$ (continuum, closed form)")
     ax.set_xlabel("N (spheres in the homogeneous chain)")
     ax.set_ylabel("$\\mathsf{C}_0^{c} - 2/3$  [$1/\\lambda$]")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out_dir / "critical_c0_vs_N.png", dpi=150)
+    fig.savefig(path, dpi=150)
     plt.close(fig)
-
-    return {
-        "n_spheres": N,
-        "units": "kappa = 1, lambda = V/A = 1 (homogeneous sphere radius 3)",
-        "sign_convention": "dE = E_hom - E_inh; dE > 0 -> inhomogeneous (small spheres + one large) favoured",
-        "critical_c0": crit,
-        "critical_dc0": {v: crit[v] - C0_CHAIN for v in VARIANTS},
-        "critical_c0_continuum_exact": critical_c0_continuum_exact(N),
-        "paper_crossings": [[c, sgn] for c, sgn in paper_crossings(N)],
-        "config_at_critical": {v: {k: at_crit[v][k] for k in ("n_small", "r_s", "R_L")} for v in VARIANTS},
-        "N_series": {"N": Ns, **{f"c0c_{v}": series[v] for v in VARIANTS},
-                     "c0c_continuum_exact": exact, "n_small_optimised": n_opt,
-                     "c0_paper_last_crossing": paper_last},
-        "files": ["delta_energy.csv", "critical_c0_vs_N.csv", "delta_energy.png", "critical_c0_vs_N.png"],
-    }
