@@ -1,7 +1,8 @@
 """Shape analysis of a pearling tube from nodal phase-field data (numpy only).
 
 Coordinates are those of the meridional half-plane: ``z`` along the axis (base/reservoir at
-small z, tip at large z), ``r >= 0`` from the axis.  phi < level is inside the tube, the
+small z, tip at large z), ``r >= 0`` from the axis, taken from the points by a
+coordinates.Coordinates (``coords``, axisymmetric by default).  phi < level is inside the tube, the
 membrane is the ``phi == level`` contour.
 
 Pipeline, cheap enough to run every step (~10 ms for 1e5 vertices)::
@@ -22,6 +23,8 @@ from dataclasses import dataclass, field, fields, is_dataclass
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
+
+from .coordinates import AXISYMMETRIC
 
 __all__ = ["Profile", "PearlAnalysis", "PearlOrder", "membrane_profile", "find_pearls",
            "pearl_order", "analyse", "to_dict", "pearl_analysis_from_dict"]
@@ -100,10 +103,12 @@ class PearlOrder:
 
 
 # --------------------------------------------------------------------------- profile
-def membrane_profile(points, phi, z_bins=None, cells=None, level: float = 0.0) -> Profile:
+def membrane_profile(points, phi, z_bins=None, cells=None, level: float = 0.0,
+                     coords=AXISYMMETRIC) -> Profile:
     """Membrane profile r(z) from P1 nodal values.
 
-    points: (n, 2) or (n, 3) vertex coordinates (z, r[, 0]); phi: (n,) nodal values;
+    points: (n, 2) or (n, 3) vertex coordinates of a meridional section, (z, r) =
+    (coords.axial, coords.radial) of them; phi: (n,) nodal values;
     cells: optional (m, 3) triangles.  With cells the contour is the exact ``phi == level``
     line of the P1 interpolant (marching triangles), so unstructured meshes need no
     resampling.  Without cells, a tensor-product point set is used as is, and scattered points
@@ -116,7 +121,7 @@ def membrane_profile(points, phi, z_bins=None, cells=None, level: float = 0.0) -
     pts = np.asarray(points, dtype=float)
     if pts.ndim != 2 or pts.shape[1] < 2:
         raise ValueError("points must be (n, 2) or (n, 3)")
-    pts = pts[:, :2]
+    pts = coords.profile_points(pts)
     phi = np.asarray(phi, dtype=float).ravel()
     if phi.shape[0] != pts.shape[0]:
         raise ValueError(f"{phi.shape[0]} phi values for {pts.shape[0]} points")
@@ -396,9 +401,10 @@ def _band_centre(z, r, i, a, b, level, above):
     return float(0.5 * (zl + zr))
 
 
-def analyse(points, phi, cells=None, z_bins=None, level: float = 0.0, t=None, **kwargs):
+def analyse(points, phi, cells=None, z_bins=None, level: float = 0.0, t=None, coords=AXISYMMETRIC,
+            **kwargs):
     """membrane_profile then find_pearls (kwargs go to find_pearls): (Profile, PearlAnalysis)."""
-    prof = membrane_profile(points, phi, z_bins=z_bins, cells=cells, level=level)
+    prof = membrane_profile(points, phi, z_bins=z_bins, cells=cells, level=level, coords=coords)
     return prof, find_pearls(prof, t=t, **kwargs)
 
 

@@ -39,7 +39,7 @@ class CheckpointError(RuntimeError):
     pass
 
 
-def _vertex_keys(V_sub, mesh):
+def _vertex_keys(V_sub, mesh, gdim):
     """(dof indices into the parent Function's array, input vertex index) of a P1 (sub)space."""
     from . import compat  # dolfinx: not at module level (cli reads checkpoints without a mesh)
     dofs = compat.cell_dofs(V_sub).ravel()
@@ -50,14 +50,14 @@ def _vertex_keys(V_sub, mesh):
     dof_of, where = np.unique(dofs, return_index=True)
     node = nodes[where]
     keys = np.asarray(mesh.geometry.input_global_indices, dtype=np.int64)[node]
-    return dof_of, keys, mesh.geometry.x[node, :2]
+    return dof_of, keys, mesh.geometry.x[node, :gdim]
 
 
 def _layout(model):
     """[(function name, sub index, dofs, keys, xy)] -- computed once per model."""
     if getattr(model, "_checkpoint_layout", None) is None:
         model._checkpoint_layout = [
-            (name, i, V_sub) + _vertex_keys(V_sub, model.mesh)
+            (name, i, V_sub) + _vertex_keys(V_sub, model.mesh, model.coords.gdim)
             for name, fn in model.state_functions().items() for i, V_sub in enumerate(_subspaces(fn))]
     return model._checkpoint_layout
 

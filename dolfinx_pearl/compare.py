@@ -6,15 +6,15 @@
   (piecewise linear on the source triangles, so exact for P1; points outside the source's
   hull, e.g. the half-cell strip a cell-centred lattice leaves at the boundary, are clipped
   into its bounding box, which is the constant extension the no-flux boundary implies).
-* ``l2_axisym(points, cells, u)``: the axisymmetric L2 norm sqrt(int u^2 2 pi r) with the
-  lumped vertex rule the FEM's mass terms use (cell-centroid 2 pi r).
+* ``l2_norm(points, cells, u, coords)``: the L2 norm sqrt(int u^2 w) in the run's coordinates
+  (axisymmetric: w = 2 pi r) with the lumped vertex rule the FEM's mass terms use (the weight
+  at each cell's centroid; coordinates.Coordinates.vertex_weights).
 """
-import math
-
 import matplotlib.tri as mtri
 import numpy as np
 
 from . import runio
+from .coordinates import AXISYMMETRIC
 
 
 def read_run_phi(run_dir, t=None):
@@ -39,16 +39,5 @@ def interpolate(src_points, src_cells, src_values, points):
     return out
 
 
-def lumped_weights(points, cells):
-    """Vertex masses of int (.) 2 pi r with the vertex rule and the cell-centroid radius."""
-    p = points[cells]                                   # (m, 3, 2)
-    area = 0.5 * np.abs((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
-                        - (p[:, 2, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1]))
-    r_c = p[:, :, 1].mean(axis=1)
-    w = np.zeros(len(points))
-    np.add.at(w, cells.ravel(), np.repeat(2 * math.pi * r_c * area / 3.0, 3))
-    return w
-
-
-def l2_axisym(points, cells, u):
-    return float(np.sqrt(np.sum(lumped_weights(points, cells) * u * u)))
+def l2_norm(points, cells, u, coords=AXISYMMETRIC):
+    return float(np.sqrt(np.sum(coords.vertex_weights(points, cells) * u * u)))

@@ -26,24 +26,17 @@ def _load(name):
 domains = _load("domains")
 
 
-def build_mesh(comm, p):
-    """gmsh on rank 0, distributed by dolfinx: (mesh, facet_tags)."""
-    g, h = p.geometry, p.mesh
+def build_mesh(comm, p, coords):
+    """gmsh on rank 0 (the builder ``coords``, a coordinates.Coordinates, picks), distributed by
+    dolfinx: (mesh, facet_tags)."""
     if comm.rank == 0:
         gmsh.initialize()
         guard.reassert_handlers()  # gmsh >= 4.11 sets SIGINT to its default here
         guard.test_pause("gmsh")
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.model.add("domain")
-        if g.shape == "tube":
-            domains.tube(gmsh.model, g.radius, g.length, g.domain_length,
-                         g.domain_radius, h.h, h.h_far,
-                         fine_radius=g.fine_radius, fine_margin=g.fine_margin,
-                         structured=h.structured)
-        else:
-            domains.sphere(gmsh.model, g.radius, g.domain_length / 2, g.domain_radius,
-                           h.h, h.h_far, fine_margin=g.fine_margin, structured=h.structured)
-    mesh, _, facet_tags = compat.mesh_from_gmsh(gmsh.model, comm, gdim=2)
+        coords.build_gmsh(gmsh.model, domains, p)
+    mesh, _, facet_tags = compat.mesh_from_gmsh(gmsh.model, comm, gdim=coords.gdim)
     if comm.rank == 0:
         gmsh.finalize()
         guard.reassert_handlers()  # finalize() puts back the handler gmsh found

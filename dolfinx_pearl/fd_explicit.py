@@ -56,6 +56,7 @@ import time
 import numpy as np
 
 from . import analysis, scenes, shapes
+from .coordinates import AXISYMMETRIC
 from .shapes import SQRT2
 
 
@@ -98,7 +99,7 @@ class FDExplicit:
         Z, R = np.meshgrid(self.z, self.r, indexing="ij")
         self.points = np.stack([Z.ravel(), R.ravel()], axis=1)
         x = np.stack([Z.ravel(), R.ravel(), np.zeros(Z.size)])
-        phi0 = shapes.initial_phi(p)
+        phi0 = shapes.initial_phi(p, AXISYMMETRIC)
         self.phi = phi0(x).reshape(self.nz, self.nr).astype(float)
         if noise > 0:
             self.phi += noise * np.random.default_rng(seed).standard_normal(self.phi.shape)
@@ -108,7 +109,7 @@ class FDExplicit:
         if m.density == "uniform":
             c0_H = p.derived.c0 + m.c0_polymer * m.density_value
         else:
-            rho = shapes.density_function(p)(x).reshape(self.nz, self.nr)
+            rho = shapes.density_function(p, AXISYMMETRIC)(x).reshape(self.nz, self.nr)
             c0_H = p.derived.c0 + m.c0_polymer * rho
         self.eps_C0 = self.eps * np.asarray(c0_H) / SQRT2   # eps times the paper's C0
         self.t, self.step = 0.0, 0

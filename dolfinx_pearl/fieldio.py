@@ -69,20 +69,21 @@ class FieldWriter:
 
 
 def gather_phi(model):
-    """(points (n,2), phi (n,), triangles (m,3)) of the whole P1 phi on rank 0, in global dof
+    """(points (n, gdim), phi (n,), cells) of the whole P1 phi on rank 0, in global dof
     numbering (None elsewhere): what the shape analysis and the plots need."""
+    gdim = model.coords.gdim
     V, dofs = model.sub_maps[0]
     im = V.dofmap.index_map
     n = im.size_local
     l2g = im.local_to_global(np.arange(n + im.num_ghosts, dtype=np.int32))
     ncells = model.mesh.topology.index_map(model.mesh.topology.dim).size_local
-    parts = (l2g[:n], V.tabulate_dof_coordinates()[:n, :2], model.u.x.array[dofs[:n]],
+    parts = (l2g[:n], V.tabulate_dof_coordinates()[:n, :gdim], model.u.x.array[dofs[:n]],
              l2g[compat.cell_dofs(V)[:ncells]])
     gathered = model.mesh.comm.gather(parts, root=0)
     if gathered is None:
         return None, None, None
     idx = np.concatenate([g[0] for g in gathered])
-    points = np.empty((im.size_global, 2))
+    points = np.empty((im.size_global, gdim))
     phi = np.empty(im.size_global)
     points[idx] = np.concatenate([g[1] for g in gathered])
     phi[idx] = np.concatenate([g[2] for g in gathered])

@@ -7,7 +7,8 @@ Conventions (tested in tests/test_conventions.py):
 * ``model.c0`` in a scene is the Helfrich spontaneous curvature C0_H (1/length). The paper's
   C0 in Phi is C0_H / sqrt(2) (the paper: sqrt(2) C0 = C0_H). With phi = -1 inside, positive
   C0_H favours tubes and spheres.
-* Axisymmetric: coordinates (z, r) = (x[0], x[1]); every integral carries 2*pi*r.
+* Every integral carries the measure weight of the scene's coordinates (coordinates.py;
+  axisymmetric: (z, r) = (x[0], x[1]) and the weight 2*pi*r).
 
 The energy.  F[phi] = \int Phi^2 with Phi = (phi^2-1)(phi - eps C0) - eps^2 lap(phi).
 Lap(phi) is not defined for H^1 functions, so Phi is an unknown of its own and F is written
@@ -49,9 +50,6 @@ Area multiplier (``model.area_constraint``):
   rescaled so that its total is A_0, so the constraint is always satisfiable: it resists
   local stretching per step and drives the total area back to A_0.
 """
-import math
-
-import numpy as np
 import ufl
 from dolfinx import fem
 from mpi4py import MPI
@@ -69,111 +67,123 @@ class MembraneModel:
     multiplier only for ``global``, the density field only when C0 varies in space.
     """
 
-    def __init__(self, mesh, facet_tags, p):
-        m, b = p.model, p.boundary
-        self.mesh, self.p = mesh, p
+    def __init__(self, mesh, facet_tags, p, coords):
+        """``coords``: the scene's coordinates.Coordinates (the measure weight of every integral)."""
+        m = p.model
+        self.mesh, self.p, self.coords = mesh, p, coords
         self.eps = m.eps
         self.constraint = m.area_constraint
+        self.scheme = p.time.scheme
         self.field_names = ["phi", "Phi", "mu"] + (["sigma"] if self.constraint == "local" else [])
-        self.W = compat.mixed_space(mesh, m.degree, len(self.field_names))
+        self._make_states(m.degree, p.time)
+        fields = ufl.split(self.u)
+        phi, Phi = fields[0], fields[1]
+        # Constants a sweep or the stepper may change without recompiling.
+        self._constant = lambda v: fem.Constant(mesh, PETSc.ScalarType(v))
+        self.dt = self._constant(0.0)
+        # BDF coefficients of the dynamics row (timeint.bdf_coefficients); BE: phi - phi_n.
+        self.bdf = [self._constant(v) for v in (1.0, -1.0, 0.0)] if self.scheme == "bdf2" else None
+        self.mobility = self._constant(m.mobility)
+        eps = self._constant(self.eps)
+        self._weighted_measures(m.degree)
+        C0 = self._spontaneous_curvature(m) / SQRT2  # the paper's C0
+        E_eff, area = self._energy(fields, eps, C0)
+        residual = self._residual(E_eff, fields, ufl.TestFunctions(self.W), m)
+        self._compile(residual, Phi, phi, area)
+        self.bcs = self._boundary_conditions(facet_tags, p.boundary)
+        self.sub_maps = [self.W.sub(i).collapse() for i in range(len(self.field_names))]
+
+    def _make_states(self, degree, tp):
+        """The mixed space and the states on it: u (t_{n+1}), u_n and the older ones the scheme
+        needs (BDF2: phi_{n-1}; the error estimate extrapolates from order + 1 past states)."""
+        self.W = compat.mixed_space(self.mesh, degree, len(self.field_names))
         self.u = fem.Function(self.W)      # current iterate / state at t_{n+1}
         self.u_n = fem.Function(self.W)    # state at t_n
-        # Older states exist only when the scheme or the error estimate needs them:
-        # BDF2 uses phi_{n-1}; the error estimate extrapolates from order + 1 past states.
-        tp = p.time
-        self.scheme = tp.scheme
         n_old = max(1 if self.scheme == "bdf2" else 0,
                     timeint.history_needed(self.scheme) if tp.adaptive == "error" else 0)
         self.u_old = [fem.Function(self.W) for _ in range(n_old)]  # [u_{n-1}, u_{n-2}]
-        fields = ufl.split(self.u)
-        phi, Phi, mu = fields[0], fields[1], fields[2]
-        phi_n = ufl.split(self.u_n)[0]
-        tests = ufl.TestFunctions(self.W)
-        q_phi, q_Phi, q_mu = tests[0], tests[1], tests[2]
 
-        # Constants a sweep or the stepper may change without recompiling.
-        c = lambda v: fem.Constant(mesh, PETSc.ScalarType(v))  # noqa: E731
-        self.dt = c(0.0)
-        # BDF coefficients of the dynamics row (timeint.bdf_coefficients); BE: phi - phi_n.
-        self.bdf = [c(1.0), c(-1.0), c(0.0)] if self.scheme == "bdf2" else None
-        self.mobility = c(m.mobility)
-        eps = c(self.eps)
+    def _weighted_measures(self, degree):
+        """The weight and measure of terms with derivatives (w dx: ``_integral``) and without
+        (w_L dx_L: ``_lumped``).
 
-        r = ufl.SpatialCoordinate(mesh)[1]
-        w = 2.0 * math.pi * r  # axisymmetric weight: dV = 2 pi r dz dr
-        dx = ufl.dx
-        # Terms without derivatives are integrated with the vertex rule (mass lumping) for P1:
-        # then Phi_i = f(phi_i) + eps^2 (K phi)_i / m_i, the finite-difference Laplacian on a
-        # structured mesh.  With a consistent mass matrix Phi = M^-1 K phi oscillates from node
-        # to node and its energy does not converge under refinement.
-        # The vertex rule would put zero weight on axis nodes (r = 0 there), so the lumped
-        # terms use the weight at each cell's centroid (a DG0 field): every lumped mass > 0.
-        if m.degree == 1:
-            r_cell = fem.Function(compat.cellwise_constant_space(mesh))
-            r_cell.interpolate(lambda x: x[1])
-            wL = 2.0 * math.pi * r_cell
-            dxL = ufl.dx(metadata={"quadrature_rule": "vertex", "quadrature_degree": 1})
+        Terms without derivatives are integrated with the vertex rule (mass lumping) for P1:
+        then Phi_i = f(phi_i) + eps^2 (K phi)_i / m_i, the finite-difference Laplacian on a
+        structured mesh.  With a consistent mass matrix Phi = M^-1 K phi oscillates from node
+        to node and its energy does not converge under refinement.  The vertex rule would put
+        zero weight on axis nodes (axisymmetric: w = 0 at r = 0), so the lumped terms take the
+        weight at each cell's centroid (DG0 coordinates): every lumped mass > 0."""
+        self._w = self.coords.weight(ufl.SpatialCoordinate(self.mesh))
+        if degree == 1:
+            self._wL = self.coords.weight(_CellCentroidCoordinates(self.mesh))
+            self._dxL = ufl.dx(metadata={"quadrature_rule": "vertex", "quadrature_degree": 1})
         else:
-            wL, dxL = w, ufl.dx
+            self._wL, self._dxL = self._w, ufl.dx
 
-        # Spontaneous curvature: a constant, or C0 = C0^(0) + C0^(1) rho(x) with a density field.
+    def _integral(self, integrand):
+        return integrand * self._w * ufl.dx
+
+    def _lumped(self, integrand):
+        return integrand * self._wL * self._dxL
+
+    def _spontaneous_curvature(self, m):
+        """The Helfrich C0_H: a constant, or C0^(0) + C0^(1) rho(x) with a density field."""
         self.rho = None
         if m.density == "uniform":
-            self.c0 = c(p.derived.c0 + m.c0_polymer * m.density_value)
-            C0_H = self.c0
-        else:
-            self.rho = fem.Function(compat.scalar_space(mesh, m.degree), name="rho")
-            self.c0 = c(p.derived.c0)
-            self.c0_polymer = c(m.c0_polymer)
-            C0_H = self.c0 + self.c0_polymer * self.rho
-        C0 = C0_H / SQRT2  # the paper's C0
+            self.c0 = self._constant(self.p.derived.c0 + m.c0_polymer * m.density_value)
+            return self.c0
+        self.rho = fem.Function(compat.scalar_space(self.mesh, m.degree), name="rho")
+        self.c0 = self._constant(self.p.derived.c0)
+        self.c0_polymer = self._constant(m.c0_polymer)
+        return self.c0 + self.c0_polymer * self.rho
 
+    def _energy(self, fields, eps, C0):
+        """(E_eff, area): the saddle functional with the multiplier term, and the area A[phi]."""
+        phi, Phi = fields[0], fields[1]
+        self._area_density = lambda psi: AREA_DENSITY * eps * ufl.inner(ufl.grad(psi), ufl.grad(psi))
         f = (phi ** 2 - 1) * (phi - eps * C0)
-        E = ((2 * Phi * f - Phi ** 2) * wL * dxL
-             + 2 * eps ** 2 * ufl.inner(ufl.grad(Phi), ufl.grad(phi)) * w * dx)
-
-        def area_density(psi):
-            return AREA_DENSITY * eps * ufl.inner(ufl.grad(psi), ufl.grad(psi))
-
-        area = area_density(phi) * w * dx
-
-        # The multiplier term of F_eff.
+        E = (self._lumped(2 * Phi * f - Phi ** 2)
+             + self._integral(2 * eps ** 2 * ufl.inner(ufl.grad(Phi), ufl.grad(phi))))
+        area = self._integral(self._area_density(phi))
         self.sigma = None            # global: the scalar, held by the stepper through this Constant
         if self.constraint == "global":
-            self.sigma = c(0.0)
-            E_eff = E + self.sigma * area
-        elif self.constraint == "local":
-            sigma, sigma_n = fields[3], ufl.split(self.u_n)[3]
-            E_eff = E + sigma * area_density(phi) * w * dx
-        else:
-            E_eff = E
+            self.sigma = self._constant(0.0)
+            return E + self.sigma * area, area
+        if self.constraint == "local":
+            return E + self._integral(fields[3] * self._area_density(phi)), area
+        return E, area
 
+    def _residual(self, E_eff, fields, tests, m):
+        """Phi equation, mu = dE_eff/dphi, the conserved dynamics [, the local multiplier's update]."""
+        phi, Phi, mu = fields[0], fields[1], fields[2]
+        phi_n = ufl.split(self.u_n)[0]
+        q_phi, q_Phi, q_mu = tests[0], tests[1], tests[2]
         residual = (ufl.derivative(E_eff, Phi, q_Phi)
-                    + mu * q_phi * wL * dxL - ufl.derivative(E_eff, phi, q_phi)
+                    + self._lumped(mu * q_phi) - ufl.derivative(E_eff, phi, q_phi)
                     # dynamics, multiplied through by dt: dt = 0 gives phi = phi_n, which is how
                     # the initial Phi and mu are computed from an initial phi.
-                    + self._phi_increment(phi, phi_n) * q_mu * wL * dxL
-                    + self.dt * self.mobility * ufl.inner(ufl.grad(mu), ufl.grad(q_mu)) * w * dx)
+                    + self._lumped(self._phi_increment(phi, phi_n) * q_mu)
+                    + self._integral(self.dt * self.mobility * ufl.inner(ufl.grad(mu), ufl.grad(q_mu))))
         if self.constraint == "local":
-            self.local_rate = c(m.local_rate)
-            self.area_ratio = c(1.0)  # A_0 / A[phi_n], set by the stepper each step
-            a_target = self.area_ratio * area_density(phi_n)
-            residual += ((sigma - sigma_n) * tests[3]
-                         - self.dt * self.local_rate * (area_density(phi) - a_target) * tests[3]) * wL * dxL
+            sigma, sigma_n = fields[3], ufl.split(self.u_n)[3]
+            self.local_rate = self._constant(m.local_rate)
+            self.area_ratio = self._constant(1.0)  # A_0 / A[phi_n], set by the stepper each step
+            a_target = self.area_ratio * self._area_density(phi_n)
+            residual += self._lumped((sigma - sigma_n) * tests[3]
+                                     - self.dt * self.local_rate * (self._area_density(phi) - a_target) * tests[3])
+        return residual
 
+    def _compile(self, residual, Phi, phi, area):
+        """The forms: residual, its Jacobian, the functionals reported every step."""
         self.residual = fem.form(residual)
         self.jacobian = fem.form(ufl.derivative(residual, self.u, ufl.TrialFunction(self.W)))
-        # Functionals reported every step.
-        self.energy_form = fem.form(Phi ** 2 * wL * dxL)  # = E at the solution (same rule)
+        self.energy_form = fem.form(self._lumped(Phi ** 2))  # = E at the solution (same rule)
         self.area_form = fem.form(area)
         # enclosed (phi < 0) volume, with the rule of the dynamics' mass term: exactly conserved
-        self.volume_form = fem.form(0.5 * (1 - phi) * wL * dxL)
+        self.volume_form = fem.form(self._lumped(0.5 * (1 - phi)))
         # The global constraint needs dA/du as a vector (the border of the Newton matrix).
         self.area_gradient_form = (fem.form(ufl.derivative(area, self.u, ufl.TestFunction(self.W)))
                                    if self.constraint == "global" else None)
-
-        self.bcs = self._boundary_conditions(facet_tags, b)
-        self.sub_maps = [self.W.sub(i).collapse() for i in range(len(self.field_names))]
 
     def _phi_increment(self, phi, phi_n):
         """dt * (d phi/dt) of the scheme: phi - phi_n (BE) or a0 phi + a1 phi_n + a2 phi_{n-1}."""
@@ -266,3 +276,18 @@ class MembraneModel:
     def assemble(self, form):
         return self.mesh.comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
 
+
+
+class _CellCentroidCoordinates:
+    """x[i] as a DG0 field (its value at each cell's centroid), made only for the i asked for:
+    what coordinates.weight(x) reads for the lumped terms."""
+
+    def __init__(self, mesh):
+        self.mesh, self._fields = mesh, {}
+
+    def __getitem__(self, i):
+        if i not in self._fields:
+            f = fem.Function(compat.cellwise_constant_space(self.mesh))
+            f.interpolate(lambda x: x[i])
+            self._fields[i] = f
+        return self._fields[i]

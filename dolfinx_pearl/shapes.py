@@ -1,6 +1,7 @@
 """The initial membrane shapes and the model's unit constants, as plain numpy functions of the
-coordinates x = (z, r, ...): used by the FEM (model.py, run.py) and the finite-difference
-reference (fd_explicit.py) alike, so neither needs the other's libraries.  No dolfinx here."""
+coordinates x (dolfinx's (3, n) layout), read through a coordinates.Coordinates (which axis is z,
+what r is): used by the FEM (model.py, simulation.py) and the finite-difference reference
+(fd_explicit.py) alike, so neither needs the other's libraries.  No dolfinx here."""
 import math
 
 import numpy as np
@@ -14,15 +15,15 @@ def helfrich_scale(eps):
     return 3.0 / (4.0 * SQRT2 * eps ** 3)
 
 
-def initial_phi(p):
+def initial_phi(p, coords):
     """phi_0 = tanh(d / (sqrt2 eps)) of the scene's shape, with an optional seeded radius
     perturbation.  It is a function of the coordinates only, so it is the same on any number of
     ranks."""
     g, ini, eps = p.geometry, p.initial, p.model.eps
     if g.shape == "sphere":
-        return tanh_profile(sphere_distance(g.radius), eps)
+        return tanh_profile(sphere_distance(g.radius, coords), eps)
     radius_of_z = _perturbed_radius(g, ini) if ini.perturbation > 0.0 else None
-    distance = capsule_distance(g.radius, g.length, g.cap, radius_of_z)
+    distance = capsule_distance(g.radius, g.length, coords, g.cap, radius_of_z)
     return tanh_profile(distance, eps)
 
 
@@ -39,13 +40,13 @@ def _perturbed_radius(g, ini):
     return radius_of_z
 
 
-def density_function(p):
+def density_function(p, coords):
     """The polymer density rho(x), decaying from the tube's tip (model.density = "tip")."""
     m, g = p.model, p.geometry
-    return lambda x: m.density_value * np.exp(-np.abs(g.length - x[0]) / m.density_length)
+    return lambda x: m.density_value * np.exp(-np.abs(g.length - coords.axial(x)) / m.density_length)
 
 
-def capsule_distance(radius, tip, cap=True, radius_of_z=None):
+def capsule_distance(radius, tip, coords, cap=True, radius_of_z=None):
     """Signed distance (positive outside) to a tube of ``radius`` along the axis ending at z=tip
     with a hemispherical cap (or, with ``cap=False``, an open tube along the whole axis).
 
@@ -56,15 +57,15 @@ def capsule_distance(radius, tip, cap=True, radius_of_z=None):
     zc = tip - radius
 
     def d(x):
-        z, r = x[0], x[1]
+        z, r = coords.axial(x), coords.radial(x)
         if not cap:
             return r - R(z)
         return np.where(z <= zc, r - R(z), np.sqrt((z - zc) ** 2 + r ** 2) - R(np.minimum(z, zc)))
     return d
 
 
-def sphere_distance(radius):
-    return lambda x: np.sqrt(x[0] ** 2 + x[1] ** 2) - radius
+def sphere_distance(radius, coords):
+    return lambda x: np.sqrt(coords.axial(x) ** 2 + coords.radial(x) ** 2) - radius
 
 
 def tanh_profile(distance, eps):

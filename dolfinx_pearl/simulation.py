@@ -5,7 +5,7 @@ problem -> solver -> initial state -> stepper.
 initial state (or loads a checkpoint into ``sim.model``), optionally relaxes it, and starts
 stepping.  run.py, the time-scheme tests and the results scripts all build through it.
 """
-from . import domain, guard, jitcache, profiling, stepper as S
+from . import coordinates, domain, guard, jitcache, profiling, stepper as S
 from .model import MembraneModel
 
 
@@ -15,7 +15,8 @@ def _no_phase(name):
 
 def _set_initial_phi(scene, model):
     from .shapes import density_function, initial_phi
-    model.set_initial(initial_phi(scene), density_function(scene) if model.rho is not None else None)
+    rho = density_function(scene, model.coords) if model.rho is not None else None
+    model.set_initial(initial_phi(scene, model.coords), rho)
 
 
 class Simulation:
@@ -36,11 +37,12 @@ class Simulation:
         is called as each stage starts (a run's guard reports it); ``profile``: time the
         problem's callbacks (``sim.profile``, a profiling.Profile)."""
         phase("meshing")
-        mesh, facet_tags = domain.build_mesh(comm, scene)
+        coords = coordinates.of_scene(scene)
+        mesh, facet_tags = domain.build_mesh(comm, scene, coords)
         phase("compiling forms")
         with jitcache.compile_lock(comm):  # concurrent or killed compiles cannot jam the cache
             guard.test_pause("compiling")
-            model = MembraneModel(mesh, facet_tags, scene)
+            model = MembraneModel(mesh, facet_tags, scene, coords)
         phase("computing the initial state")
         _set_initial_phi(scene, model)
         problem = S.FEMProblem(model)

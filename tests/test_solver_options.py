@@ -15,7 +15,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from conftest import cli, summary
-from dolfinx_pearl import domain, scenes, stepper as S
+from dolfinx_pearl import coordinates, domain, scenes, stepper as S
 from dolfinx_pearl.model import MembraneModel
 from dolfinx_pearl.shapes import initial_phi
 
@@ -31,9 +31,10 @@ def tiny_model(**extra):
     for key, value in extra.items():
         data.setdefault(key, {}).update(value)
     p = scenes.resolve(data)
-    mesh, facet_tags = domain.build_mesh(MPI.COMM_SELF, p)
-    model = MembraneModel(mesh, facet_tags, p)
-    model.set_initial(initial_phi(p))
+    coords = coordinates.of_scene(p)
+    mesh, facet_tags = domain.build_mesh(MPI.COMM_SELF, p, coords)
+    model = MembraneModel(mesh, facet_tags, p, coords)
+    model.set_initial(initial_phi(p, coords))
     return p, model
 
 

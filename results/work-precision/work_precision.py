@@ -133,7 +133,7 @@ def as_reference(rec):
 
 def errors(rec, ref):
     phi_on_ref = compare.interpolate(rec["points"], rec["cells"], rec["phi"], ref["points"])
-    l2 = compare.l2_axisym(ref["points"], ref["cells"], phi_on_ref - ref["phi"])
+    l2 = compare.l2_norm(ref["points"], ref["cells"], phi_on_ref - ref["phi"])
     prof = analysis.membrane_profile(rec["points"], rec["phi"], z_bins=STATIONS, cells=rec["cells"])
     return dict(err_l2=l2, err_energy=abs(rec["energy"] / ref["energy"] - 1.0),
                 err_profile=float(np.max(np.abs(prof.r - ref["profile"].r))))

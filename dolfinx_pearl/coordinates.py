@@ -1,0 +1,93 @@
+"""The coordinates of a scene: which axis is z, what the radial coordinate and the measure weight
+are, the mesh's geometric dimension and which gmsh model builds the domain.  No dolfinx here.
+
+Every function of the coordinates takes ``x`` the way dolfinx and UFL index it: ``x[0], x[1],
+...`` are arrays of the first, second, ... coordinate (dolfinx's ``interpolate`` passes a
+(3, n) array; pass ``points.T`` for (n, gdim) points), or ``x = ufl.SpatialCoordinate(mesh)``
+(its components are UFL expressions), so the same ``weight(x)`` is the numpy weight of the
+output readers and the UFL weight of the model's integrals.
+
+Only axisymmetric coordinates exist today.  Cartesian 2D or 3D is a new subclass of
+``Coordinates`` (its radial coordinate, weight, gdim and gmsh builder) and a name in ``BY_NAME``;
+the model, the mesh, the initial shapes, the checkpoints and the readers ask the object.
+"""
+import math
+
+import numpy as np
+
+
+class Coordinates:
+    """The interface (see the module docstring); subclasses fill it in."""
+
+    name = None
+    gdim = None
+
+    def axial(self, x):
+        """z: the coordinate along the tube axis."""
+        return x[0]
+
+    def radial(self, x):
+        """r >= 0: the distance from the axis."""
+        raise NotImplementedError
+
+    def weight(self, x):
+        """The measure weight w(x): the physical integral of f is int f w dx over the mesh."""
+        raise NotImplementedError
+
+    def build_gmsh(self, gmsh_model, domains, scene):
+        """Add the scene's domain to ``gmsh_model`` with the builders of ``domains``
+        (geometry/domains.py, loaded by domain.py) and mesh it."""
+        raise NotImplementedError
+
+    def profile_points(self, points):
+        """(z, r) of (n, gdim) points: the meridional coordinates analysis.py works in."""
+        x = np.asarray(points, dtype=float).T
+        return np.column_stack([self.axial(x), self.radial(x)])
+
+    def vertex_weights(self, points, cells):
+        """Lumped vertex masses of int (.) w over a P1 triangulation: the vertex rule with the
+        weight at each cell's centroid (what the model's mass terms use)."""
+        p = np.asarray(points, dtype=float)[cells]          # (m, 3, gdim)
+        area = 0.5 * np.abs((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
+                            - (p[:, 2, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1]))
+        w_c = self.weight(p.mean(axis=1).T) * np.ones(len(cells))
+        w = np.zeros(len(points))
+        np.add.at(w, np.asarray(cells).ravel(), np.repeat(w_c * area / 3.0, 3))
+        return w
+
+    def __repr__(self):
+        return f"coordinates.{type(self).__name__}()"
+
+
+class Axisymmetric(Coordinates):
+    """The meridional half-plane of an axisymmetric body: (z, r) = (x[0], x[1]), r >= 0, every
+    integral carrying 2 pi r; the axis r = 0 is a boundary whose condition the weight makes
+    natural (geometry/domains.py)."""
+
+    name = "axisymmetric"
+    gdim = 2
+
+    def radial(self, x):
+        return x[1]
+
+    def weight(self, x):
+        return 2.0 * math.pi * x[1]
+
+    def build_gmsh(self, gmsh_model, domains, scene):
+        g, h = scene.geometry, scene.mesh
+        if g.shape == "tube":
+            domains.tube(gmsh_model, g.radius, g.length, g.domain_length, g.domain_radius, h.h,
+                         h.h_far, fine_radius=g.fine_radius, fine_margin=g.fine_margin,
+                         structured=h.structured)
+        else:
+            domains.sphere(gmsh_model, g.radius, g.domain_length / 2, g.domain_radius, h.h,
+                           h.h_far, fine_margin=g.fine_margin, structured=h.structured)
+
+
+AXISYMMETRIC = Axisymmetric()
+BY_NAME = {c.name: c for c in (AXISYMMETRIC,)}
+
+
+def of_scene(scene):
+    """The coordinates a scene is posed in (every shipped scene is axisymmetric)."""
+    return AXISYMMETRIC
