@@ -7,9 +7,11 @@ Every function of the coordinates takes ``x`` the way dolfinx and UFL index it: 
 (its components are UFL expressions), so the same ``weight(x)`` is the numpy weight of the
 output readers and the UFL weight of the model's integrals.
 
-Only axisymmetric coordinates exist today.  Cartesian 2D or 3D is a new subclass of
-``Coordinates`` (its radial coordinate, weight, gdim and gmsh builder) and a name in ``BY_NAME``;
-the model, the mesh, the initial shapes, the checkpoints and the readers ask the object.
+The scenes are axisymmetric (``of_scene``).  ``Cartesian2D`` shows the plug: another geometry
+is a new subclass of ``Coordinates`` (its radial coordinate, weight, gdim and gmsh builder) and
+a name in ``BY_NAME``; the model, the mesh, the initial shapes, the checkpoints and the readers
+ask the object.  3D needs a gmsh builder in geometry/ and the profile by azimuthal averaging in
+analysis.py besides (``profile_points`` gives (z, r) of 3D points already).
 """
 import math
 
@@ -59,19 +61,14 @@ class Coordinates:
         return f"coordinates.{type(self).__name__}()"
 
 
-class Axisymmetric(Coordinates):
-    """The meridional half-plane of an axisymmetric body: (z, r) = (x[0], x[1]), r >= 0, every
-    integral carrying 2 pi r; the axis r = 0 is a boundary whose condition the weight makes
-    natural (geometry/domains.py)."""
+class _HalfPlane(Coordinates):
+    """A 2D mesh of the half-plane x[1] >= 0 (geometry/domains.py's rectangles), x[1] the
+    distance from the axis x[1] = 0, whose boundary condition there the symmetry makes natural."""
 
-    name = "axisymmetric"
     gdim = 2
 
     def radial(self, x):
         return x[1]
-
-    def weight(self, x):
-        return 2.0 * math.pi * x[1]
 
     def build_gmsh(self, gmsh_model, domains, scene):
         g, h = scene.geometry, scene.mesh
@@ -84,8 +81,29 @@ class Axisymmetric(Coordinates):
                            h.h_far, fine_margin=g.fine_margin, structured=h.structured)
 
 
+class Axisymmetric(_HalfPlane):
+    """The meridional half-plane of an axisymmetric body: (z, r) = (x[0], x[1]), every integral
+    carrying 2 pi r (so it is the whole body's)."""
+
+    name = "axisymmetric"
+
+    def weight(self, x):
+        return 2.0 * math.pi * x[1]
+
+
+class Cartesian2D(_HalfPlane):
+    """Plane 2D on the same half-plane meshes, integrals per unit depth over the mesh itself
+    (weight 1): a "tube" is a flat membrane at y = radius, a "sphere" a circle.  No scene uses it
+    yet (tests/test_coordinates.py checks it against the flat membrane's sharp-interface energy)."""
+
+    name = "cartesian2d"
+
+    def weight(self, x):
+        return 1.0
+
+
 AXISYMMETRIC = Axisymmetric()
-BY_NAME = {c.name: c for c in (AXISYMMETRIC,)}
+BY_NAME = {c.name: c for c in (AXISYMMETRIC, Cartesian2D())}
 
 
 def of_scene(scene):

@@ -1,6 +1,8 @@
 """Layers you can see: the modules that need no dolfinx load none of dolfinx, ufl, petsc4py,
-mpi4py or gmsh, neither when imported nor when used, checked in a fresh interpreter; and
-compat.py is the only module that knows the dolfinx version."""
+mpi4py or gmsh, neither when imported nor when used, checked in a fresh interpreter; compat.py is
+the only module that knows the dolfinx version; and no function of the package is over ~80 lines
+unless a comment says why."""
+import ast
 import json
 import pathlib
 import re
@@ -12,8 +14,9 @@ import pytest
 PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "dolfinx_pearl"
 FORBIDDEN = ("dolfinx", "ufl", "petsc4py", "mpi4py", "gmsh", "basix", "ffcx")
 # scenes, numerics and readers of run output; cli and sweep check bad input before any of them
-DOLFINX_FREE = ("scenes", "shapes", "timeint", "analysis", "energetics", "fd_explicit", "runio",
-                "sentinel", "plots", "postprocess", "compare", "resume", "sweep", "cli")
+DOLFINX_FREE = ("scenes", "coordinates", "shapes", "timeint", "analysis", "energetics",
+                "fd_explicit", "runio", "sentinel", "plots", "postprocess", "compare", "resume",
+                "sweep", "cli")
 
 # Imports each module in turn, then uses the numpy-only ones a little (the FD reference from
 # a scene, a picture), and reports after each which forbidden packages sys.modules holds: the
@@ -72,3 +75,40 @@ def test_only_compat_knows_the_dolfinx_version(source):
             for n, line in enumerate((PACKAGE / source).read_text().splitlines(), 1)
             if VERSION_KNOWLEDGE.search(line)]
     assert hits == []
+
+
+MAX_FUNCTION_LINES = 80
+LONG_REASON = re.compile(r"^\s*# long: \S")
+# Over the limit without a reason, for now: task A (issue 12) rewrites run.py's _run and takes
+# it off this list.
+LONG_ALLOWED = {"run.py:_run"}
+
+
+def long_functions(source_text, name):
+    """``file:function (n lines)`` of every function over MAX_FUNCTION_LINES (def line to last
+    line) not preceded, just above its def or decorators, by a ``# long: <why>`` comment."""
+    lines = source_text.splitlines()
+    out = []
+    for node in ast.walk(ast.parse(source_text)):
+        if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            continue
+        n = node.end_lineno - node.lineno + 1
+        first = min([node.lineno] + [d.lineno for d in node.decorator_list])
+        above = lines[first - 2] if first >= 2 else ""
+        if n > MAX_FUNCTION_LINES and not LONG_REASON.match(above):
+            out.append(f"{name}:{node.name} ({n} lines)")
+    return out
+
+
+def test_no_function_over_80_lines_without_a_reason():
+    found = [hit for source in sorted(PACKAGE.rglob("*.py"))
+             for hit in long_functions(source.read_text(), source.relative_to(PACKAGE).as_posix())]
+    assert [hit for hit in found if hit.split(" (")[0] not in LONG_ALLOWED] == []
+
+
+def test_the_length_check_sees_a_long_function_and_reads_its_reason():
+    body = "".join(f"    x = {k}\n" for k in range(MAX_FUNCTION_LINES))
+    long_one = "def f():\n" + body
+    assert long_functions(long_one, "m.py") == [f"m.py:f ({MAX_FUNCTION_LINES + 1} lines)"]
+    assert long_functions("# long: one table, read top to bottom\n" + long_one, "m.py") == []
+    assert long_functions("def f():\n" + body[:-len("    x = 79\n")], "m.py") == []
