@@ -84,10 +84,10 @@ class MembraneModel:
         # BDF coefficients of the dynamics row (timeint.bdf_coefficients); BE: phi - phi_n.
         self.bdf = [self._constant(v) for v in (1.0, -1.0, 0.0)] if self.scheme == "bdf2" else None
         self.mobility = self._constant(m.mobility)
-        eps = self._constant(self.eps)
+        self._eps = self._constant(self.eps)
         self._weighted_measures(m.degree)
         C0 = self._spontaneous_curvature(m) / SQRT2  # the paper's C0
-        E_eff, area = self._energy(fields, eps, C0)
+        E_eff, area = self._energy(fields, C0)
         residual = self._residual(E_eff, fields, ufl.TestFunctions(self.W), m)
         self._compile(residual, Phi, phi, area)
         self.bcs = self._boundary_conditions(facet_tags, p.boundary)
@@ -137,10 +137,13 @@ class MembraneModel:
         self.c0_polymer = self._constant(m.c0_polymer)
         return self.c0 + self.c0_polymer * self.rho
 
-    def _energy(self, fields, eps, C0):
+    def _area_density(self, psi):
+        return AREA_DENSITY * self._eps * ufl.inner(ufl.grad(psi), ufl.grad(psi))
+
+    def _energy(self, fields, C0):
         """(E_eff, area): the saddle functional with the multiplier term, and the area A[phi]."""
         phi, Phi = fields[0], fields[1]
-        self._area_density = lambda psi: AREA_DENSITY * eps * ufl.inner(ufl.grad(psi), ufl.grad(psi))
+        eps = self._eps
         f = (phi ** 2 - 1) * (phi - eps * C0)
         E = (self._lumped(2 * Phi * f - Phi ** 2)
              + self._integral(2 * eps ** 2 * ufl.inner(ufl.grad(Phi), ufl.grad(phi))))
