@@ -14,7 +14,7 @@ from . import guard, runio
 
 
 HISTORY_COLUMNS = ["step", "t", "dt", "newton_its", "linear_its", "wall_s", "energy_helfrich",
-                   "area", "volume", "area_drift", "volume_drift", "sigma", "snes_fnorm",
+                   "area", "volume", "area_drift", "volume_drift", "c0_lambda", "sigma", "snes_fnorm",
                    "rejected_steps", "error_estimate", "jacobian_builds"]
 PEARL_COLUMNS = ["n_pearls", "min_neck", "connected"]  # when the scene tracks pearls
 
@@ -113,6 +113,37 @@ class History:
     def close(self):
         if self.file:
             self.file.close()
+
+
+def c0_lambda(c0, volume, area):
+    """C0 V/A: the spontaneous curvature in the paper's unit 1/lambda with lambda = V/A of the
+    shape as it is now (the diffuse volume and area), not of the initial shape.  ``c0``: the
+    scene's C0^(0) (Helfrich convention, scene.derived.c0), as the figure captions quote it."""
+    return c0 * volume / area
+
+
+def paper_units(scene, rows):
+    """The run's numbers in the paper's normalised units (kappa = 1, lambda = 1), lambda = V/A
+    of the initial state (history row 0).  Lengths scale by lambda, area by lambda^2, volume by
+    lambda^3; the Canham-Helfrich energy is in units of kappa and scale-free (unchanged).  Time:
+    x = lambda x', eps = lambda eps' leave Phi and mu unchanged and turn d phi/dt = M lap(mu)
+    into d phi/dt' = lap'(mu) with t' = t M / lambda^2, so the time unit is lambda^2 / M.
+    None without a recorded state."""
+    if not rows:
+        return None
+    first, last = ({k: float(r[k]) for k in ("t", "energy_helfrich", "area", "volume")}
+                   for r in (rows[0], rows[-1]))
+    lam = first["volume"] / first["area"]
+    time_unit = lam ** 2 / scene.model.mobility
+    c0 = scene.derived.c0
+    return {"lambda": lam, **dict(
+        kappa=1.0, length_unit=lam, time_unit=time_unit,
+        eps=scene.model.eps / lam, c0_lambda_nominal=scene.derived.c0_lambda,
+        c0_lambda_initial=c0_lambda(c0, first["volume"], first["area"]),
+        c0_lambda_final=c0_lambda(c0, last["volume"], last["area"]),
+        t_final=last["t"] / time_unit, energy_helfrich_final=last["energy_helfrich"],
+        area_final=last["area"] / lam ** 2, volume_final=last["volume"] / lam ** 3,
+        lambda_final=last["volume"] / last["area"] / lam)}
 
 
 def _fmt(v):

@@ -7,6 +7,7 @@ import matplotlib
 
 matplotlib.use("Agg")  # files only, never a display
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 import matplotlib.tri as mtri  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
@@ -63,6 +64,9 @@ def plot_strip(path, snapshots, title, r_max=None):
     z0, z1 = allpts[:, 0].min(), allpts[:, 0].max()
     rm = r_max or max(allpts[:, 1].max(), 1e-12)
     aspect = 2 * rm / max(z1 - z0, 1e-12)
+    step = matplotlib.ticker.MaxNLocator(2, steps=[1, 2, 5, 10]).tick_values(0, rm)[1]
+    radius_ticks = [-step, 0.0, step]
+    radius_labels = matplotlib.ticker.FuncFormatter(lambda v, _: f"{abs(v):g}")
     fig, axes = plt.subplots(len(snapshots), 1, squeeze=False,
                              figsize=(10, max(1.5, len(snapshots) * (10 * aspect + 0.35))))
     for ax, (t, _), s in zip(axes[:, 0], snapshots, segs):
@@ -72,7 +76,10 @@ def plot_strip(path, snapshots, title, r_max=None):
         ax.set_xlim(z0 - 1, z1 + 1)
         ax.set_ylim(-rm * 1.05, rm * 1.05)
         ax.set_aspect("equal")
-        ax.set_yticks([])
+        ax.set_yticks(radius_ticks)
+        ax.yaxis.set_major_formatter(radius_labels)  # mirrored: |r| on both sides
+        ax.tick_params(axis="y", labelsize=7)
+        ax.set_ylabel("r", fontsize=8)
         ax.text(0.005, 0.5, f"t = {t:.3g}", transform=ax.transAxes, fontsize=8, va="center")
     axes[-1, 0].set_xlabel("z")
     axes[0, 0].set_title(title)

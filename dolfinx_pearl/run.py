@@ -194,6 +194,7 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
             v = model.assemble(model.volume_form)
             row = dict(info, energy_helfrich=e, area=a, volume=v,
                        area_drift=(a - area0) / area0, volume_drift=(v - volume0) / volume0,
+                       c0_lambda=output.c0_lambda(p.derived.c0, v, a),
                        sigma=float(model.sigma.value) if model.sigma is not None else "",
                        wall_s=time.perf_counter() - wall0,
                        rejected_steps=info.get("rejected", 0))
@@ -276,7 +277,7 @@ def _run(p, out_dir, overwrite, comm, restart, run_guard):
         volume_drift=last.get("volume_drift"),
         rejected_steps=stepper.rejected if stepper else 0,
         newton_its_total=int(sum(r.get("newton_its", 0) for r in rows)),
-        final_snes_residual=last.get("snes_fnorm"),
+        final_snes_residual=last.get("snes_fnorm"), paper_units=output.paper_units(p, rows),
         newton_its_per_step=sum(r.get("newton_its", 0) for r in rows) / max(last.get("step", 0), 1),
         **(stepper.report() if stepper else {}),
         timing=sim.profile.report(last.get("step", 0)),

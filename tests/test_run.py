@@ -50,6 +50,25 @@ def test_global_constraint_holds_area(runs):
     assert np.any(column(glob, "sigma") != 0.0)
 
 
+def test_c0_lambda_column_and_paper_units(runs):
+    """c0_lambda = C0 V/A every step; held to 1e-6 with exact global area in a closed box (volume
+    exact), drifting without; the paper's units from lambda = V/A of the initial state."""
+    c0 = 0.1  # SPHERE's model.c0
+    for kind in ("global", "none"):
+        rows = history(runs[kind])
+        lam = column(rows, "volume") / column(rows, "area")
+        assert np.allclose(column(rows, "c0_lambda"), c0 * lam, rtol=1e-12)
+        units = summary(runs[kind])["paper_units"]
+        assert units["lambda"] == pytest.approx(lam[0], rel=1e-12)
+        assert units["lambda"] == pytest.approx(6.0 / 3.0, rel=0.05)  # sphere R = 6: V/A = R/3
+        assert units["time_unit"] == pytest.approx(lam[0] ** 2, rel=1e-12)  # M = 1
+        assert units["t_final"] == pytest.approx(20.0 / lam[0] ** 2, rel=1e-12)
+    held = column(history(runs["global"]), "c0_lambda")
+    free = column(history(runs["none"]), "c0_lambda")
+    assert np.max(np.abs(held / held[0] - 1)) < 1e-6
+    assert np.max(np.abs(free / free[0] - 1)) > 1e-5
+
+
 def test_local_constraint_reduces_area_drift(runs):
     local = np.abs(column(history(runs["local"]), "area_drift"))
     none = np.abs(column(history(runs["none"]), "area_drift"))
