@@ -41,25 +41,28 @@ Area multiplier (``model.area_constraint``):
 * ``global`` -- one scalar sigma and the equation A[phi] = A_0, solved together with the
   fields in every Newton step (a bordered system; see stepper.BorderedProblem).  Holds the
   total area to the Newton tolerance.
-* ``local``  -- a field sigma(x) with the first-order Lagrangian (multiplier-ascent) update
-  d sigma/dt = beta (a[phi] - a_target), a_target = a[phi_n] A_0 / A[phi_n].  A target density
-  a_0(x) fixed at t = 0 stops meaning anything once the membrane has moved (sigma then grows
-  without bound where the membrane has left, and the constraint cannot be met where it has
-  arrived); this target moves with the membrane (it is the previous step's density) and is
-  rescaled so that its total is A_0, so the constraint is always satisfiable: it resists
-  local stretching per step and drives the total area back to A_0.
+* ``local``  -- a field sigma(x) and a reference density a_ref(x) carried with the membrane
+  (see _local_constraint): d sigma/dt = beta (b[phi] - a_ref), b = (3/4)(1-phi^2)|grad phi| the
+  level-set area density, a_ref conserved and moved by the level sets' normal velocity.  Holds
+  each membrane patch's area to its reference as the membrane moves; a diffusive model has no
+  tangential velocity, so no lipid flows along the membrane (docs/model.md says what that means).
 """
+import contextlib
 import math
 
 import numpy as np
 import ufl
 from dolfinx import fem
+from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
 from . import compat, timeint
 from .domain import domains
 from .shapes import AREA_DENSITY, SQRT2, helfrich_scale
+
+
+LOCAL_FIELDS = ["sigma", "a_ref"]  # the local multiplier and the reference density it holds
 
 
 class MembraneModel:
@@ -74,7 +77,7 @@ class MembraneModel:
         self.mesh, self.p = mesh, p
         self.eps = m.eps
         self.constraint = m.area_constraint
-        self.field_names = ["phi", "Phi", "mu"] + (["sigma"] if self.constraint == "local" else [])
+        self.field_names = ["phi", "Phi", "mu"] + (LOCAL_FIELDS if self.constraint == "local" else [])
         self.W = compat.mixed_space(mesh, m.degree, len(self.field_names))
         self.u = fem.Function(self.W)      # current iterate / state at t_{n+1}
         self.u_n = fem.Function(self.W)    # state at t_n
@@ -143,8 +146,7 @@ class MembraneModel:
             self.sigma = c(0.0)
             E_eff = E + self.sigma * area
         elif self.constraint == "local":
-            sigma, sigma_n = fields[3], ufl.split(self.u_n)[3]
-            E_eff = E + sigma * area_density(phi) * w * dx
+            E_eff = E + fields[3] * self._level_set_area_density(phi) * w * dx
         else:
             E_eff = E
 
@@ -156,10 +158,12 @@ class MembraneModel:
                     + self.dt * self.mobility * ufl.inner(ufl.grad(mu), ufl.grad(q_mu)) * w * dx)
         if self.constraint == "local":
             self.local_rate = c(m.local_rate)
-            self.area_ratio = c(1.0)  # A_0 / A[phi_n], set by the stepper each step
-            a_target = self.area_ratio * area_density(phi_n)
-            residual += ((sigma - sigma_n) * tests[3]
-                         - self.dt * self.local_rate * (area_density(phi) - a_target) * tests[3]) * wL * dxL
+            b_phi = self._level_set_area_density(phi)
+            residual += self._local_constraint(fields, ufl.split(self.u_n), tests, b_phi,
+                                               (w, dx), (wL, dxL))
+            # the reference density's start: the lumped projection of b[phi] (reset_local_reference)
+            self._reference_forms = (fem.form(b_phi * tests[4] * wL * dxL),
+                                     fem.form(tests[4] * wL * dxL))
 
         self.residual = fem.form(residual)
         self.jacobian = fem.form(ufl.derivative(residual, self.u, ufl.TrialFunction(self.W)))
@@ -174,6 +178,75 @@ class MembraneModel:
 
         self.bcs = self._boundary_conditions(facet_tags, b)
         self.sub_maps = [self.W.sub(i).collapse() for i in range(len(self.field_names))]
+
+    def _grad_floor(self):
+        """|grad phi|^2 below this (1 % of its value at a tanh interface's centre) is regularised:
+        only the tails of the interface, where the local constraint's densities are ~0."""
+        return 0.01 / (2.0 * self.eps ** 2)
+
+    def _level_set_area_density(self, phi):
+        """b[phi] = (3/4)(1 - phi^2)|grad phi|: by the coarea formula \int b over a region is the
+        area of the level sets in it, averaged over phi with the weight (3/4)(1 - phi^2) (total 1),
+        so b measures area however wide the profile is.  At the tanh profile b = a[phi]."""
+        return 0.75 * (1 - phi ** 2) * ufl.sqrt(ufl.inner(ufl.grad(phi), ufl.grad(phi)) + self._grad_floor())
+
+    def _local_constraint(self, fields, fields_n, tests, a_phi, measure, lumped):
+        """Residual of the local multiplier sigma and the reference density a_ref it holds a[phi] to.
+
+        sigma: first-order Lagrangian (multiplier ascent) on the local residual,
+        d sigma/dt = beta (a[phi] - a_ref), backward Euler.  a_ref: the membrane's lipid, carried
+        with the membrane by the only motion a diffusive model has, the normal velocity of the
+        level sets u = -(d phi/dt) grad phi / |grad phi|^2, and conserved:
+        d a_ref/dt + div(a_ref u) = 0.  dt u = -(phi - phi_n) grad phi / |grad phi|^2 needs no dt
+        (it is where the level sets went over the step, whatever the scheme); the regularisation
+        (1 % of |grad phi|^2 at the interface centre) acts only in the tails, where a_ref ~ 0.
+        With q = 1 the transport row is d/dt \int a_ref = 0: the total is A_0 for ever."""
+        (phi, sigma, a_ref), (phi_n, sigma_n, a_ref_n) = ((f[0], f[3], f[4]) for f in (fields, fields_n))
+        (w, dx), (wL, dxL) = measure, lumped
+        floor = self._grad_floor()
+        step_u = -(phi - phi_n) * ufl.grad(phi) / (ufl.inner(ufl.grad(phi), ufl.grad(phi)) + floor)
+        sigma_row = ((sigma - sigma_n) - self.dt * self.local_rate * (a_phi - a_ref)) * tests[3] * wL * dxL
+        transport_row = ((a_ref - a_ref_n) * tests[4] * wL * dxL
+                         - a_ref * ufl.inner(step_u, ufl.grad(tests[4])) * w * dx)
+        return sigma_row + transport_row
+
+    def reset_local_reference(self):
+        """Start the local constraint from the present state: a_ref = a[phi] (lumped projection,
+        so the sigma row's residual is zero and \int a_ref = A), sigma = 0, in every stored state."""
+        if self.constraint != "local":
+            return
+        dofs = self.sub_maps[4][1]
+        numerator, mass = (self._assemble_with_ghosts(f)[dofs] for f in self._reference_forms)
+        self.u.x.array[dofs] = numerator / mass
+        self.u.x.array[self.sub_maps[3][1]] = 0.0
+        self.u.x.scatter_forward()
+        for f in [self.u_n] + self.u_old:
+            f.x.array[:] = self.u.x.array
+
+    @contextlib.contextmanager
+    def local_constraint_off(self):
+        """beta = 0 inside (sigma stays 0; a_ref is carried along and reset afterwards)."""
+        if self.constraint != "local":
+            yield
+            return
+        beta, self.local_rate.value = float(self.local_rate.value), 0.0
+        try:
+            yield
+        finally:
+            self.local_rate.value = beta
+
+    def _assemble_with_ghosts(self, form):
+        """A linear form on W as an array over the local dofs, ghosts included (summed)."""
+        vec = fem_petsc.create_vector(form)
+        with vec.localForm() as loc:
+            loc.set(0.0)
+        fem_petsc.assemble_vector(vec, form)
+        vec.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        vec.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        with vec.localForm() as loc:
+            out = loc.array.copy()
+        vec.destroy()
+        return out
 
     def _phi_increment(self, phi, phi_n):
         """dt * (d phi/dt) of the scheme: phi - phi_n (BE) or a0 phi + a1 phi_n + a2 phi_{n-1}."""

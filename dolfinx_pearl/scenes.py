@@ -83,7 +83,7 @@ PDE_SCHEMA = {
         "density_length": Key(20.0, float, pos, "tip density: decay length along z"),
         "mobility": Key(1.0, float, pos, "M in d phi/dt = M lap(dF_eff/dphi)"),
         "area_constraint": Key("none", str, choices=["none", "global", "local"]),
-        "local_rate": Key(1.0, float, pos, "local multiplier: ascent rate beta"),
+        "local_rate": Key(1e-3, float, pos, "local multiplier: ascent rate beta (results/local-constraint/)"),
         "degree": Key(1, int, positive_int, "Lagrange degree of every field"),
     },
     "boundary": {
@@ -163,7 +163,7 @@ ENERGETICS_SCHEMA = {
     },
 }
 
-OUTPUT_FIELDS = {"phi", "Phi", "mu", "sigma", "rho"}
+OUTPUT_FIELDS = {"phi", "Phi", "mu", "sigma", "a_ref", "rho"}
 
 
 def available():
@@ -386,8 +386,9 @@ def _check_pde(p):
     if bad:
         raise SceneError(f"output.fields: unknown field(s) {', '.join(sorted(bad))} "
                          f"(known: {', '.join(sorted(OUTPUT_FIELDS))})")
-    if "sigma" in fields and m.area_constraint != "local":
-        raise SceneError("output.fields: 'sigma' is a field only with model.area_constraint=local")
+    for name in ("sigma", "a_ref"):
+        if name in fields and m.area_constraint != "local":
+            raise SceneError(f"output.fields: '{name}' is a field only with model.area_constraint=local")
     if p.solver.linear == "gmres-block" and (m.area_constraint == "local" or m.degree != 1):
         raise SceneError("solver.linear=gmres-block needs model.degree=1 and model.area_constraint "
                          "none or global (not local)")
@@ -436,8 +437,8 @@ def estimate_nodes(p):
 
 
 def estimate_unknowns(p, nodes):
-    """Unknowns of the mixed system: phi, Phi, mu (+ sigma) with P_k: ~k^2 dofs per vertex."""
-    fields = 3 + (p.model.area_constraint == "local")
+    """Unknowns of the mixed system: phi, Phi, mu (+ sigma, a_ref) with P_k: ~k^2 dofs per vertex."""
+    fields = 3 + 2 * (p.model.area_constraint == "local")
     return fields * nodes * p.model.degree ** 2
 
 

@@ -55,11 +55,15 @@ class Simulation:
     def compute_initial_state(self):
         """Phi and mu of the initial phi (one solve at dt = 0)."""
         S.compute_initial_state(self.model, self.initial_solver)
+        self.model.reset_local_reference()
+
 
     def relax(self, log, stop=None):
         """Let the sampled tanh profile settle (initial.relax; run.relax_profile)."""
         from .run import relax_profile
-        relax_profile(self.model, self.initial_solver, self.scene, log=log, stop=stop)
+        with self.model.local_constraint_off():  # the profile settles freely (volume held)
+            relax_profile(self.model, self.initial_solver, self.scene, log=log, stop=stop)
+        self.model.reset_local_reference()  # the clock starts: the reference is the relaxed membrane
 
     def start_stepping(self, area_target, time_params=None):
         """The time loop's solver and stepper (``time_params``: the scene's [time] unless given,

@@ -451,12 +451,10 @@ class TimeStepper:
             raise StepFailed(f"step rejected at dt={dt:.3g} ({why}) and dt={self.dt:.3g} < "
                              f"dt_min={self.tp.dt_min:.3g} (t={self.t:.6g}, step {self.step + 1})")
 
-    # multiplier bookkeeping (global: sigma is part of the solve; local: the ratio A_0/A_n)
+    # multiplier bookkeeping (global: sigma is part of the solve; local: a field of the state)
     def before_step(self):
         m = self.model
         self._sigma_n = float(m.sigma.value) if m.sigma is not None else None
-        if m.constraint == "local":
-            m.area_ratio.value = self.area_target / m.assemble(m.area_form)
 
     def restore_multiplier(self):
         if self._sigma_n is not None:
