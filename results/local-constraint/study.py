@@ -150,24 +150,6 @@ def write_csv(name, rows):
         w.writerows(rows)
 
 
-if __name__ == "__main__":
-    what = sys.argv[1] if len(sys.argv) > 1 else "all"
-    if what in ("convergence", "all"):
-        # beta = 1e-3, the default: the multiplier's oscillation (period ~600) resolved at dt <= 40;
-        # 1e-2 and 1 for contrast (periods ~200 and ~20: not resolved, no first order)
-        write_csv("dt_convergence.csv", [row for beta in (1e-3, 1e-2, 1.0) for row in
-                                         convergence((10.0, 20.0, 40.0), 400.0, 100.0, beta)])
-    if what in ("patch", "all"):
-        # the same tube without the prepared residual: its own motion, subtracted below
-        prepared, baseline = patch(), patch(amplitude=0.0)
-        for row, base in zip(prepared, baseline):
-            for name in ("compressed", "stretched"):
-                row[f"{name}_prepared"] = row[f"{name}_residual"] - base[f"{name}_residual"]
-        write_csv("patch.csv", prepared)
-    if what in ("plot", "all"):
-        plot()
-
-
 def plot():
     """local-constraint.png from the two CSVs: the prepared residual of each place against t, and
     the successive differences of the dt study."""
@@ -198,3 +180,21 @@ def plot():
     a2.set_title("first order needs dt << multiplier period")
     fig.tight_layout()
     fig.savefig(HERE / "local-constraint.png", dpi=110)
+
+
+if __name__ == "__main__":
+    what = sys.argv[1] if len(sys.argv) > 1 else "all"
+    if what in ("convergence", "all"):
+        # beta = 1e-3, the default: the multiplier's oscillation (period ~600) resolved at dt <= 40;
+        # 1e-2 and 1 for contrast (periods ~200 and ~20: not resolved, no first order)
+        write_csv("dt_convergence.csv", [row for beta in (1e-3, 1e-2, 1.0) for row in
+                                         convergence((10.0, 20.0, 40.0), 400.0, 100.0, beta)])
+    if what in ("patch", "all"):
+        # the same tube without the prepared residual: its own motion, subtracted below
+        prepared, baseline = patch(), patch(amplitude=0.0)
+        for row, base in zip(prepared, baseline):
+            for name in ("compressed", "stretched"):
+                row[f"{name}_prepared"] = row[f"{name}_residual"] - base[f"{name}_residual"]
+        write_csv("patch.csv", prepared)
+    if what in ("plot", "all"):
+        plot()
