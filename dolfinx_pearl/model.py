@@ -185,34 +185,35 @@ class MembraneModel:
         return 0.01 / (2.0 * self.eps ** 2)
 
     def _level_set_area_density(self, phi):
-        """b[phi] = (3/4)(1 - phi^2)|grad phi|: by the coarea formula \int b over a region is the
+        """b[phi] = (3/4)(1 - phi^2)|grad phi|: by the coarea formula the integral of b over a region is the
         area of the level sets in it, averaged over phi with the weight (3/4)(1 - phi^2) (total 1),
         so b measures area however wide the profile is.  At the tanh profile b = a[phi]."""
         return 0.75 * (1 - phi ** 2) * ufl.sqrt(ufl.inner(ufl.grad(phi), ufl.grad(phi)) + self._grad_floor())
 
-    def _local_constraint(self, fields, fields_n, tests, a_phi, measure, lumped):
-        """Residual of the local multiplier sigma and the reference density a_ref it holds a[phi] to.
+    def _local_constraint(self, fields, fields_n, tests, b_phi, measure, lumped):
+        """Residual of the local multiplier sigma and the reference density a_ref it holds b[phi] to.
 
         sigma: first-order Lagrangian (multiplier ascent) on the local residual,
-        d sigma/dt = beta (a[phi] - a_ref), backward Euler.  a_ref: the membrane's lipid, carried
+        d sigma/dt = beta (b[phi] - a_ref), backward Euler.  a_ref: the membrane's lipid, carried
         with the membrane by the only motion a diffusive model has, the normal velocity of the
         level sets u = -(d phi/dt) grad phi / |grad phi|^2, and conserved:
         d a_ref/dt + div(a_ref u) = 0.  dt u = -(phi - phi_n) grad phi / |grad phi|^2 needs no dt
         (it is where the level sets went over the step, whatever the scheme); the regularisation
         (1 % of |grad phi|^2 at the interface centre) acts only in the tails, where a_ref ~ 0.
-        With q = 1 the transport row is d/dt \int a_ref = 0: the total is A_0 for ever."""
+        With q = 1 the transport row is d/dt (integral of a_ref) = 0: the total stays A_0."""
         (phi, sigma, a_ref), (phi_n, sigma_n, a_ref_n) = ((f[0], f[3], f[4]) for f in (fields, fields_n))
         (w, dx), (wL, dxL) = measure, lumped
         floor = self._grad_floor()
         step_u = -(phi - phi_n) * ufl.grad(phi) / (ufl.inner(ufl.grad(phi), ufl.grad(phi)) + floor)
-        sigma_row = ((sigma - sigma_n) - self.dt * self.local_rate * (a_phi - a_ref)) * tests[3] * wL * dxL
+        sigma_row = ((sigma - sigma_n) - self.dt * self.local_rate * (b_phi - a_ref)) * tests[3] * wL * dxL
         transport_row = ((a_ref - a_ref_n) * tests[4] * wL * dxL
                          - a_ref * ufl.inner(step_u, ufl.grad(tests[4])) * w * dx)
         return sigma_row + transport_row
 
     def reset_local_reference(self):
-        """Start the local constraint from the present state: a_ref = a[phi] (lumped projection,
-        so the sigma row's residual is zero and \int a_ref = A), sigma = 0, in every stored state."""
+        """Start the local constraint from the present state: a_ref = b[phi] (lumped projection,
+        so the sigma row's residual is zero and the integral of a_ref is the area), sigma = 0, in
+        every stored state."""
         if self.constraint != "local":
             return
         dofs = self.sub_maps[4][1]
