@@ -1,8 +1,9 @@
 """The local area constraint (model.area_constraint = "local"), measured: dt-convergence of phi and
 sigma at fixed dt, the local part of sigma as dt -> 0, and a prepared patch (reference density
-raised at one place, lowered at another) driven back locally.  Writes CSV, PNG beside this file.  In-process, serial:
+raised at one place, lowered at another) driven back locally, and a reservoir tube that pearls
+run with each constraint.  Writes CSV, PNG beside this file.  In-process, serial:
 
-    ./run.sh exec python results/local-constraint/study.py [convergence|patch|plot|all]
+    ./run.sh exec python results/local-constraint/study.py [convergence|patch|pearling|plot|all]
 """
 import csv
 import math
@@ -142,6 +143,29 @@ def patch(t_end=3000.0, dt=30.0, amplitude=0.05, beta=1e-3):
     return rows
 
 
+def pearling(out=pathlib.Path("/tmp/local-constraint-runs")):
+    """tiny-tube.toml (a reservoir tube that pearls) with each area constraint, through the CLI;
+    the run folders (HDF5) stay outside the repository."""
+    import json
+    import subprocess
+    rows = []
+    for kind in ("none", "global", "local"):
+        run_dir = out / kind
+        subprocess.run([sys.executable, "-m", "dolfinx_pearl", "run", str(HERE / "tiny-tube.toml"),
+                        "--set", f"model.area_constraint={kind}", "--out", str(run_dir), "--overwrite"],
+                       check=True, capture_output=True)
+        s = json.loads((run_dir / "summary.json").read_text())
+        units = s["paper_units"]
+        rows.append(dict(constraint=kind, status=s["status"], steps=s["steps"], t=s["t"],
+                         energy_initial=s["energy_helfrich_initial"], energy=s["energy_helfrich"],
+                         area_drift=s["area_drift"], n_pearls=len(s.get("pearls") or []),
+                         min_neck=s.get("min_neck_radius"),
+                         c0_lambda_initial=units["c0_lambda_initial"],
+                         c0_lambda_final=units["c0_lambda_final"], wall_s=s["wall_s"]))
+        print(rows[-1], flush=True)
+    return rows
+
+
 def write_csv(name, rows):
     keys = list(dict.fromkeys(k for r in rows for k in r))
     with open(HERE / name, "w", newline="") as f:
@@ -196,5 +220,7 @@ if __name__ == "__main__":
             for name in ("compressed", "stretched"):
                 row[f"{name}_prepared"] = row[f"{name}_residual"] - base[f"{name}_residual"]
         write_csv("patch.csv", prepared)
+    if what in ("pearling", "all"):
+        write_csv("pearling.csv", pearling())
     if what in ("plot", "all"):
         plot()
