@@ -146,7 +146,10 @@ class MembraneModel:
             self.sigma = c(0.0)
             E_eff = E + self.sigma * area
         elif self.constraint == "local":
-            E_eff = E + fields[3] * self._level_set_area_density(phi) * w * dx
+            # augmented Lagrangian: sigma b + (c/2)(b - a_ref)^2 (a_ref is data to the phi variation)
+            self.local_penalty = c(m.local_penalty)
+            b_res = self._level_set_area_density(phi) - fields[4]
+            E_eff = E + (fields[3] * b_res + 0.5 * self.local_penalty * b_res ** 2) * w * dx
         else:
             E_eff = E
 

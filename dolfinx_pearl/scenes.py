@@ -84,6 +84,7 @@ PDE_SCHEMA = {
         "mobility": Key(1.0, float, pos, "M in d phi/dt = M lap(dF_eff/dphi)"),
         "area_constraint": Key("none", str, choices=["none", "global", "local"]),
         "local_rate": Key(1e-3, float, pos, "local multiplier: ascent rate beta (results/local-constraint/)"),
+        "local_penalty": Key(0.0, float, nonneg, "local constraint: augmented-Lagrangian penalty c"),
         "degree": Key(1, int, positive_int, "Lagrange degree of every field"),
     },
     "boundary": {

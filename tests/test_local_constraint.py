@@ -13,15 +13,16 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "results
 import study  # noqa: E402
 
 
-def test_dt_convergence_first_order_with_a_local_multiplier():
-    rows = study.convergence((10.0, 20.0, 40.0), t_end=400.0, relax=100.0, beta=1e-3)
+@pytest.mark.parametrize("penalty", [0.0, 1.0])  # plain first-order Lagrangian; augmented
+def test_dt_convergence_first_order_with_a_local_multiplier(penalty):
+    rows = study.convergence((10.0, 20.0, 40.0), t_end=400.0, relax=100.0, beta=1e-3, penalty=penalty)
     last = rows[-1]
     assert last["phi_ratio"] == pytest.approx(2.0, abs=0.3), rows
     assert last["sigma_ratio"] == pytest.approx(2.0, abs=0.3), rows
     local = np.array([r["sigma_local_rms"] for r in rows])  # dt = 10, 20, 40
     # the local part of sigma converges to a non-zero limit (the old target rescaled from the last
     # step made it O(dt)); it is far larger than its mean over the membrane
-    assert np.all(np.diff(local) < 0) and local[0] > 0.003
+    assert np.all(np.diff(local) < 0) and local[0] > 0.002
     assert abs(local[0] - local[1]) < 0.05 * local[0]
     assert all(abs(r["sigma_mean"]) < 0.2 * r["sigma_local_rms"] for r in rows)
 

@@ -79,11 +79,11 @@ def start(scene):
     return sim
 
 
-def convergence(dts=(5.0, 10.0, 20.0, 40.0), t_end=400.0, relax=5.0, beta=1e-3):
+def convergence(dts=(5.0, 10.0, 20.0, 40.0), t_end=400.0, relax=5.0, beta=1e-3, penalty=0.0):
     """phi and sigma at t_end for each fixed dt; successive-difference ratios."""
     finals, rows = {}, []
     for dt in dts:
-        sim = start(tube_scene(t_end=t_end, dt=dt, relax=relax, local_rate=beta))
+        sim = start(tube_scene(t_end=t_end, dt=dt, relax=relax, local_rate=beta, local_penalty=penalty))
         m = sim.model
         u0 = m.u.x.array.copy()
         stepper = sim.start_stepping(m.assemble(m.area_form))
@@ -93,7 +93,7 @@ def convergence(dts=(5.0, 10.0, 20.0, 40.0), t_end=400.0, relax=5.0, beta=1e-3):
         probe = Probe(m)
         mean, local = probe.sigma_parts()
         finals[dt] = {name: m.field(name).copy() for name in ("phi", "sigma")}
-        rows.append(dict(dt=dt, relax=relax, beta=beta, steps=stepper.step, wall_s=time.perf_counter() - t0,
+        rows.append(dict(dt=dt, relax=relax, beta=beta, penalty=penalty, steps=stepper.step, wall_s=time.perf_counter() - t0,
                          sigma_mean=mean, sigma_local_rms=local,
                          sigma_max=float(np.max(np.abs(finals[dt]["sigma"]))),
                          phi_change_max=float(np.max(np.abs(m.u.x.array - u0)[m.sub_maps[0][1]])),
@@ -108,10 +108,11 @@ def convergence(dts=(5.0, 10.0, 20.0, 40.0), t_end=400.0, relax=5.0, beta=1e-3):
     return rows
 
 
-def patch(t_end=3000.0, dt=30.0, amplitude=0.05, beta=1e-3):
+def patch(t_end=3000.0, dt=30.0, amplitude=0.05, beta=1e-3, penalty=0.0):
     """The reference raised by +amplitude around z = 10 (compressed: more lipid than area) and
     lowered around z = 28 (stretched), total unchanged; the residual of each region over time."""
-    sim = start(tube_scene(t_end=t_end, dt=dt, relax=100.0, perturbation=0.0, local_rate=beta))
+    sim = start(tube_scene(t_end=t_end, dt=dt, relax=100.0, perturbation=0.0, local_rate=beta,
+                           local_penalty=penalty))
     m = sim.model
     dofs = m.sub_maps[4][1]
     V = m.sub_maps[4][0]
@@ -184,23 +185,28 @@ def plot():
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
     rows = read("patch.csv")
     t = [float(r["t"]) for r in rows]
-    for name in ("compressed", "stretched"):
-        a1.plot(t, [float(r[f"{name}_prepared"]) for r in rows], label=f"{name} place")
+    for k, name in enumerate(("compressed", "stretched")):
+        a1.plot(t, [float(r[f"{name}_prepared"]) for r in rows], color=f"C{k}", label=f"{name} place")
+    penalised = read("patch_penalty.csv")
+    for k, name in enumerate(("compressed", "stretched")):
+        a1.plot([float(r["t"]) for r in penalised], [float(r[f"{name}_prepared"]) for r in penalised],
+                "--", color=f"C{k}", label=f"{name}, penalty c = 1")
     a1.axhline(0, color="0.6", lw=0.5)
     a1.set_xlabel("t")
     a1.set_ylabel("prepared residual  \\int (b - a_ref)")
     a1.set_title("patch driven back (beta = 1e-3)")
     a1.legend()
     rows = read("dt_convergence.csv")
-    for beta in sorted({r["beta"] for r in rows}, key=float):
-        sel = [r for r in rows if r["beta"] == beta and r.get("phi_ratio")]
-        a2.plot([float(r["beta"]) for r in sel], [float(r["phi_ratio"]) for r in sel], "o", color="C0")
-        a2.plot([float(r["beta"]) for r in sel], [float(r["sigma_ratio"]) for r in sel], "s", color="C1")
+    sel = [r for r in rows if r.get("phi_ratio")]
+    for r in sel:
+        filled = float(r["penalty"]) == 0.0
+        a2.plot(float(r["beta"]), float(r["phi_ratio"]), "o", color="C0", mfc="C0" if filled else "none")
+        a2.plot(float(r["beta"]), float(r["sigma_ratio"]), "s", color="C1", mfc="C1" if filled else "none")
     a2.axhspan(1.7, 2.3, color="0.9")
     a2.set_xscale("log")
     a2.set_xlabel("beta (model.local_rate)")
     a2.set_ylabel("successive-difference ratio, dt = 10, 20, 40")
-    a2.legend(["phi", "sigma"])
+    a2.legend(["phi", "sigma"], title="open: penalty c = 1")
     a2.set_title("first order needs dt << multiplier period")
     fig.tight_layout()
     fig.savefig(HERE / "local-constraint.png", dpi=110)
@@ -211,15 +217,17 @@ if __name__ == "__main__":
     if what in ("convergence", "all"):
         # beta = 1e-3, the default: the multiplier's oscillation (period ~600) resolved at dt <= 40;
         # 1e-2 and 1 for contrast (periods ~200 and ~20: not resolved, no first order)
-        write_csv("dt_convergence.csv", [row for beta in (1e-3, 1e-2, 1.0) for row in
-                                         convergence((10.0, 20.0, 40.0), 400.0, 100.0, beta)])
+        # and beta = 1e-3 with the augmented-Lagrangian penalty c = 1 (model.local_penalty)
+        write_csv("dt_convergence.csv", [row for beta, c in ((1e-3, 0.0), (1e-2, 0.0), (1.0, 0.0), (1e-3, 1.0))
+                                         for row in convergence((10.0, 20.0, 40.0), 400.0, 100.0, beta, c)])
     if what in ("patch", "all"):
         # the same tube without the prepared residual: its own motion, subtracted below
-        prepared, baseline = patch(), patch(amplitude=0.0)
-        for row, base in zip(prepared, baseline):
-            for name in ("compressed", "stretched"):
-                row[f"{name}_prepared"] = row[f"{name}_residual"] - base[f"{name}_residual"]
-        write_csv("patch.csv", prepared)
+        for c, name in ((0.0, "patch.csv"), (1.0, "patch_penalty.csv")):
+            prepared, baseline = patch(penalty=c), patch(amplitude=0.0, penalty=c)
+            for row, base in zip(prepared, baseline):
+                for place in ("compressed", "stretched"):
+                    row[f"{place}_prepared"] = row[f"{place}_residual"] - base[f"{place}_residual"]
+            write_csv(name, prepared)
     if what in ("pearling", "all"):
         write_csv("pearling.csv", pearling())
     if what in ("plot", "all"):
