@@ -57,7 +57,6 @@ class Simulation:
         S.compute_initial_state(self.model, self.initial_solver)
         self.model.reset_local_reference()
 
-
     def relax(self, log, stop=None):
         """Let the sampled tanh profile settle (initial.relax; run.relax_profile)."""
         from .run import relax_profile

@@ -28,10 +28,8 @@ def test_dt_convergence_first_order_with_a_local_multiplier(penalty):
 
 
 def test_prepared_patch_is_driven_back_locally():
-    prepared, baseline = study.patch(t_end=1200.0, dt=30.0), study.patch(t_end=1200.0, dt=30.0, amplitude=0.0)
-    residual = {name: np.array([p[f"{name}_residual"] - b[f"{name}_residual"]
-                                for p, b in zip(prepared, baseline)])
-                for name in ("compressed", "stretched")}
+    rows = study.patch(t_end=1200.0, dt=30.0)
+    residual = {name: np.array([row[f"{name}_prepared"] for row in rows]) for name in study.REGIONS}
     assert residual["compressed"][0] < -5 and residual["stretched"][0] > 5  # as prepared
     for name, r in residual.items():  # each place on its own, not only the total
         assert np.sign(r[-1]) == np.sign(r[0]) and abs(r[-1]) < 0.85 * abs(r[0]), (name, r)

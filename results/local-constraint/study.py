@@ -6,6 +6,7 @@ run with each constraint.  Writes CSV, PNG beside this file.  In-process, serial
     ./run.sh exec python results/local-constraint/study.py [convergence|patch|pearling|plot|all]
 """
 import csv
+import dataclasses
 import math
 import pathlib
 import sys
@@ -79,22 +80,31 @@ def start(scene):
     return sim
 
 
+def restart_from(sim, state, **time_params):
+    """A stepper from the stored relaxed state (every time level), with [time] changed."""
+    m = sim.model
+    for f in [m.u, m.u_n] + m.u_old:
+        f.x.array[:] = state
+    return sim.start_stepping(m.assemble(m.area_form), dataclasses.replace(sim.scene.time, **time_params))
+
+
 def convergence(dts=(5.0, 10.0, 20.0, 40.0), t_end=400.0, relax=5.0, beta=1e-3, penalty=0.0):
-    """phi and sigma at t_end for each fixed dt; successive-difference ratios."""
+    """phi and sigma at t_end for each fixed dt, from one relaxed state; successive-difference
+    ratios."""
+    sim = start(tube_scene(t_end=t_end, dt=dts[0], relax=relax, local_rate=beta, local_penalty=penalty))
+    m = sim.model
+    u0 = m.u.x.array.copy()
+    probe = Probe(m)
     finals, rows = {}, []
     for dt in dts:
-        sim = start(tube_scene(t_end=t_end, dt=dt, relax=relax, local_rate=beta, local_penalty=penalty))
-        m = sim.model
-        u0 = m.u.x.array.copy()
-        stepper = sim.start_stepping(m.assemble(m.area_form))
+        stepper = restart_from(sim, u0, dt=dt)
         t0 = time.perf_counter()
         stepper.run(lambda info: None)
         assert stepper.rejected == 0 and abs(stepper.t - t_end) < 1e-9
-        probe = Probe(m)
         mean, local = probe.sigma_parts()
         finals[dt] = {name: m.field(name).copy() for name in ("phi", "sigma")}
-        rows.append(dict(dt=dt, relax=relax, beta=beta, penalty=penalty, steps=stepper.step, wall_s=time.perf_counter() - t0,
-                         sigma_mean=mean, sigma_local_rms=local,
+        rows.append(dict(dt=dt, relax=relax, beta=beta, penalty=penalty, steps=stepper.step,
+                         wall_s=time.perf_counter() - t0, sigma_mean=mean, sigma_local_rms=local,
                          sigma_max=float(np.max(np.abs(finals[dt]["sigma"]))),
                          phi_change_max=float(np.max(np.abs(m.u.x.array - u0)[m.sub_maps[0][1]])),
                          energy=m.helfrich_energy()))
@@ -108,40 +118,48 @@ def convergence(dts=(5.0, 10.0, 20.0, 40.0), t_end=400.0, relax=5.0, beta=1e-3, 
     return rows
 
 
+REGIONS = {"compressed": (4.0, 16.0), "stretched": (22.0, 34.0)}
+
+
 def patch(t_end=3000.0, dt=30.0, amplitude=0.05, beta=1e-3, penalty=0.0):
     """The reference raised by +amplitude around z = 10 (compressed: more lipid than area) and
-    lowered around z = 28 (stretched), total unchanged; the residual of each region over time."""
+    lowered around z = 28 (stretched), total unchanged; the residual of each region over time,
+    and (``*_prepared``) minus the same in the run without the patch (the tube's own motion)."""
     sim = start(tube_scene(t_end=t_end, dt=dt, relax=100.0, perturbation=0.0, local_rate=beta,
                            local_penalty=penalty))
     m = sim.model
+    u0 = m.u.x.array.copy()
     dofs = m.sub_maps[4][1]
-    V = m.sub_maps[4][0]
-    z = V.tabulate_dof_coordinates()[:, 0]
+    z = m.sub_maps[4][0].tabulate_dof_coordinates()[:, 0]
     bump = lambda zc: np.exp(-((z - zc) / 4.0) ** 2)  # noqa: E731
-    probe = Probe(m)
-    ref = m.u.x.array[dofs].copy()
+    ref = u0[dofs]
     up, down = bump(10.0) * ref, bump(28.0) * ref
     scale = up.sum() / down.sum()  # nodal sums: the lumped totals on this near-uniform band
-    m.u.x.array[dofs] = ref + amplitude * (up - scale * down)
-    for f in [m.u_n] + m.u_old:
-        f.x.array[:] = m.u.x.array
-    regions = {"compressed": (4.0, 16.0), "stretched": (22.0, 34.0)}
-    rows = []
+    prepared = u0.copy()
+    prepared[dofs] = ref + amplitude * (up - scale * down)
+    probe = Probe(m)
+    runs = []
+    for state in (prepared, u0):
+        rows = []
 
-    def record(info):
-        row = dict(t=info["t"])
-        for name, (lo, hi) in regions.items():
-            b, a_ref = probe.region_residual(name, lo, hi)
-            row[f"{name}_residual"] = b - a_ref
-            row[f"{name}_area"] = b
-        mean, local = probe.sigma_parts()
-        row.update(sigma_mean=mean, sigma_local_rms=local)
-        rows.append(row)
+        def record(info):
+            row = dict(t=info["t"])
+            for name, (lo, hi) in REGIONS.items():
+                b, a_ref = probe.region_residual(name, lo, hi)
+                row[f"{name}_residual"] = b - a_ref
+                row[f"{name}_area"] = b
+            mean, local = probe.sigma_parts()
+            row.update(sigma_mean=mean, sigma_local_rms=local)
+            rows.append(row)
 
-    record(dict(t=0.0))
-    stepper = sim.start_stepping(m.assemble(m.area_form))
-    stepper.run(record)
-    return rows
+        stepper = restart_from(sim, state)
+        record(dict(t=0.0))
+        stepper.run(record)
+        runs.append(rows)
+    for row, base in zip(*runs):
+        for name in REGIONS:
+            row[f"{name}_prepared"] = row[f"{name}_residual"] - base[f"{name}_residual"]
+    return runs[0]
 
 
 def pearling(out=pathlib.Path("/tmp/local-constraint-runs")):
@@ -222,12 +240,8 @@ if __name__ == "__main__":
                                          for row in convergence((10.0, 20.0, 40.0), 400.0, 100.0, beta, c)])
     if what in ("patch", "all"):
         # the same tube without the prepared residual: its own motion, subtracted below
-        for c, name in ((0.0, "patch.csv"), (1.0, "patch_penalty.csv")):
-            prepared, baseline = patch(penalty=c), patch(amplitude=0.0, penalty=c)
-            for row, base in zip(prepared, baseline):
-                for place in ("compressed", "stretched"):
-                    row[f"{place}_prepared"] = row[f"{place}_residual"] - base[f"{place}_residual"]
-            write_csv(name, prepared)
+        write_csv("patch.csv", patch())
+        write_csv("patch_penalty.csv", patch(penalty=1.0))
     if what in ("pearling", "all"):
         write_csv("pearling.csv", pearling())
     if what in ("plot", "all"):
