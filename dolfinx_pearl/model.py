@@ -148,7 +148,7 @@ class MembraneModel:
         elif self.constraint == "local":
             # augmented Lagrangian: sigma b + (c/2)(b - a_ref)^2 (a_ref is data to the phi variation)
             self.local_penalty = c(m.local_penalty)
-            b_res = self._level_set_area_density(phi) - fields[4]
+            b_res = self.level_set_area_density(phi) - fields[4]
             E_eff = E + (fields[3] * b_res + 0.5 * self.local_penalty * b_res ** 2) * w * dx
         else:
             E_eff = E
@@ -161,7 +161,7 @@ class MembraneModel:
                     + self.dt * self.mobility * ufl.inner(ufl.grad(mu), ufl.grad(q_mu)) * w * dx)
         if self.constraint == "local":
             self.local_rate = c(m.local_rate)
-            b_phi = self._level_set_area_density(phi)
+            b_phi = self.level_set_area_density(phi)
             residual += self._local_constraint(fields, ufl.split(self.u_n), tests, b_phi,
                                                (w, dx), (wL, dxL))
             # the reference density's start: the lumped projection of b[phi] (reset_local_reference)
@@ -187,7 +187,7 @@ class MembraneModel:
         only the tails of the interface, where the local constraint's densities are ~0."""
         return 0.01 / (2.0 * self.eps ** 2)
 
-    def _level_set_area_density(self, phi):
+    def level_set_area_density(self, phi):
         """b[phi] = (3/4)(1 - phi^2)|grad phi|: by the coarea formula the integral of b over a region is the
         area of the level sets in it, averaged over phi with the weight (3/4)(1 - phi^2) (total 1),
         so b measures area however wide the profile is.  At the tanh profile b = a[phi]."""

@@ -1,7 +1,7 @@
 """The local area constraint (model.area_constraint = "local"), measured: dt-convergence of phi and
-sigma at fixed dt, the local part of sigma as dt -> 0, and a prepared patch (reference density
-raised at one place, lowered at another) driven back locally, and a reservoir tube that pearls
-run with each constraint.  Writes CSV, PNG beside this file.  In-process, serial:
+sigma at fixed dt, the local part of sigma as dt -> 0, a prepared patch (reference density raised
+at one place, lowered at another) driven back locally, and a reservoir tube that pearls, run
+with each constraint.  Writes CSV, PNG beside this file.  In-process, serial:
 
     ./run.sh exec python results/local-constraint/study.py [convergence|patch|pearling|plot|all]
 """
@@ -25,7 +25,7 @@ HERE = pathlib.Path(__file__).resolve().parent
 
 def tube_scene(constraint="local", t_end=400.0, dt=10.0, relax=5.0, perturbation=0.1, **model):
     """A closed capped tube r0 = 5, 40 long, C0 lambda = 0.68, h = eps = 1, radius perturbed by
-    two modes (it moves from t = 0); fixed dt."""
+    10 % in three random modes (it moves from t = 0); fixed dt."""
     data = {"geometry": dict(shape="tube", radius=5.0, length=40.0, domain_length=50.0,
                              domain_radius=12.0, fine_radius=8.0),
             "mesh": dict(h=1.0, h_far=2.0),
@@ -46,7 +46,7 @@ class Probe:
         r_cell = fem.Function(compat.cellwise_constant_space(model.mesh))
         r_cell.interpolate(lambda x: x[1])
         self.w = 2 * math.pi * r_cell
-        self.b = model._level_set_area_density(phi)
+        self.b = model.level_set_area_density(phi)
         self.sigma = fields[3] if model.constraint == "local" else None
         self.a_ref = fields[4] if model.constraint == "local" else None
         self.forms = {}
