@@ -241,6 +241,7 @@ def measure(model, info, base):
     v = model.assemble(model.volume_form)
     return dict(info, energy_helfrich=e, area=a, volume=v,
                 area_drift=(a - base.area0) / base.area0, volume_drift=(v - base.volume0) / base.volume0,
+                c0_lambda=output.c0_lambda(model.p.derived.c0, v, a),
                 sigma=float(model.sigma.value) if model.sigma is not None else "",
                 wall_s=time.perf_counter() - base.wall0, rejected_steps=info.get("rejected", 0))
 

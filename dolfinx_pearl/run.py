@@ -208,7 +208,7 @@ def final_summary(sim, observers, summary, status, message, base):
         volume_drift=last.get("volume_drift"),
         rejected_steps=stepper.rejected if stepper else 0,
         newton_its_total=int(newton_total),
-        final_snes_residual=last.get("snes_fnorm"),
+        final_snes_residual=last.get("snes_fnorm"), paper_units=output.paper_units(sim.scene, rows),
         newton_its_per_step=newton_total / max(last.get("step", 0), 1),
         **(stepper.report() if stepper else {}),
         timing=sim.profile.report(last.get("step", 0)),
