@@ -10,6 +10,7 @@ import pathlib
 import gmsh
 
 from . import compat, guard
+from .shapes import chain_centres
 
 _HERE = pathlib.Path(__file__).resolve().parent
 GEOMETRY_DIR = next(d for d in (_HERE / "geometry", _HERE.parent / "geometry") if d.is_dir())
@@ -40,6 +41,10 @@ def build_mesh(comm, p):
                          g.domain_radius, h.h, h.h_far,
                          fine_radius=g.fine_radius, fine_margin=g.fine_margin,
                          structured=h.structured)
+        elif g.shape == "spheres":
+            domains.spheres(gmsh.model, chain_centres(g.radii, g.gap), g.radii, g.domain_length / 2,
+                            g.domain_radius, h.h, h.h_far, fine_margin=g.fine_margin,
+                            structured=h.structured)
         else:
             domains.sphere(gmsh.model, g.radius, g.domain_length / 2, g.domain_radius,
                            h.h, h.h_far, fine_margin=g.fine_margin, structured=h.structured)

@@ -25,6 +25,8 @@ import re
 import tomllib
 import unicodedata
 
+from .shapes import chain_centres, chain_length
+
 SCENE_DIR = pathlib.Path(__file__).resolve().parent / "scenes"
 
 
@@ -56,14 +58,18 @@ PDE_SCHEMA = {
         "kind": Key("pde", str, choices=["pde", "energetics"]),
     },
     "geometry": {
-        "shape": Key("tube", str, choices=["tube", "sphere"]),
+        "shape": Key("tube", str, choices=["tube", "sphere", "spheres"],
+                     doc="tube, sphere, or spheres: a prepared chain on the axis (radii, gap)"),
         "radius": Key(15.0, float, pos, "tube radius r0 or sphere radius R"),
+        "radii": Key([], list, item=float, doc="spheres: the chain's radii along the axis"),
+        "gap": Key(8.0, float, pos, "spheres: distance between neighbouring surfaces"),
         "length": Key(170.0, float, pos, "tube: z of the tip (base at z = 0)"),
         "cap": Key(True, bool, doc="tube: hemispherical end cap (false: open segment along the whole domain)"),
-        "domain_length": Key(200.0, float, pos, "tube: domain extent in z; sphere: box length"),
+        "domain_length": Key(200.0, float, pos, "tube: domain extent in z; sphere(s): box length"),
         "domain_radius": Key(40.0, float, pos, "domain extent in r"),
         "fine_radius": Key(0.0, float, nonneg, "r extent of the fine mesh (0: 1.8 x radius)"),
-        "fine_margin": Key(0.0, float, nonneg, "fine mesh beyond the tip / sphere (0: 0.5 x radius)"),
+        "fine_margin": Key(0.0, float, nonneg, "fine mesh beyond the tip / sphere (0: 0.5 x radius; "
+                                               "spheres: 0.5 x the smallest)"),
     },
     "mesh": {
         "h": Key(0.5, float, pos, "mesh size at the membrane"),
@@ -332,8 +338,10 @@ def resolve(data):
     if kind == "pde":
         g = sections["geometry"]
         # 0 means "from the radius"
+        size = min(g.radii) if g.shape == "spheres" and g.radii and min(g.radii) > 0 else g.radius
         sections["geometry"] = g = dataclasses.replace(
-            g, fine_radius=g.fine_radius or 1.8 * g.radius, fine_margin=g.fine_margin or 0.5 * g.radius)
+            g, fine_radius=g.fine_radius or 1.8 * g.radius, fine_margin=g.fine_margin or 0.5 * size)
+        _check_chain(g)
         scene = PdeScene(**sections, derived=_derived(g, sections["model"]))
         _check_pde(scene)
     else:
@@ -348,10 +356,26 @@ def resolve(data):
 def _derived(g, m):
     """lambda = V/A of the initial shape and C0 in 1/length and in units of 1/lambda:
     recomputed on every load, ignored when read back from a file."""
-    lam = g.radius / 2.0 if g.shape == "tube" else g.radius / 3.0
+    if g.shape == "spheres":  # V/A = sum R^3 / (3 sum R^2)
+        lam = sum(R ** 3 for R in g.radii) / (3.0 * sum(R ** 2 for R in g.radii))
+    else:
+        lam = g.radius / 2.0 if g.shape == "tube" else g.radius / 3.0
     c0_lambda = float(m.c0.split("/")[0]) if isinstance(m.c0, str) else m.c0 * lam
     return Derived(lambda_=lam, c0=c0_lambda / lam if isinstance(m.c0, str) else m.c0,
                    c0_lambda=c0_lambda)
+
+
+def _check_chain(g):
+    """geometry.radii belongs to shape = spheres, which needs it."""
+    if g.shape != "spheres":
+        if g.radii:
+            raise SceneError(f"geometry.radii is for geometry.shape=spheres (shape is {g.shape})")
+        return
+    if not g.radii:
+        raise SceneError("geometry.shape=spheres needs geometry.radii (e.g. [10, 10])")
+    bad = [R for R in g.radii if R <= 0]
+    if bad:
+        raise SceneError(f"geometry.radii must all be > 0, got {bad[0]:g}")
 
 
 def _check_pde(p):
@@ -365,10 +389,18 @@ def _check_pde(p):
                              f"<= geometry.domain_radius={g.domain_radius:g}")
         if g.cap and not (g.radius < g.length <= g.domain_length - room):
             raise SceneError(f"geometry.length={g.length:g} must lie in (radius, domain_length - 3 eps]")
+    elif g.shape == "spheres":
+        if max(g.radii) + room > g.domain_radius or chain_length(g.radii, g.gap) / 2 + room > g.domain_length / 2:
+            raise SceneError(f"geometry.radii do not fit: the chain ({chain_length(g.radii, g.gap):g} long, radius "
+                             f"{max(g.radii):g}) + 3 eps must lie within domain_length and domain_radius")
+        if g.gap < 2 * room:
+            raise SceneError(f"geometry.gap={g.gap:g} must be >= 6 eps: neighbouring interfaces "
+                             "must not overlap")
     else:
         if g.radius + room > min(g.domain_radius, g.domain_length / 2):
             raise SceneError(f"geometry.radius={g.radius:g} does not fit: radius + 3 eps must be "
                              f"<= domain_radius and <= domain_length/2")
+    if g.shape != "tube":
         if p.boundary.base != "closed":
             raise SceneError(f"boundary.base={p.boundary.base} needs geometry.shape=tube")
     if h.h > h.h_far:
@@ -416,20 +448,24 @@ def estimate_nodes(p):
     h, h_far = m.h, m.h_far
     if g.shape == "tube":
         z_lo, z_hi, r_max = 0.0, g.domain_length, g.domain_radius
-        box = (-1.0, min(g.domain_length, g.length + g.fine_margin),
-               min(g.fine_radius, r_max))
+        boxes = [(-1.0, min(g.domain_length, g.length + g.fine_margin), min(g.fine_radius, r_max))]
     else:
-        half, w = g.domain_length / 2.0, g.radius + g.fine_margin
+        half = g.domain_length / 2.0
         z_lo, z_hi, r_max = -half, half, g.domain_radius
-        box = (-w, w, w)
+        if g.shape == "spheres":  # domains.spheres: a box around each sphere
+            boxes = [(z - R - g.fine_margin, z + R + g.fine_margin, R + g.fine_margin)
+                     for z, R in zip(chain_centres(g.radii, g.gap), g.radii)]
+        else:
+            w = g.radius + g.fine_margin
+            boxes = [(-w, w, w)]
     if m.structured:
         return (round((z_hi - z_lo) / h) + 1) * (round(r_max / h) + 1)
 
-    def clipped_area(grow):
-        dz = max(0.0, min(z_hi, box[1] + grow) - max(z_lo, box[0] - grow))
-        return dz * max(0.0, min(r_max, box[2] + grow))
+    def clipped_area(grow):  # overlaps of neighbouring boxes counted twice: an upper estimate
+        return sum(max(0.0, min(z_hi, b[1] + grow) - max(z_lo, b[0] - grow))
+                   * max(0.0, min(r_max, b[2] + grow)) for b in boxes)
     ramp = 4.0 * h_far  # domains.py: the Box field's Thickness
-    fine, with_ramp = clipped_area(0.0), clipped_area(ramp)
+    fine, with_ramp = clipped_area(0.0), min(clipped_area(ramp), (z_hi - z_lo) * r_max)
     far = (z_hi - z_lo) * r_max - with_ramp
     # across the ramp s grows linearly from h to h_far: the mean of 1/s^2 is 1/(h h_far)
     return NODES_PER_H2 * (fine / h**2 + (with_ramp - fine) / (h * h_far) + far / h_far**2)

@@ -21,6 +21,8 @@ def initial_phi(p):
     g, ini, eps = p.geometry, p.initial, p.model.eps
     if g.shape == "sphere":
         return tanh_profile(sphere_distance(g.radius), eps)
+    if g.shape == "spheres":
+        return tanh_profile(chain_distance(chain_centres(g.radii, g.gap), g.radii), eps)
     radius_of_z = _perturbed_radius(g, ini) if ini.perturbation > 0.0 else None
     distance = capsule_distance(g.radius, g.length, g.cap, radius_of_z)
     return tanh_profile(distance, eps)
@@ -65,6 +67,29 @@ def capsule_distance(radius, tip, cap=True, radius_of_z=None):
 
 def sphere_distance(radius):
     return lambda x: np.sqrt(x[0] ** 2 + x[1] ** 2) - radius
+
+
+def chain_length(radii, gap):
+    """Axial extent of spheres of ``radii`` lined up on the axis, ``gap`` between neighbours."""
+    return 2.0 * sum(radii) + gap * (len(radii) - 1)
+
+
+def chain_centres(radii, gap):
+    """z of the centres of such a chain centred on z = 0."""
+    z = -0.5 * chain_length(radii, gap)
+    centres = []
+    for R in radii:
+        centres.append(z + R)
+        z += 2.0 * R + gap
+    return centres
+
+
+def chain_distance(centres, radii):
+    """Signed distance to the union of the spheres (exact outside them and inside each)."""
+    def d(x):
+        return np.min([np.sqrt((x[0] - zc) ** 2 + x[1] ** 2) - R for zc, R in zip(centres, radii)],
+                      axis=0)
+    return d
 
 
 def tanh_profile(distance, eps):

@@ -17,6 +17,9 @@ Runnable on its own, e.g.::
 
     python geometry/domains.py tube --radius 15 --length 170 -o tube.msh
     python geometry/domains.py sphere --radius 10 -o sphere.msh
+
+(A chain of spheres, ``spheres``, is built from a scene: its centres come from
+dolfinx_pearl/shapes.py.)
 """
 import argparse
 
@@ -27,7 +30,8 @@ BOUNDARY_NAMES = {AXIS: "axis", WALL: "wall", BASE: "base", END: "end"}
 
 
 def _rectangle(model, z0, z1, r_max, h_fine, h_far, fine_box, ramp, structured=False):
-    """Rectangle with named sides and a Box size field ``fine_box = (zmin, zmax, rmax)``.
+    """Rectangle with named sides and a Box size field ``fine_box = (zmin, zmax, rmax)`` (or a
+    list of such boxes: fine in their union).
 
     ``structured``: a uniform right-triangle mesh of size ``h_fine`` everywhere instead (its
     P1 Laplacian is the 5-point stencil, consistent to O(h^2), which the graded unstructured
@@ -60,6 +64,22 @@ def _rectangle(model, z0, z1, r_max, h_fine, h_far, fine_box, ramp, structured=F
         model.mesh.setTransfiniteSurface(surface, "Left")
         model.mesh.generate(2)
         return
+    boxes = [_box_field(model, box, h_fine, h_far, ramp)
+             for box in (fine_box if isinstance(fine_box, list) else [fine_box])]
+    if len(boxes) == 1:
+        model.mesh.field.setAsBackgroundMesh(boxes[0])
+    else:
+        union = model.mesh.field.add("Min")
+        model.mesh.field.setNumbers(union, "FieldsList", boxes)
+        model.mesh.field.setAsBackgroundMesh(union)
+    gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
+    gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
+    gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
+    gmsh.option.setNumber("Mesh.Algorithm", 6)  # Frontal-Delaunay: well-shaped triangles
+    model.mesh.generate(2)
+
+
+def _box_field(model, fine_box, h_fine, h_far, ramp):
     zmin, zmax, rmax = fine_box
     field = model.mesh.field
     box = field.add("Box")
@@ -72,12 +92,7 @@ def _rectangle(model, z0, z1, r_max, h_fine, h_far, fine_box, ramp, structured=F
     field.setNumber(box, "ZMin", -1.0)
     field.setNumber(box, "ZMax", 1.0)
     field.setNumber(box, "Thickness", ramp)
-    field.setAsBackgroundMesh(box)
-    gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
-    gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
-    gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
-    gmsh.option.setNumber("Mesh.Algorithm", 6)  # Frontal-Delaunay: well-shaped triangles
-    model.mesh.generate(2)
+    return box
 
 
 def tube(model, radius, length, domain_length, domain_radius, h_fine, h_far,
@@ -99,6 +114,17 @@ def sphere(model, radius, domain_half_length, domain_radius, h_fine, h_far, fine
     w = radius + fine_margin
     _rectangle(model, -domain_half_length, domain_half_length, domain_radius, h_fine, h_far,
                (-w, w, w), ramp=4.0 * h_far, structured=structured)
+
+
+def spheres(model, centres, radii, domain_half_length, domain_radius, h_fine, h_far, fine_margin,
+            structured=False):
+    """A prepared chain: closed spheres of ``radii`` centred on the axis at z = ``centres``, in
+    a box; the mesh is fine in a box around each sphere (not over the whole chain: a small
+    sphere beside a large one does not pay for the large one's height)."""
+    boxes = [(z - R - fine_margin, z + R + fine_margin, R + fine_margin)
+             for z, R in zip(centres, radii)]
+    _rectangle(model, -domain_half_length, domain_half_length, domain_radius, h_fine, h_far,
+               boxes, ramp=4.0 * h_far, structured=structured)
 
 
 def main(argv=None):

@@ -120,6 +120,12 @@ CASES = [
     ("radius-does-not-fit", ["run", S, "--set", "geometry.radius=50"]),
     ("length-below-radius", ["run", S, "--set", "geometry.length=5"]),
     ("sphere-with-reservoir", ["run", S, "--set", "geometry.shape=sphere"]),
+    ("radii-without-spheres", ["run", S, "--set", "geometry.radii=[5, 5]"]),
+    ("spheres-without-radii", ["run", "chain-static", "--set", "geometry.radii=[]"]),
+    ("spheres-radius-negative", ["run", "chain-static", "--set", "geometry.radii=[5, -5]"]),
+    ("spheres-gap-overlapping", ["run", "chain-static", "--set", "geometry.gap=2"]),
+    ("spheres-do-not-fit", ["run", "chain-static", "--set", "geometry.domain_length=100"]),
+    ("spheres-with-reservoir", ["run", "chain-static", "--set", "boundary.base=reservoir"]),
     ("gmres-block-with-local", ["run", S, "--set", "solver.linear=gmres-block",
                                 "--set", "model.area_constraint=local"]),
     # mesh sizes that cannot work

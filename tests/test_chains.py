@@ -1,0 +1,53 @@
+"""Prepared chains of spheres (geometry.shape = "spheres"), the phase-field side of Fig. 4's
+energy argument: each sphere's energy against the sharp interface 8 pi (1 - C0 R/2)^2, and a
+chain's energy against the sum of the same spheres run alone (separated spheres do not interact:
+an independent computation on other meshes)."""
+import math
+
+import pytest
+
+from conftest import cli, summary
+
+EPS, H = 0.5, 0.25    # eps/R = 0.1 for the smaller sphere, h = eps/2
+ROOM = 6 * EPS        # sphere to wall: a no-flux wall closer than ~5 eps bends the profile's tail
+RADII = (5.0, 7.0)
+C0 = 0.1              # 1/length: C0 R/2 = 0.25, 0.35 (energies far from 0, as in results/oracles/)
+
+
+def _run(tmp_path, name, radii):
+    out = tmp_path / name
+    length = 2 * sum(radii) + 4.0 * (len(radii) - 1) + 2 * ROOM
+    cli("run", "chain-static", "--out", out, "--set", f"geometry.radii={list(radii)}",
+        "--set", "geometry.gap=4", "--set", f"geometry.domain_length={length}",
+        "--set", f"geometry.domain_radius={max(radii) + ROOM}", "--set", f"geometry.fine_margin={4 * EPS}",
+        "--set", f"model.eps={EPS}", "--set", f"model.c0={C0}", "--set", f"mesh.h={H}",
+        "--set", "mesh.h_far=0.5")
+    return summary(out)
+
+
+@pytest.fixture(scope="module")
+def chain_and_spheres(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("chains")
+    return _run(tmp, "chain", RADII), [_run(tmp, f"alone{R:g}", [R]) for R in RADII]
+
+
+def test_chain_energy_is_the_sum_of_its_spheres_run_alone(chain_and_spheres):
+    chain, alone = chain_and_spheres
+    total = sum(s["energy_helfrich"] for s in alone)
+    assert chain["status"] == "completed" and chain["steps"] == 0
+    assert abs(chain["energy_helfrich"] / total - 1) < 2e-3, (chain["energy_helfrich"], total)
+
+
+def test_chain_against_the_sharp_interface(chain_and_spheres):
+    """Energy within 4 % (h = eps/2, eps/R <= 0.1: the sphere oracle's -3.1 %, results/oracles/);
+    the diffuse volume int (1 - phi)/2 of a tanh profile is the sphere's plus 4 pi R <x^2>, with
+    <x^2> = pi^2 eps^2 / 6 the variance of the profile's sech^2 derivative (+4.9 % at eps/R = 0.1);
+    lambda = V/A of the spheres as derived."""
+    chain, _ = chain_and_spheres
+    sharp = sum(8 * math.pi * (1 - C0 * R / 2) ** 2 for R in RADII)
+    volume = sum(4 / 3 * math.pi * (R ** 3 + 3 * R * math.pi ** 2 * EPS ** 2 / 6) for R in RADII)
+    print("chain", chain["energy_helfrich"], sharp, chain["volume"] / volume - 1)
+    assert abs(chain["energy_helfrich"] / sharp - 1) < 0.04
+    assert abs(chain["volume"] / volume - 1) < 5e-3
+    assert chain["parameters"]["derived"]["lambda"] == pytest.approx(
+        sum(R ** 3 for R in RADII) / (3 * sum(R ** 2 for R in RADII)))
