@@ -3,7 +3,8 @@
 The homogeneous chain (N = 8 spheres of radius 3 lambda) against the inhomogeneous chain of the
 same area and volume that the sharp-interface calculation (dolfinx_pearl/energetics.py) finds
 optimal at its critical C0c = 0.9548/lambda (one large sphere and n = 8 small ones, integer n,
-both constraints exact), lambda = 4 eps, at h = eps/2 and eps/4 and three C0 around C0c.
+both constraints exact), lambda = 4, at (eps, h) = (1, 1/2), (1, 1/4) and (1/2, 1/4) and three C0
+around C0c.
 For a fixed configuration the sharp Delta E = E_hom - E_inh is linear in C0 (energetics.py); the
 phase field's Delta E is fitted by a line and its zero compared with the sharp crossing.
 Writes chains.csv, crossing.csv, chains.png here; the runs go to results/runs/fig4-static/.
@@ -18,10 +19,10 @@ from dolfinx_pearl import energetics, study
 
 HERE = pathlib.Path(__file__).resolve().parent
 RUNS = HERE.parents[1] / "results" / "runs" / "fig4-static"
-LAMBDA = 4.0           # V/A in units of eps: the smallest radius, 2.60 lambda, is 10.4 eps
+LAMBDA = 4.0           # V/A: at eps = 1 the smallest radius, 2.60 lambda, is 10.4 eps
 N = 8
 C0_LAMBDA = (0.90, 0.95, 1.00)
-H = (0.5, 0.25)
+RESOLUTIONS = ((1.0, 0.5), (1.0, 0.25), (0.5, 0.25))   # (eps, h)
 
 
 def inhomogeneous_radii():
@@ -40,12 +41,14 @@ def plan():
     chains = {"homogeneous": [energetics.R_HOM * LAMBDA] * N,
               "inhomogeneous": [R * LAMBDA for R in small_large]}
     runs = []
-    for h in H:
+    for eps, h in RESOLUTIONS:
         for c0_lambda in C0_LAMBDA:
             for chain, radii in chains.items():
-                sets = {"geometry.radii": radii, "model.c0": c0_lambda / LAMBDA, "mesh.h": h}
-                name = f"{chain}-h{h:g}-c{c0_lambda:g}"
-                runs.append((chain, radii, h, c0_lambda, study.Run(name, "chain-static", sets, RUNS / name)))
+                sets = {"geometry.radii": radii, "model.c0": c0_lambda / LAMBDA, "mesh.h": h,
+                        "model.eps": eps}
+                name = f"{chain}-h{h:g}-c{c0_lambda:g}" + ("" if eps == 1 else f"-eps{eps:g}")
+                runs.append((chain, radii, eps, h, c0_lambda,
+                             study.Run(name, "chain-static", sets, RUNS / name)))
     return runs
 
 
@@ -54,13 +57,13 @@ def main():
     planned = plan()
     done = study.run_all(run for *_, run in planned)
     rows = []
-    for (chain, radii, h, c0_lambda, _), d in zip(planned, done):
+    for (chain, radii, eps, h, c0_lambda, _), d in zip(planned, done):
         s = d.summary
         c0 = c0_lambda / LAMBDA
         e_sharp = sharp_energy(radii, c0)
         area_sharp = sum(4 * math.pi * R ** 2 for R in radii)
         volume_sharp = sum(4 / 3 * math.pi * R ** 3 for R in radii)
-        rows.append(dict(chain=chain, spheres=len(radii), h_over_eps=h, c0_lambda=c0_lambda,
+        rows.append(dict(chain=chain, spheres=len(radii), eps=eps, h_over_eps=h / eps, c0_lambda=c0_lambda,
                          energy=s["energy_helfrich"], energy_sharp=e_sharp,
                          rel_error=s["energy_helfrich"] / e_sharp - 1,
                          area_rel=s["area"] / area_sharp - 1, volume_rel=s["volume"] / volume_sharp - 1,
@@ -69,15 +72,15 @@ def main():
     study.write_csv(HERE / "chains.csv", rows)
     _, c0c = inhomogeneous_radii()
     crossings = []
-    for h in H:
-        e = {(r["chain"], r["c0_lambda"]): r for r in rows if r["h_over_eps"] == h}
+    for eps, h in RESOLUTIONS:
+        e = {(r["chain"], r["c0_lambda"]): r for r in rows if r["eps"] == eps and r["h_over_eps"] == h / eps}
         x = np.array(C0_LAMBDA)
         de = np.array([e["homogeneous", c]["energy"] - e["inhomogeneous", c]["energy"] for c in C0_LAMBDA])
         de_sharp = np.array([e["homogeneous", c]["energy_sharp"] - e["inhomogeneous", c]["energy_sharp"]
                              for c in C0_LAMBDA])
         slope, intercept = np.polyfit(x, de, 1)
         curvature = np.polyfit(x, de, 2)[0]  # sharp: exactly linear; this says how far from it
-        crossings.append(dict(h_over_eps=h, c0c_phase_field=-intercept / slope, c0c_sharp=c0c,
+        crossings.append(dict(eps=eps, h_over_eps=h / eps, c0c_phase_field=-intercept / slope, c0c_sharp=c0c,
                               difference=-intercept / slope - c0c, slope=slope,
                               slope_sharp=np.polyfit(x, de_sharp, 1)[0], quadratic_coefficient=curvature,
                               **{f"dE_{c:g}": v for c, v in zip(C0_LAMBDA, de)},
@@ -96,14 +99,16 @@ def plot(rows, crossings):
     small_large, c0c = inhomogeneous_radii()
     sharp = [sharp_energy([energetics.R_HOM] * N, x) - sharp_energy(small_large, x) for x in c]
     ax1.plot(c, sharp, "k-", label="sharp interface")
-    for h, mark in zip(H, "os"):
-        e = {(r["chain"], r["c0_lambda"]): r["energy"] for r in rows if r["h_over_eps"] == h}
+    for (eps, h), mark in zip(RESOLUTIONS, "os^"):
+        label = f"eps = {eps:g}, h = eps/{eps / h:g}"
+        mine = [r for r in rows if r["eps"] == eps and r["h_over_eps"] == h / eps]
+        e = {(r["chain"], r["c0_lambda"]): r["energy"] for r in mine}
         ax1.plot(C0_LAMBDA, [e["homogeneous", x] - e["inhomogeneous", x] for x in C0_LAMBDA], mark,
-                 label=f"phase field, h = eps/{1 / h:g}")
+                 label=f"phase field, {label}")
         for chain, ls in (("homogeneous", "-"), ("inhomogeneous", "--")):
-            sel = [r for r in rows if r["h_over_eps"] == h and r["chain"] == chain]
+            sel = [r for r in mine if r["chain"] == chain]
             ax2.plot([r["c0_lambda"] for r in sel], [100 * r["rel_error"] for r in sel], ls,
-                     marker=mark, label=f"{chain}, h = eps/{1 / h:g}")
+                     marker=mark, label=f"{chain[:5]}., {label}")
     ax1.axhline(0, color="0.5", lw=0.8)
     ax1.axvline(c0c, color="0.5", lw=0.8, ls=":")
     ax1.set_xlabel("C0 lambda")
