@@ -17,6 +17,8 @@ import math
 
 import numpy as np
 
+from .shapes import chain_centres
+
 
 class Coordinates:
     """The interface (see the module docstring); subclasses fill it in."""
@@ -76,6 +78,10 @@ class _HalfPlane(Coordinates):
             domains.tube(gmsh_model, g.radius, g.length, g.domain_length, g.domain_radius, h.h,
                          h.h_far, fine_radius=g.fine_radius, fine_margin=g.fine_margin,
                          structured=h.structured)
+        elif g.shape == "spheres":
+            domains.spheres(gmsh_model, chain_centres(g.radii, g.gap), g.radii, g.domain_length / 2,
+                            g.domain_radius, h.h, h.h_far, fine_margin=g.fine_margin,
+                            structured=h.structured)
         else:
             domains.sphere(gmsh_model, g.radius, g.domain_length / 2, g.domain_radius, h.h,
                            h.h_far, fine_margin=g.fine_margin, structured=h.structured)

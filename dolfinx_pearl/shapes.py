@@ -22,6 +22,8 @@ def initial_phi(p, coords):
     g, ini, eps = p.geometry, p.initial, p.model.eps
     if g.shape == "sphere":
         return tanh_profile(sphere_distance(g.radius, coords), eps)
+    if g.shape == "spheres":
+        return tanh_profile(chain_distance(chain_centres(g.radii, g.gap), g.radii, coords), eps)
     radius_of_z = _perturbed_radius(g, ini) if ini.perturbation > 0.0 else None
     distance = capsule_distance(g.radius, g.length, coords, g.cap, radius_of_z)
     return tanh_profile(distance, eps)
@@ -66,6 +68,29 @@ def capsule_distance(radius, tip, coords, cap=True, radius_of_z=None):
 
 def sphere_distance(radius, coords):
     return lambda x: np.sqrt(coords.axial(x) ** 2 + coords.radial(x) ** 2) - radius
+
+
+def chain_length(radii, gap):
+    """Axial extent of spheres of ``radii`` lined up on the axis, ``gap`` between neighbours."""
+    return 2.0 * sum(radii) + gap * (len(radii) - 1)
+
+
+def chain_centres(radii, gap):
+    """z of the centres of such a chain centred on z = 0."""
+    z = -0.5 * chain_length(radii, gap)
+    centres = []
+    for R in radii:
+        centres.append(z + R)
+        z += 2.0 * R + gap
+    return centres
+
+
+def chain_distance(centres, radii, coords):
+    """Signed distance to the union of the spheres (exact outside them and inside each)."""
+    def d(x):
+        z, r = coords.axial(x), coords.radial(x)
+        return np.min([np.sqrt((z - zc) ** 2 + r ** 2) - R for zc, R in zip(centres, radii)], axis=0)
+    return d
 
 
 def tanh_profile(distance, eps):
