@@ -3,14 +3,17 @@ tube (results/local-constraint/study.py has the full study): first-order converg
 sigma at fixed dt = 10, 20, 40 with a local part of sigma that stays as dt falls, and a prepared
 local residual (reference raised at one place, lowered at another, total unchanged, so a global
 constraint cannot see it) driven back in each place."""
+import importlib.util
 import pathlib
-import sys
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "results" / "local-constraint"))
-import study  # noqa: E402
+# the study's own functions, loaded from its file (results/ is no package)
+_SPEC = importlib.util.spec_from_file_location(
+    "local_constraint_study", pathlib.Path(__file__).resolve().parent.parent / "results" / "local-constraint" / "study.py")
+study = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(study)
 
 
 @pytest.mark.parametrize("penalty", [0.0, 1.0])  # plain first-order Lagrangian; augmented
