@@ -66,4 +66,8 @@ def test_form_compiler_build_log_hidden_unless_verbose(tmp_path):
     assert not re.search(r"^INFO|gcc ", quiet.stdout + quiet.stderr, re.M), quiet.stderr[-2000:]
     env["XDG_CACHE_HOME"] = str(tmp_path / "cache-2")
     loud = subprocess.run(args + ["--out", tmp_path / "loud", "-v"], env=env, capture_output=True, text=True)
-    assert loud.returncode == 0 and re.search(r"^INFO", loud.stderr, re.M), loud.stderr[-2000:]
+    assert loud.returncode == 0, loud.stderr[-2000:]
+    # dolfinx 0.5's ffcx builds with cffi verbose, which logs each command at INFO; 0.9's logs
+    # none, so there -v has nothing to show
+    from dolfinx_pearl import compat
+    assert bool(re.search(r"^INFO", loud.stderr, re.M)) == compat.LEGACY, loud.stderr[-2000:]
