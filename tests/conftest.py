@@ -101,6 +101,35 @@ progress = false
 """
 
 
+def short_tube(name, time_section):
+    """A shorter capped tube than TINY_TUBE (30 long, reservoir base: Dirichlet dofs split off,
+    no pearl analysis), with the caller's name and [time] section: the linear-solver tests' case."""
+    return f"""
+[scene]
+name = "{name}"
+[geometry]
+shape = "tube"
+radius = 5.0
+length = 30.0
+domain_length = 40.0
+domain_radius = 10.0
+fine_radius = 8.0
+[mesh]
+h = 1.0
+h_far = 2.0
+[model]
+eps = 1.0
+c0 = "0.68/lambda"
+[boundary]
+base = "reservoir"
+[time]
+{time_section.strip()}
+[output]
+progress = false
+pearls = false
+"""
+
+
 @pytest.fixture(scope="session")
 def tiny_tube_run(tmp_path_factory):
     """Folder of a finished TINY_TUBE run (serial), shared by the whole session: read only."""

@@ -7,37 +7,16 @@ import dataclasses
 import pytest
 from mpi4py import MPI
 
-from conftest import cli, history, summary
+from conftest import cli, history, short_tube, summary
 from dolfinx_pearl import scenes
 from dolfinx_pearl.simulation import Simulation
 
 # the tests' small capped tube with a reservoir base (Dirichlet dofs split off)
-TUBE = """
-[scene]
-name = "tube-fprime"
-[geometry]
-shape = "tube"
-radius = 5.0
-length = 30.0
-domain_length = 40.0
-domain_radius = 10.0
-fine_radius = 8.0
-[mesh]
-h = 1.0
-h_far = 2.0
-[model]
-eps = 1.0
-c0 = "0.68/lambda"
-[boundary]
-base = "reservoir"
-[time]
+TUBE = short_tube("tube-fprime", """
 t_end = 2000.0
 dt = 1000.0
 adaptive = "fixed"
-[output]
-progress = false
-pearls = false
-"""
+""")
 MAX_ITS = 30
 
 

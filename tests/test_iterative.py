@@ -3,38 +3,17 @@ run's solution; the Schur model's factorisation is the cubic it claims to be."""
 import numpy as np
 import pytest
 
-from conftest import cli, history, summary
+from conftest import cli, history, short_tube, summary
 
 from dolfinx_pearl.block_pc import schur_factors
 
 # a short stretch of the tiny tube (reservoir base: Dirichlet dofs split off), dt <= 50 where
 # GMRES converges to 1e-8 well within its iteration limit
-TUBE = """
-[scene]
-name = "tube-gmres"
-[geometry]
-shape = "tube"
-radius = 5.0
-length = 30.0
-domain_length = 40.0
-domain_radius = 10.0
-fine_radius = 8.0
-[mesh]
-h = 1.0
-h_far = 2.0
-[model]
-eps = 1.0
-c0 = "0.68/lambda"
-[boundary]
-base = "reservoir"
-[time]
+TUBE = short_tube("tube-gmres", """
 t_end = 200.0
 dt = 1.0
 dt_max = 50.0
-[output]
-progress = false
-pearls = false
-"""
+""")
 
 
 @pytest.mark.parametrize("tau, eps, c, a0", [(2.0, 1.0, 2.0, 1.0), (2e5, 1.0, 2.0, 1.0),
