@@ -4,6 +4,7 @@ The rest of the package imports dolfinx only through these names or through APIs
 the same in both releases (fem.Function, fem.Constant, fem.form, fem.petsc assembly,
 io.XDMFFile, ufl).
 """
+import functools
 import sys
 
 import dolfinx
@@ -14,6 +15,8 @@ import ufl
 from dolfinx import jit
 from dolfinx.fem import petsc as fem_petsc
 from petsc4py import PETSc
+
+from . import partition
 
 DOLFINX_VERSION = tuple(int(p) for p in dolfinx.__version__.split(".")[:2])
 LEGACY = DOLFINX_VERSION < (0, 7)  # 0.5/0.6: ufl elements; 0.7+: basix.ufl elements
@@ -44,12 +47,52 @@ def cellwise_constant_space(mesh):
 
 
 def mesh_from_gmsh(model, comm, gdim):
-    """(mesh, cell_tags, facet_tags) from a gmsh model that lives on rank 0."""
+    """(mesh, cell_tags, facet_tags) from a gmsh model that lives on rank 0, split across the
+    ranks by coordinate bisection of the cell centroids (partition.py: the same split every
+    run, so parallel runs are reproducible); each version's own ghost mode."""
     from dolfinx.io import gmshio  # imports gmsh: only runs that mesh pay for it (run.run orders it)
-    out = gmshio.model_to_mesh(model, comm, 0, gdim=gdim)
+    if comm.size == 1:
+        out = gmshio.model_to_mesh(model, comm, 0, gdim=gdim)
+    elif LEGACY:  # 0.5's model_to_mesh takes no partitioner: hand it to its create_mesh
+        create_mesh = gmshio.create_mesh
+        gmshio.create_mesh = functools.partial(
+            create_mesh, partitioner=dolfinx.mesh.create_cell_partitioner(
+                _bisection_partitioner(gmshio, model, comm)))
+        try:
+            out = gmshio.model_to_mesh(model, comm, 0, gdim=gdim)
+        finally:
+            gmshio.create_mesh = create_mesh
+    else:
+        part = dolfinx.mesh.create_cell_partitioner(_bisection_partitioner(gmshio, model, comm),
+                                                    dolfinx.mesh.GhostMode.none)
+        out = gmshio.model_to_mesh(model, comm, 0, gdim=gdim, partitioner=part)
     if hasattr(out, "mesh"):  # 0.10+: a MeshData named tuple
         return out.mesh, out.cell_tags, out.facet_tags
     return out[0], out[1], out[2]
+
+
+def _bisection_partitioner(gmshio, model, comm):
+    """A dolfinx graph partitioner (comm, nparts, dual graph, ghosting) -> destinations that
+    splits rank 0's cells (all of them, in model_to_mesh's order) by their centroids."""
+    centroids = None
+    if comm.rank == 0:
+        x = gmshio.extract_geometry(model)
+        topologies = gmshio.extract_topology_and_markers(model)
+        tdim = max(model.mesh.getElementProperties(t)[1] for t in topologies)
+        cells = next(np.asarray(v["topology"], dtype=np.int64) for t, v in topologies.items()
+                     if model.mesh.getElementProperties(t)[1] == tdim)
+        centroids = x[cells].mean(axis=1)
+
+    def partitioner(_comm, nparts, graph, ghosting):
+        if graph.num_nodes == 0:
+            return dolfinx.cpp.graph.AdjacencyList_int32(np.zeros(0, dtype=np.int32))
+        assert graph.num_nodes == len(centroids), "model_to_mesh put cells off rank 0"
+        owner = partition.coordinate_bisection(centroids, nparts)
+        if not ghosting:
+            return dolfinx.cpp.graph.AdjacencyList_int32(owner)
+        data, offsets = partition.with_ghost_owners(owner, graph.offsets, graph.array)
+        return dolfinx.cpp.graph.AdjacencyList_int32(data, offsets)
+    return partitioner
 
 
 def owned_size(V):

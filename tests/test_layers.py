@@ -14,7 +14,7 @@ import pytest
 PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "dolfinx_pearl"
 FORBIDDEN = ("dolfinx", "ufl", "petsc4py", "mpi4py", "gmsh", "basix", "ffcx")
 # scenes, numerics and readers of run output; cli and sweep check bad input before any of them
-DOLFINX_FREE = ("scenes", "coordinates", "shapes", "timeint", "analysis", "energetics",
+DOLFINX_FREE = ("scenes", "coordinates", "partition", "shapes", "timeint", "analysis", "energetics",
                 "fd_explicit", "runio", "sentinel", "plots", "postprocess", "compare", "resume",
                 "sweep", "cli")
 
