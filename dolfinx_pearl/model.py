@@ -1,6 +1,7 @@
 r"""The phase-field membrane model of Campelo & Hernandez-Machado in UFL.
 
-Conventions (tested in tests/test_conventions.py):
+Conventions (tested against sharp-interface energies in tests/test_oracles.py, which also
+checks the sign of C0, and tests/test_coordinates.py):
 
 * phi = -1 inside the membrane (tube lumen), +1 outside; the membrane is phi = 0 and the
   initial profile is phi = tanh(d / (sqrt(2) eps)) with d the signed distance, positive outside.
