@@ -84,3 +84,25 @@ def test_flat_membrane_in_the_plane_has_the_sharp_interface_energy(c0):
     assert model.assemble(model.area_form) == pytest.approx(L, rel=5e-3)
     assert model.assemble(model.volume_form) == pytest.approx(6.0 * L, rel=1e-4)
     assert model.helfrich_energy() == pytest.approx(0.5 * c0 ** 2 * L, rel=2e-3, abs=1e-3)
+
+
+def test_coordinate_bisection_is_balanced_and_cuts_the_longest_extent():
+    from dolfinx_pearl import partition
+    points = np.random.default_rng(1).random((3001, 2)) * [200.0, 40.0]
+    for nparts in (2, 3, 7):
+        parts = partition.coordinate_bisection(points, nparts)
+        counts = np.bincount(parts, minlength=nparts)
+        assert counts.max() - counts.min() <= 1, counts
+    halves = partition.coordinate_bisection(points, 2)
+    assert points[halves == 0, 0].max() <= points[halves == 1, 0].min()  # a cut across z
+    assert np.array_equal(halves, partition.coordinate_bisection(points.copy(), 2))
+
+
+def test_ghost_owners_list_the_owner_first_then_the_neighbouring_ranks():
+    from dolfinx_pearl import partition
+    # a strip of 4 cells, 0-1-2-3, split 0,0 | 1,1
+    offsets = np.array([0, 1, 3, 5, 6])
+    neighbours = np.array([1, 0, 2, 1, 3, 2])
+    data, offs = partition.with_ghost_owners([0, 0, 1, 1], offsets, neighbours)
+    lists = [list(data[offs[i]:offs[i + 1]]) for i in range(4)]
+    assert lists == [[0], [0, 1], [1, 0], [1]]

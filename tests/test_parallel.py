@@ -56,3 +56,14 @@ def test_collective_run_in_process(tmp_path_factory):
     assert abs(s["volume_drift"]) < 1e-10
     energies = comm.allgather(s["energy_helfrich"])
     assert all(e == energies[0] for e in energies)
+
+
+def test_two_parallel_runs_are_the_same_bit_for_bit(tmp_path):
+    """The mesh is split by coordinate bisection on rank 0 (partition.py), not by a graph
+    partitioner that splits differently from run to run: two mpirun -n 2 runs of one scene
+    write the same history.csv in every column but the wall clock."""
+    rows = []
+    for name in ("first", "second"):
+        cli("run", "tip-pearling", *TUBE, "--out", tmp_path / name, ranks=2)
+        rows.append([{k: v for k, v in r.items() if k != "wall_s"} for r in history(tmp_path / name)])
+    assert len(rows[0]) > 5 and rows[0] == rows[1]
