@@ -58,10 +58,32 @@ def test_collective_run_in_process(tmp_path_factory):
     assert all(e == energies[0] for e in energies)
 
 
+@pytest.mark.mpi
+def test_the_mesh_is_split_by_coordinate_bisection():
+    """Each rank owns exactly the cells coordinate bisection of all centroids gives it, on both
+    dolfinx versions: the split is a function of the mesh alone, not of the run."""
+    from mpi4py import MPI
+    from dolfinx_pearl import compat, coordinates, domain, partition, scenes
+    comm = MPI.COMM_WORLD
+    scene = scenes.load("tip-pearling", ["mesh.h=2.0", "mesh.h_far=4.0"])
+    mesh, _ = domain.build_mesh(comm, scene, coordinates.of_scene(scene))
+    owned = mesh.topology.index_map(mesh.topology.dim).size_local
+    centroids = mesh.geometry.x[compat.cell_nodes(mesh)[:owned]].mean(axis=1)[:, :2]
+    everyone = comm.allgather(centroids)
+    parts = partition.coordinate_bisection(np.concatenate(everyone), comm.size)
+    mine = np.split(parts, np.cumsum([len(c) for c in everyone])[:-1])[comm.rank]
+    assert owned > 0 and np.all(mine == comm.rank)
+
+
 def test_two_parallel_runs_are_the_same_bit_for_bit(tmp_path):
     """The mesh is split by coordinate bisection on rank 0 (partition.py), not by a graph
     partitioner that splits differently from run to run: two mpirun -n 2 runs of one scene
     write the same history.csv in every column but the wall clock."""
+    from dolfinx_pearl import compat
+    if not compat.LEGACY:
+        pytest.skip("Debian 13's MUMPS 5.7 factorises differently from run to run on 2 ranks "
+                    "even on one partition (~1 ulp from the third step; serial is bit for bit): "
+                    "results/redesign/README.md")
     rows = []
     for name in ("first", "second"):
         cli("run", "tip-pearling", *TUBE, "--out", tmp_path / name, ranks=2)
