@@ -1,9 +1,11 @@
 """Two run folders' history.csv, column by column: the largest relative difference of each.
 
     .venv/bin/python results/redesign/compare_history.py RUN_A RUN_B [--tol 1e-12] [--skip wall_s]
+                                                         [--added c0_lambda]
 
 A value's relative difference is |a - b| / max(|a|, |b|) (0 when both are 0); blank cells must
 be blank in both.  Prints one line per column and exits 1 if the runs differ in their columns
+(but columns named in --added, which only RUN_B may have: asked for since RUN_A was made)
 or number of rows, or any column (but the skipped ones, wall time by default) differs by more
 than --tol.  No dolfinx: plain csv.
 """
@@ -44,11 +46,12 @@ def main(argv=None):
     ap.add_argument("run_b")
     ap.add_argument("--tol", type=float, default=1e-12)
     ap.add_argument("--skip", nargs="*", default=["wall_s"], help="columns not compared")
+    ap.add_argument("--added", nargs="*", default=[], help="columns only RUN_B may have")
     args = ap.parse_args(argv)
     columns_a, rows_a = read(args.run_a)
     columns_b, rows_b = read(args.run_b)
     ok = True
-    if columns_a != columns_b:
+    if columns_a != [c for c in columns_b if c not in args.added]:
         print(f"columns differ: {columns_a} vs {columns_b}")
         ok = False
     if len(rows_a) != len(rows_b):
@@ -61,6 +64,8 @@ def main(argv=None):
         ok &= not bad
         note = "skipped" if skipped else ("ABOVE TOL" if bad else "ok")
         print(f"{column:16s} {diff:10.3g}  {note}")
+    for column in (c for c in columns_b if c in args.added and c not in columns_a):
+        print(f"{column:16s} {'':>10s}  added (only in {args.run_b})")
     print(f"{len(rows_a)} rows; max relative difference {'within' if ok else 'NOT within'} {args.tol:g}")
     return 0 if ok else 1
 
