@@ -48,7 +48,7 @@ class FieldWriter:
         self.comm, self.path, self.model, self.mesh_xpath = comm, path, model, mesh_xpath
         self.functions = {}
         for name in names:
-            if name == "rho":
+            if name == "rho" and model.rho is not None:  # frozen data, not an unknown
                 self.functions[name] = model.rho
                 continue
             V, _ = model.sub_maps[model.field_names.index(name)]
@@ -63,7 +63,7 @@ class FieldWriter:
     def _write(self, t):
         with published_xdmf(self.comm, self.path, "a") as f:
             for name, fn in self.functions.items():
-                if name != "rho":
+                if fn is not self.model.rho:
                     fn.x.array[:] = self.model.field(name)
                 f.write_function(fn, t, self.mesh_xpath)
 

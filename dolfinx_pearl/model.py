@@ -56,7 +56,7 @@ from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from . import compat, timeint
+from . import compat, density, timeint
 from .domain import domains
 from .shapes import AREA_DENSITY, SQRT2, helfrich_scale
 
@@ -78,7 +78,8 @@ class MembraneModel:
         self.eps = m.eps
         self.constraint = m.area_constraint
         self.scheme = p.time.scheme
-        self.field_names = ["phi", "Phi", "mu"] + (LOCAL_FIELDS if self.constraint == "local" else [])
+        self.field_names = (["phi", "Phi", "mu"] + (LOCAL_FIELDS if self.constraint == "local" else [])
+                            + (density.FIELDS if m.density == "dynamic" else []))
         self._make_states(m.degree, p.time)
         fields = ufl.split(self.u)
         phi, Phi = fields[0], fields[1]
@@ -90,9 +91,17 @@ class MembraneModel:
         self.mobility = self._constant(m.mobility)
         self._eps = self._constant(self.eps)
         self._weighted_measures(m.degree)
-        C0 = self._spontaneous_curvature(m) / SQRT2  # the paper's C0
+        C0 = self._spontaneous_curvature(m, fields) / SQRT2  # the paper's C0
         E_eff, area = self._energy(fields, C0)
-        residual = self._residual(E_eff, fields, ufl.TestFunctions(self.W), m)
+        self.density = density.MembraneDensity(self, fields, m) if m.density == "dynamic" else None
+        if self.density is not None:
+            E_eff += self.density.free_energy
+        tests = ufl.TestFunctions(self.W)
+        residual = self._residual(E_eff, fields, tests, m)
+        if self.density is not None:
+            residual += self.density.residual(E_eff, fields, tests, self._level_set_step(phi),
+                                              self._increment)
+            self.density.compile()
         self._compile(residual, Phi, phi, area)
         self.bcs = self._boundary_conditions(facet_tags, p.boundary)
         self.sub_maps = [self.W.sub(i).collapse() for i in range(len(self.field_names))]
@@ -130,16 +139,20 @@ class MembraneModel:
     def _lumped(self, integrand):
         return integrand * self._wL * self._dxL
 
-    def _spontaneous_curvature(self, m):
-        """The Helfrich C0_H: a constant, or C0^(0) + C0^(1) rho(x) with a density field."""
+    def _spontaneous_curvature(self, m, fields):
+        """The Helfrich C0_H: a constant, or C0^(0) + C0^(1) rho(x) with a density field (frozen
+        data for ``tip``, the unknown rho for ``dynamic``; ``self.rho`` is the data field only)."""
         self.rho = None
         if m.density == "uniform":
             self.c0 = self._constant(self.p.derived.c0 + m.c0_polymer * m.density_value)
             return self.c0
-        self.rho = fem.Function(compat.scalar_space(self.mesh, m.degree), name="rho")
+        if m.density == "dynamic":
+            rho = fields[self.field_names.index("rho")]
+        else:
+            rho = self.rho = fem.Function(compat.scalar_space(self.mesh, m.degree), name="rho")
         self.c0 = self._constant(self.p.derived.c0)
         self.c0_polymer = self._constant(m.c0_polymer)
-        return self.c0 + self.c0_polymer * self.rho
+        return self.c0 + self.c0_polymer * rho
 
     def _area_density(self, psi):
         return AREA_DENSITY * self._eps * ufl.inner(ufl.grad(psi), ufl.grad(psi))
@@ -187,7 +200,10 @@ class MembraneModel:
         """The forms: residual, its Jacobian, the functionals reported every step."""
         self.residual = fem.form(residual)
         self.jacobian = fem.form(ufl.derivative(residual, self.u, ufl.TrialFunction(self.W)))
-        self.energy_form = fem.form(self._lumped(Phi ** 2))  # = E at the solution (same rule)
+        energy = self._lumped(Phi ** 2)  # = E at the solution (same rule)
+        if self.density is not None:
+            energy += self.density.free_energy
+        self.energy_form = fem.form(energy)
         self.area_form = fem.form(area)
         # enclosed (phi < 0) volume, with the rule of the dynamics' mass term: exactly conserved
         self.volume_form = fem.form(self._lumped(0.5 * (1 - phi)))
@@ -264,6 +280,41 @@ class MembraneModel:
         vec.destroy()
         return out
 
+    def _level_set_step(self, phi):
+        """dt u with u = -(d phi/dt) grad phi / |grad phi|^2, the level sets' normal velocity
+        (regularised in the tails, see _local_constraint), d phi/dt of the scheme (BE or BDF2):
+        the flux to pair with _increment."""
+        phi_n = ufl.split(self.u_n)[0]
+        floor = self._grad_floor()
+        return (-self._phi_increment(phi, phi_n) * ufl.grad(phi)
+                / (ufl.inner(ufl.grad(phi), ufl.grad(phi)) + floor))
+
+    def _increment(self, expr_of):
+        """dt * d/dt of expr_of(fields) in the scheme: expr_of(u) - expr_of(u_n) (BE) or the BDF2
+        combination with u_{n-1}; the coefficients sum to 0, so integrals stay conserved."""
+        now, before = expr_of(ufl.split(self.u)), expr_of(ufl.split(self.u_n))
+        if self.bdf is None:
+            return now - before
+        a0, a1, a2 = self.bdf
+        return a0 * now + a1 * before + a2 * expr_of(ufl.split(self.u_old[0]))
+
+    def begin_step(self, t, dt):
+        """The step [t, t + dt] is about to be solved (the density source's window)."""
+        if self.density is not None:
+            self.density.begin_step(t, dt)
+
+    @contextlib.contextmanager
+    def density_held(self):
+        """rho = rho_n inside, no polymer added (the initial profile's relaxation)."""
+        if self.density is None:
+            yield
+            return
+        self.density.active.value = 0.0
+        try:
+            yield
+        finally:
+            self.density.active.value = 1.0
+
     def _phi_increment(self, phi, phi_n):
         """dt * (d phi/dt) of the scheme: phi - phi_n (BE) or a0 phi + a1 phi_n + a2 phi_{n-1}."""
         if self.bdf is None:
@@ -286,6 +337,8 @@ class MembraneModel:
 
     def accept_step(self):
         """Shift the history after an accepted step: u_{n-2} <- u_{n-1} <- u_n <- u."""
+        if self.density is not None:
+            self.density.after_step()
         for newer, older in reversed(list(zip([self.u_n] + self.u_old[:-1], self.u_old))):
             older.x.array[:] = newer.x.array
         self.u_n.x.array[:] = self.u.x.array
@@ -332,6 +385,11 @@ class MembraneModel:
             self.reservoir_profile.interpolate(phi0)
         if self.rho is not None:
             self.rho.interpolate(rho)
+        if self.density is not None:
+            V, dofs = self.sub_maps[self.density.index]
+            tmp = fem.Function(V)
+            tmp.interpolate(rho)
+            self.u.x.array[dofs] = tmp.x.array
         self.u.x.scatter_forward()
         self.u_n.x.array[:] = self.u.x.array
         for f in self.u_old:

@@ -36,11 +36,13 @@ class Baseline:
     area0: float | None = None
     volume0: float | None = None
     energy0: float | None = None
+    density0: float | None = None  # the polymer total N0 (model.density = dynamic)
 
     def run_state(self):
         """The run's bookkeeping saved with a checkpoint (checkpoint.save's run_state)."""
         return dict(area0=self.area0, volume0=self.volume0, wall_s=time.perf_counter() - self.wall0,
-                    energy_helfrich_initial=self.energy0, restarts=self.restarts)
+                    energy_helfrich_initial=self.energy0, restarts=self.restarts,
+                    density_total_initial=self.density0)
 
 
 class Observer:
@@ -239,11 +241,22 @@ def measure(model, info, base):
     e = model.helfrich_energy()
     a = model.assemble(model.area_form)
     v = model.assemble(model.volume_form)
+    if model.density is not None:
+        info = dict(info, **density_columns(model.density, base))
     return dict(info, energy_helfrich=e, area=a, volume=v,
                 area_drift=(a - base.area0) / base.area0, volume_drift=(v - base.volume0) / base.volume0,
                 c0_lambda=output.c0_lambda(model.p.derived.c0, v, a),
                 sigma=float(model.sigma.value) if model.sigma is not None else "",
                 wall_s=time.perf_counter() - base.wall0, rejected_steps=info.get("rejected", 0))
+
+
+def density_columns(density, base):
+    """The polymer total, what the source added and the drift of the balance."""
+    total = density.total()
+    if base.density0 is None:  # the first row: the baseline is the state it measures
+        base.density0 = total
+    return dict(density_total=total, density_added=density.added,
+                density_drift=(total - base.density0 - density.added) / base.density0)
 
 
 def build(sim, run_dir, baseline, summary, resumed=None):
@@ -254,16 +267,17 @@ def build(sim, run_dir, baseline, summary, resumed=None):
     xdmf = run_dir / "fields.xdmf"
     track = p.output.pearls and p.geometry.shape == "tube"
     pearls = Pearls(model, p.time.t_end, run_dir, resumed and resumed.t) if track else None
-    pearl_columns = output.PEARL_COLUMNS if track else ()
+    extra_columns = ((output.PEARL_COLUMNS if track else [])
+                     + (output.DENSITY_COLUMNS if model.density is not None else []))
     if resumed:
         writer = fieldio.FieldWriter(comm, xdmf, model, p.output.fields, new_file=False,
                                      mesh_xpath=resumed.mesh_xpath)
-        history = output.History(comm, run_dir / "history.csv", pearl_columns, resume_rows=resumed.rows)
+        history = output.History(comm, run_dir / "history.csv", extra_columns, resume_rows=resumed.rows)
         last = resumed.rows[-1]
         unwritten = last["t"] if last["step"] % p.output.every != 0 else None
     else:
         writer = fieldio.FieldWriter(comm, xdmf, model, p.output.fields)
-        history = output.History(comm, run_dir / "history.csv", pearl_columns)
+        history = output.History(comm, run_dir / "history.csv", extra_columns)
         unwritten = None
     chosen = [pearls, HistoryFile(history), FieldSeries(writer, p.output.every, unwritten),
               MembraneCheck(model), Progress(comm) if p.output.progress else None,

@@ -17,6 +17,8 @@ HISTORY_COLUMNS = ["step", "t", "dt", "newton_its", "linear_its", "wall_s", "ene
                    "area", "volume", "area_drift", "volume_drift", "c0_lambda", "sigma", "snes_fnorm",
                    "rejected_steps", "error_estimate", "jacobian_builds"]
 PEARL_COLUMNS = ["n_pearls", "min_neck", "connected"]  # when the scene tracks pearls
+# model.density = dynamic: the total N = int b rho, what the source added, (N - N0 - added) / N0
+DENSITY_COLUMNS = ["density_total", "density_added", "density_drift"]
 
 
 LOCK_NAME = ".run.lock"  # held by the run using the folder (see locks.py); not run output

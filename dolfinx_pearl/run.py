@@ -103,7 +103,7 @@ def starting_baseline(wall0, saved):
         return Baseline(wall0)
     was = saved["run"]
     return Baseline(wall0 - was["wall_s"], was["restarts"] + 1, was["area0"], was["volume0"],
-                    was["energy_helfrich_initial"])
+                    was["energy_helfrich_initial"], was.get("density_total_initial"))
 
 
 def starting_summary(p, comm, saved):
@@ -215,6 +215,9 @@ def final_summary(sim, observers, summary, status, message, base):
         energy_monotone=bool(all(b["energy_helfrich"] <= a["energy_helfrich"] * (1 + 1e-9) + 1e-12
                                  for a, b in zip(rows, rows[1:]))),
     )
+    if sim.model.density is not None and last:
+        summary.update(density_total_initial=base.density0, density_total=last["density_total"],
+                       density_added=last["density_added"], density_drift=last["density_drift"])
     pearls = observers.of(Pearls)
     if pearls:
         summary.update(pearls.report(comm, summary["t"]))

@@ -83,10 +83,24 @@ PDE_SCHEMA = {
         "eps": Key(1.0, float, pos, "interface width epsilon"),
         "c0": Key(0.0, "c0", doc="Helfrich spontaneous curvature C0^(0) (1/length, or 'x/lambda')"),
         "c0_polymer": Key(0.0, float, doc="polymer-induced C0^(1) (1/length): C0 = C0^(0) + C0^(1) rho"),
-        "density": Key("uniform", str, choices=["uniform", "tip"],
-                       doc="polymer density rho: uniform (no field) or decaying from the tip (a field)"),
+        "density": Key("uniform", str, choices=["uniform", "tip", "dynamic"],
+                       doc="polymer density rho: uniform (no field), decaying from the tip (a frozen "
+                           "field), or dynamic (a conserved unknown on the membrane, docs/model.md)"),
         "density_value": Key(0.0, float, nonneg, "rho (uniform) or rho at the tip"),
         "density_length": Key(20.0, float, pos, "tip density: decay length along z"),
+        "density_initial": Key("uniform", str, choices=["uniform", "tip"],
+                               doc="dynamic: initial rho = density_value, or density_value "
+                                   "exp(-|length - z| / density_length)"),
+        "density_diffusion": Key(1.0, float, pos, "dynamic: surface diffusion coefficient D (length^2/time)"),
+        "density_entropy": Key(1.0, float, pos, "dynamic: kT per polymer site area, the mixing "
+                                                "entropy's prefactor (units of kappa / length^2)"),
+        "density_source": Key("none", str, choices=["none", "tip", "global"],
+                              doc="dynamic: polymer added over the source window, near the tip "
+                                  "(exp(-|length - z| / density_source_length)) or everywhere"),
+        "density_source_rate": Key(0.0, float, nonneg, "source: d rho/dt = rate chi(x) (1 - rho) (1/time)"),
+        "density_source_start": Key(0.0, float, nonneg, "source: start of the window (time)"),
+        "density_source_duration": Key(0.0, float, nonneg, "source: length of the window (time)"),
+        "density_source_length": Key(10.0, float, pos, "tip source: decay length along z"),
         "mobility": Key(1.0, float, pos, "M in d phi/dt = M lap(dF_eff/dphi)"),
         "area_constraint": Key("none", str, choices=["none", "global", "local"]),
         "local_rate": Key(1e-3, float, pos, "local multiplier: ascent rate beta (results/local-constraint/)"),
@@ -430,8 +444,22 @@ def _check_pde(p):
         raise SceneError(f"solver.linear={p.solver.linear} needs model.degree=1 and model.area_constraint "
                          "none or global (not local)")
     if "rho" in fields and m.density == "uniform":
-        raise SceneError("output.fields: 'rho' is a field only with model.density=tip")
+        raise SceneError("output.fields: 'rho' is a field only with model.density=tip or dynamic")
+    _check_density(p)
     check_mesh(p)
+
+
+def _check_density(p):
+    m = p.model
+    if m.density != "dynamic":
+        return
+    if not 0.0 < m.density_value < 1.0:
+        raise SceneError(f"model.density_value={m.density_value:g} must lie in (0, 1) with "
+                         "model.density=dynamic (rho is a site fraction: its entropy has ln rho, ln(1 - rho))")
+    if p.solver.linear != "lu":
+        raise SceneError(f"solver.linear={p.solver.linear} needs model.density uniform or tip (not dynamic)")
+    if m.density_source != "none" and (m.density_source_rate <= 0 or m.density_source_duration <= 0):
+        raise SceneError("model.density_source needs density_source_rate > 0 and density_source_duration > 0")
 
 
 # -- mesh sizes that cannot work, found before gmsh runs ---------------------------------------
@@ -478,8 +506,8 @@ def estimate_nodes(p):
 
 
 def estimate_unknowns(p, nodes):
-    """Unknowns of the mixed system: phi, Phi, mu (+ sigma, a_ref) with P_k: ~k^2 dofs per vertex."""
-    fields = 3 + 2 * (p.model.area_constraint == "local")
+    """Unknowns of the mixed system: phi, Phi, mu (+ sigma, a_ref; + rho, nu) with P_k: ~k^2 dofs per vertex."""
+    fields = 3 + 2 * (p.model.area_constraint == "local") + 2 * (p.model.density == "dynamic")
     return fields * nodes * p.model.degree ** 2
 
 

@@ -42,9 +42,12 @@ def _perturbed_radius(g, ini):
     return radius_of_z
 
 
-def density_function(p, coords):
-    """The polymer density rho(x), decaying from the tube's tip (model.density = "tip")."""
+def density_function(p, coords, dynamic=False):
+    """The polymer density rho(x), decaying from the tube's tip (model.density = "tip"); with
+    ``dynamic``, the initial rho (model.density_initial: uniform or the same tip profile)."""
     m, g = p.model, p.geometry
+    if dynamic and m.density_initial == "uniform":
+        return lambda x: np.full(x.shape[1], m.density_value)
     return lambda x: m.density_value * np.exp(-np.abs(g.length - coords.axial(x)) / m.density_length)
 
 

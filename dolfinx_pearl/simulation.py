@@ -17,7 +17,8 @@ def _no_phase(name):
 
 def _set_initial_phi(scene, model):
     from .shapes import density_function, initial_phi
-    rho = density_function(scene, model.coords) if model.rho is not None else None
+    frozen, dynamic = model.rho is not None, model.density is not None
+    rho = density_function(scene, model.coords, dynamic) if frozen or dynamic else None
     model.set_initial(initial_phi(scene, model.coords), rho)
 
 
@@ -63,7 +64,8 @@ class Simulation:
 
     def relax(self, log, stop=None):
         """Let the sampled tanh profile settle (initial.relax; relax_profile)."""
-        with self.model.local_constraint_off():  # the profile settles freely (volume held)
+        # the profile settles freely (volume held), the polymer stays where it is
+        with self.model.local_constraint_off(), self.model.density_held():
             relax_profile(self.model, self.initial_solver, self.scene, log=log, stop=stop)
         self.model.reset_local_reference()  # the clock starts: the reference is the relaxed membrane
 

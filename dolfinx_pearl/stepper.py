@@ -291,7 +291,9 @@ class TimeStepper:
         self.error_total = 0.0    # sum of the accepted steps' local error estimates
         # a gradient flow never gains energy: reject a step that does (BDF2 can overshoot near
         # equilibrium).  Not with the local multiplier, whose dynamics are no gradient flow of E.
-        self.energy_guard = time_params.energy_guard and model.constraint != "local"
+        # Nor with a polymer source, which adds energy.
+        self.energy_guard = (time_params.energy_guard and model.constraint != "local"
+                             and not (model.density is not None and model.density.rate > 0))
         self.energy_n = model.helfrich_energy() if self.energy_guard else None
         self.rejected_energy = 0
         self.stop_requested = False
@@ -305,7 +307,8 @@ class TimeStepper:
                     rejected=self.rejected, rejected_error=self.rejected_error,
                     rejected_energy=self.rejected_energy, energy_n=self.energy_n,
                     error_total=self.error_total, scheme=self.scheme,
-                    sigma=float(m.sigma.value) if m.sigma is not None else None)
+                    sigma=float(m.sigma.value) if m.sigma is not None else None,
+                    density_added=m.density.added if m.density is not None else None)
 
     def load_state_dict(self, d):
         if d["scheme"] != self.scheme:
@@ -319,6 +322,8 @@ class TimeStepper:
             self.energy_n = self.model.helfrich_energy()  # of the restored state
         if self.model.sigma is not None and d.get("sigma") is not None:
             self.model.sigma.value = d["sigma"]
+        if self.model.density is not None and d.get("density_added") is not None:
+            self.model.density.added = float(d["density_added"])
 
     def targets(self):
         out = sorted(t for t in self.tp.output_times if 0 < t < self.tp.t_end)
@@ -353,6 +358,7 @@ class TimeStepper:
             # relaxation, simulation.relax_profile) takes BE steps (dt_prev None: BE coefficients)
             model.set_time_step(dt, self.dt_history[0]
                                 if self.dt_history and self.scheme == "bdf2" else None)
+            model.begin_step(self.t, dt)
             self.before_step()
             if tp.predictor:
                 self.predict(dt)

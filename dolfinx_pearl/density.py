@@ -1,0 +1,113 @@
+r"""The dynamic polymer density (model.density = "dynamic"): rho, a site fraction in (0, 1) on
+the diffuse membrane, and its chemical potential nu, two unknowns in the model's Newton system.
+
+Surface formulation (docs/model.md has the equations with their units).  The membrane's surface
+delta is the area density b[phi] = a[phi] + b_floor, a[phi] = 3/(2 sqrt2) eps |grad phi|^2
+(integral of a across a tanh interface: 1); the floor (1e-6 of a's peak) keeps the rows of
+nodes far from the membrane regular and holds a negligible share of the total.  The polymer
+per unit volume is c = b rho and the conserved total is N = \int b rho.
+
+    F_eff += \int kT_rho b g(rho),  g = rho ln rho + (1 - rho) ln(1 - rho)   (mixing entropy)
+    (b nu, q)              = dF_eff/drho [q]     (the C0(rho) coupling and the entropy, by ufl.derivative)
+    d(b rho)/dt + div(b rho u) = div(M(rho) b grad nu) + s chi(x) b (1 - rho)
+    M(rho) = D rho (1 - rho) / kT_rho   (coupling off: the flux is D b grad rho, Fick's law on the membrane)
+
+u = -(d phi/dt) grad phi / |grad phi|^2 is the level sets' normal velocity (as for the local
+area constraint's reference density, model._local_constraint): it carries the polymer with the
+moving membrane.  With the test function q = 1 every flux term drops, so the discrete N changes
+only by the source: conserved to round-off on a closed system, with either time scheme.
+"""
+import numpy as np
+import ufl
+from dolfinx import fem
+
+from . import compat
+from .shapes import AREA_DENSITY, helfrich_scale
+
+FIELDS = ["rho", "nu"]
+FLOOR = 1e-6  # b_floor as a fraction of a[phi]'s peak 3 / (4 sqrt2 eps)
+CLIP = 1e-12  # rho is clipped to [CLIP, 1 - CLIP] inside the logarithms and the mobility
+
+
+def _clipped(rho):
+    return ufl.min_value(ufl.max_value(rho, CLIP), 1.0 - CLIP)
+
+
+def mixing(rho, reference):
+    """The mixing entropy relative to the reference fraction (>= 0, zero at rho = reference)."""
+    r = _clipped(rho)
+    return r * ufl.ln(r / reference) + (1 - r) * ufl.ln((1 - r) / (1 - reference))
+
+
+class MembraneDensity:
+    """The density's energy, residual rows, source and totals, built by model.MembraneModel."""
+
+    def __init__(self, model, fields, m):
+        self.model, self.index = model, model.field_names.index("rho")
+        self.rho, self.nu = fields[self.index], fields[self.index + 1]
+        const = model._constant
+        # the model's F is the Helfrich energy / helfrich_scale: kT in the same units
+        self.kT = const(m.density_entropy / helfrich_scale(m.eps))
+        self.diffusion = const(m.density_diffusion)
+        self.floor = const(FLOOR * 3.0 / (4.0 * 2.0 ** 0.5 * m.eps))
+        self.b = self.surface_delta(fields[0])
+        self.free_energy = model._lumped(self.kT * self.b * mixing(self.rho, const(m.density_value)))
+        self.window = (m.density_source_start, m.density_source_start + m.density_source_duration)
+        self.rate = m.density_source_rate if m.density_source != "none" else 0.0
+        self.source_rate = const(0.0)  # the rate times the share of this step inside the window
+        # 0: rho is held (rho = rho_n; the initial profile's relaxation, whose change of b without
+        # transport would move rho where b is small), 1: the dynamics
+        self.active = const(1.0)
+        self.chi = self._source_region(m, model.p.geometry)
+        self.added = 0.0               # polymer the source has added (accepted steps)
+
+    def surface_delta(self, phi):
+        return AREA_DENSITY * self.model._eps * ufl.inner(ufl.grad(phi), ufl.grad(phi)) + self.floor
+
+    def _source_region(self, m, g):
+        if m.density_source != "tip":
+            return 1.0
+        chi = fem.Function(compat.scalar_space(self.model.mesh, m.degree))
+        axial = self.model.coords.axial
+        chi.interpolate(lambda x: np.exp(-np.abs(g.length - axial(x)) / m.density_source_length))
+        return chi
+
+    def residual(self, E_eff, fields, tests, step_u, increment):
+        """The nu row (nu = dF_eff/drho per unit area) and the transport row of b rho.
+        ``step_u``: dt u of the step; ``increment(expr_of)``: dt d/dt of expr_of(fields)."""
+        model, rho, nu, b = self.model, self.rho, self.nu, self.b
+        q_rho, q_nu = tests[self.index], tests[self.index + 1]
+        concentration = lambda f: self.surface_delta(f[0]) * f[self.index]
+        mobility = self.diffusion * _clipped(rho) * (1 - _clipped(rho)) / self.kT
+        nu_row = model._lumped(b * nu * q_nu) - ufl.derivative(E_eff, rho, q_nu)
+        transport = (model._lumped(increment(concentration) * q_rho)
+                     - model._integral(b * rho * ufl.inner(step_u, ufl.grad(q_rho)))
+                     + model._integral(model.dt * mobility * b * ufl.inner(ufl.grad(nu), ufl.grad(q_rho)))
+                     - model._lumped(self._source(b, rho) * q_rho))
+        held = model._lumped((rho - ufl.split(model.u_n)[self.index]) * q_rho)
+        return nu_row + self.active * transport + (1 - self.active) * held
+
+    def _source(self, b, rho):
+        """dt x the polymer added per unit volume over the step (zero outside the window)."""
+        return self.model.dt * self.source_rate * self.chi * b * (1 - rho)
+
+    def compile(self):
+        model = self.model
+        self.total_form = fem.form(model._lumped(self.b * self.rho))
+        self.added_form = fem.form(model._lumped(self._source(self.b, self.rho)))
+
+    def begin_step(self, t, dt):
+        """The source's rate for the step [t, t + dt]: its share inside the window."""
+        lo, hi = self.window
+        inside = max(0.0, min(t + dt, hi) - max(t, lo))
+        on = float(self.active.value) == 1.0 and self.rate > 0 and dt > 0
+        self.source_rate.value = self.rate * inside / dt if on else 0.0
+
+    def after_step(self):
+        """An accepted step: count what the source added (the transport row with q = 1)."""
+        if float(self.source_rate.value) != 0.0:
+            self.added += self.model.assemble(self.added_form)
+
+    def total(self):
+        return self.model.assemble(self.total_form)
+
