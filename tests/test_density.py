@@ -1,0 +1,232 @@
+"""The dynamic polymer density (model.density = "dynamic", dolfinx_pearl/density.py): surface
+diffusion on a static sphere against the Laplace-Beltrami spectrum, conservation of the total
+on a moving membrane, the curvature coupling's drive on a prepared unduloid against its linear
+response, serial against two ranks, and the coupled system's energy law."""
+import math
+
+import numpy as np
+import pytest
+from numpy.polynomial import legendre
+
+from conftest import cli, history, summary
+
+SPHERE = """
+[scene]
+name = "density-sphere"
+[geometry]
+shape = "sphere"
+radius = {radius}
+domain_length = {box}
+domain_radius = {half}
+[mesh]
+h = 0.5
+h_far = 1.0
+[model]
+eps = 1.0
+c0 = 0.1
+density = "dynamic"
+density_value = 0.5
+density_diffusion = {D}
+c0_polymer = {c0p}
+[initial]
+relax = 0.0
+"""
+
+
+def _in_process(text, tmp_path, extra=()):
+    from mpi4py import MPI
+    from dolfinx_pearl import scenes, simulation
+    f = tmp_path / "scene.toml"
+    f.write_text(text)
+    return simulation.Simulation.from_scene(scenes.load(f, list(extra)), MPI.COMM_SELF)
+
+
+def _set_rho(model, values_of_x):
+    """rho in every stored state (the held phi's states too) from a function of the dof coordinates."""
+    V, dofs = model.sub_maps[model.density.index]
+    x = V.tabulate_dof_coordinates().T
+    for f in [model.u, model.u_n] + model.u_old:
+        f.x.array[dofs] = values_of_x(x)
+
+
+def _weighted(model, integrand_of_rho):
+    """\\int b g(rho, x) with the model's lumped rule: the membrane integral of g."""
+    import ufl
+    from dolfinx import fem
+    rho = ufl.split(model.u)[model.density.index]
+    return lambda extra: model.assemble(fem.form(model._lumped(model.density.b * integrand_of_rho(rho, extra))))
+
+
+def _step(sim, dt):
+    m = sim.model
+    m.set_time_step(dt)
+    m.begin_step(0.0, dt)
+    ok, *_ = sim.initial_solver.solve()
+    assert ok
+    m.accept_step()
+
+
+def _held_phi(sim):
+    """phi frozen (M = 0: phi = phi_n exactly, so the level sets' velocity is zero); nu of the set rho."""
+    sim.model.mobility.value = 0.0
+    sim.compute_initial_state()
+
+
+@pytest.mark.parametrize("ell", [1, 2, 3])
+def test_legendre_modes_decay_at_the_laplace_beltrami_rate(tmp_path, ell):
+    """rho = 1/2 + 0.01 P_l(cos theta) on a held sphere R = 10 (coupling off) decays at
+    l(l+1) D / R^2.  Backward Euler damps an eigenmode by 1/(1 + lambda dt) per step exactly,
+    so lambda is read from the amplitude ratio of the last steps, once the radial transients
+    across the interface (time eps^2/D) have gone."""
+    from dolfinx import fem
+    R, D, dt = 10.0, 1.0, 0.5
+    sim = _in_process(SPHERE.format(radius=R, box=26.0, half=13.0, D=D, c0p=0.0), tmp_path)
+    p_ell = legendre.Legendre.basis(ell)
+    cos_theta = lambda x: x[0] / np.maximum(np.hypot(x[0], x[1]), 1e-12)  # axial x[0], radial x[1]
+    _set_rho(sim.model, lambda x: 0.5 + 0.01 * p_ell(cos_theta(x)))
+    _held_phi(sim)
+    mode = fem.Function(sim.model.sub_maps[sim.model.density.index][0])
+    mode.interpolate(lambda x: p_ell(cos_theta(x)))
+    amplitude = _weighted(sim.model, lambda rho, f: (rho - 0.5) * f)
+    a = [amplitude(mode)]
+    for _ in range(12):
+        _step(sim, dt)
+        a.append(amplitude(mode))
+    rates = [(a[k] / a[k + 1] - 1) / dt for k in range(len(a) - 1)]
+    expected = ell * (ell + 1) * D / R ** 2
+    print(ell, rates, expected)
+    assert rates[-1] == pytest.approx(expected, rel=0.02), (rates, expected)
+    assert abs(rates[-1] - rates[-2]) < 1e-3 * expected  # a single mode by then
+
+
+UNDULOID = """
+[scene]
+name = "density-unduloid"
+[geometry]
+shape = "tube"
+cap = false
+radius = 8.0
+length = 40.0
+domain_length = 40.0
+domain_radius = 16.0
+[mesh]
+h = 0.5
+h_far = 1.0
+[model]
+eps = 1.0
+c0 = 0.1
+density = "dynamic"
+density_value = 0.3
+density_diffusion = 1.0
+density_entropy = 0.05
+c0_polymer = 0.5
+[initial]
+relax = 0.0
+"""
+
+
+def _unduloid_radius(r0, amp, wavelength):
+    k = 2 * math.pi / wavelength
+    return (lambda z: r0 * (1 + amp * np.cos(k * z)),
+            lambda z: -r0 * amp * k * np.sin(k * z),
+            lambda z: -r0 * amp * k * k * np.cos(k * z))
+
+
+def _mean_curvature(r, dr, ddr):
+    """2H(z) of the surface of revolution r(z), positive for a cylinder (the model's sign)."""
+    return lambda z: 1 / (r(z) * np.sqrt(1 + dr(z) ** 2)) - ddr(z) / (1 + dr(z) ** 2) ** 1.5
+
+
+def test_coupling_drives_rho_toward_matching_curvature(tmp_path):
+    """On a held unduloid r = r0 (1 + a cos kz), uniform rho, C0 = C0^(0) + C0^(1) rho: the
+    polymer's chemical potential per area is -kappa C0^(1) (2H - C0), so rho flows up the
+    curvature: C(t) = \\int (rho - rho0)(2H - <2H>) dA grows at the linear-response rate
+    dC/dt = D rho0 (1 - rho0) C0^(1) / kT \\int |grad_s 2H|^2 dA (kappa = 1)."""
+    from dolfinx import fem
+    from dolfinx_pearl.shapes import tanh_profile
+    r0, amp, wavelength, rho0 = 8.0, 0.1, 80.0, 0.3
+    sim = _in_process(UNDULOID, tmp_path)
+    m = sim.model
+    r, dr, ddr = _unduloid_radius(r0, amp, wavelength)
+    two_h = _mean_curvature(r, dr, ddr)
+    phi0 = tanh_profile(lambda x: x[1] - r(x[0]), 1.0)
+    m.set_initial(phi0, lambda x: np.full(x.shape[1], rho0))
+    _held_phi(sim)
+    z = np.linspace(0, 40, 4001)
+    arc = np.sqrt(1 + dr(z) ** 2)
+    weight = 2 * math.pi * r(z) * arc  # dA / dz
+    mean_2h = np.trapz(two_h(z) * weight, z) / np.trapz(weight, z)
+    curvature = fem.Function(m.sub_maps[m.density.index][0])
+    curvature.interpolate(lambda x: two_h(x[0]) - mean_2h)
+    correlation = _weighted(m, lambda rho, f: (rho - rho0) * f)
+    dt = 0.5
+    c = [correlation(curvature)]
+    for _ in range(4):
+        _step(sim, dt)
+        c.append(correlation(curvature))
+    grad_s = np.gradient(two_h(z), z) / arc
+    p = sim.scene.model
+    predicted = p.density_diffusion * rho0 * (1 - rho0) * p.c0_polymer / p.density_entropy * np.trapz(
+        grad_s ** 2 * weight, z)
+    measured = (c[1] - c[0]) / dt
+    assert np.all(np.diff(c) > 0), c  # toward matching curvature, step after step
+    assert measured == pytest.approx(predicted, rel=0.15), (measured, predicted, c)
+
+
+MOVING = ["--set", "geometry.length=6", "--set", "model.density_initial=tip",
+          "--set", "model.density_value=0.6", "--set", "model.density_length=4",
+          "--set", "model.density_entropy=0.05", "--set", "model.c0_polymer=1.0",
+          "--set", "time.t_end=40", "--set", "time.dt=0.5", "--set", "time.energy_guard=false"]
+
+
+def _sphere_file(tmp_path):
+    f = tmp_path / "sphere.toml"
+    f.write_text(SPHERE.format(radius=6.0, box=20.0, half=10.0, D=1.0, c0p=0.0).replace(
+        "relax = 0.0", "relax = 5.0"))
+    return f
+
+
+@pytest.fixture(scope="module")
+def moving_runs(tmp_path_factory):
+    """A sphere with polymer near its top, coupled (C0^(1) = 1): the membrane and rho move."""
+    base = tmp_path_factory.mktemp("density-moving")
+    scene = _sphere_file(base)
+    outs = {}
+    for ranks in (1, 2):
+        outs[ranks] = base / f"n{ranks}"
+        cli("run", scene, "--out", outs[ranks], *MOVING, ranks=ranks)
+    return outs
+
+
+def test_total_conserved_and_energy_non_increasing_on_a_moving_membrane(moving_runs):
+    s, rows = summary(moving_runs[1]), history(moving_runs[1])
+    assert s["status"] == "completed" and s["steps"] >= 10
+    assert "rho" in s["unknowns"] and "nu" in s["unknowns"]
+    drift = np.array([float(r["density_drift"]) for r in rows])
+    assert np.max(np.abs(drift)) < 1e-8 and abs(s["density_drift"]) < 1e-8
+    # the membrane did move: its area changed far beyond round-off
+    assert abs(float(rows[-1]["area_drift"])) > 1e-4
+    energy = np.array([float(r["energy_helfrich"]) for r in rows])
+    assert energy[-1] < energy[0] - 1e-3 * abs(energy[0])   # it ran downhill, not sat still
+    assert np.all(np.diff(energy) <= 1e-9 * np.abs(energy[1:])), np.diff(energy)  # guard off
+
+
+def test_serial_and_two_ranks_agree_with_a_dynamic_density(moving_runs):
+    h1, h2 = history(moving_runs[1]), history(moving_runs[2])
+    assert summary(moving_runs[2])["ranks"] == 2 and len(h1) == len(h2)
+    for col in ["t", "energy_helfrich", "area", "density_total", "density_drift"]:
+        a = np.array([float(r[col]) for r in h1])
+        b = np.array([float(r[col]) for r in h2])
+        if col == "density_drift":  # round-off either way: compare against the total
+            assert np.max(np.abs(a - b)) < 1e-8, col
+        else:
+            assert np.max(np.abs(a - b) / np.maximum(np.abs(a), 1e-300)) < 1e-8, col
+
+
+def test_no_density_no_unknowns_or_columns(sphere_scene, tmp_path):
+    """Scenes that do not ask for rho get none of it: no unknown, no column, no summary key."""
+    out = tmp_path / "plain"
+    cli("run", sphere_scene, "--out", out, "--set", "time.t_end=1")
+    s, rows = summary(out), history(out)
+    assert set(s["unknowns"]) == {"phi", "Phi", "mu"}
+    assert "density_total" not in rows[0] and "density_total" not in s
