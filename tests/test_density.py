@@ -108,7 +108,7 @@ cap = false
 radius = 8.0
 length = 40.0
 domain_length = 40.0
-domain_radius = 16.0
+domain_radius = 12.0
 [mesh]
 h = 0.5
 h_far = 1.0
@@ -159,18 +159,21 @@ def test_coupling_drives_rho_toward_matching_curvature(tmp_path):
     curvature = fem.Function(m.sub_maps[m.density.index][0])
     curvature.interpolate(lambda x: two_h(x[0]) - mean_2h)
     correlation = _weighted(m, lambda rho, f: (rho - rho0) * f)
-    dt = 0.5
+    dt = 0.25
     c = [correlation(curvature)]
-    for _ in range(4):
+    for _ in range(12):
         _step(sim, dt)
         c.append(correlation(curvature))
     grad_s = np.gradient(two_h(z), z) / arc
     p = sim.scene.model
     predicted = p.density_diffusion * rho0 * (1 - rho0) * p.c0_polymer / p.density_entropy * np.trapz(
         grad_s ** 2 * weight, z)
-    measured = (c[1] - c[0]) / dt
-    assert np.all(np.diff(c) > 0), c  # toward matching curvature, step after step
-    assert measured == pytest.approx(predicted, rel=0.15), (measured, predicted, c)
+    rates = np.diff(c) / dt
+    assert np.all(rates > 0), rates  # toward matching curvature, step after step
+    # the rate rises over the first ~2 eps^2/D (nu's profile across the interface settles),
+    # peaks, then falls slowly as rho nears its equilibrium: the peak is the linear response
+    assert 0 < np.argmax(rates) < len(rates) - 1, rates
+    assert np.max(rates) == pytest.approx(predicted, rel=0.08), (rates, predicted)
 
 
 MOVING = ["--set", "geometry.length=6", "--set", "model.density_initial=tip",
