@@ -25,7 +25,7 @@ from . import compat
 from .shapes import AREA_DENSITY, helfrich_scale
 
 FIELDS = ["rho", "nu"]
-FLOOR = 1e-6  # b_floor as a fraction of a[phi]'s peak 3 / (4 sqrt2 eps)
+FLOOR = 1e-4  # b_floor as a fraction of b's peak 3 / (4 sqrt2 eps)
 CLIP = 1e-12  # rho is clipped to [CLIP, 1 - CLIP] inside the logarithms and the mobility
 
 
@@ -49,6 +49,7 @@ class MembraneDensity:
         # the model's F is the Helfrich energy / helfrich_scale: kT in the same units
         self.kT = const(m.density_entropy / helfrich_scale(m.eps))
         self.diffusion = const(m.density_diffusion)
+        self.peak = const(3.0 / (4.0 * 2.0 ** 0.5 * m.eps))  # of the area density at a tanh profile
         self.floor = const(FLOOR * 3.0 / (4.0 * 2.0 ** 0.5 * m.eps))
         self.b = self.surface_delta(fields[0])
         self.free_energy = model._lumped(self.kT * self.b * mixing(self.rho, const(m.density_value)))
@@ -62,7 +63,8 @@ class MembraneDensity:
         self.added = 0.0               # polymer the source has added (accepted steps)
 
     def surface_delta(self, phi):
-        return AREA_DENSITY * self.model._eps * ufl.inner(ufl.grad(phi), ufl.grad(phi)) + self.floor
+        """b[phi] = 3 / (4 sqrt2 eps) (1 - phi^2)^2 + b_floor (= a[phi] at the tanh profile)."""
+        return self.peak * (1 - phi ** 2) ** 2 + self.floor
 
     def _source_region(self, m, g):
         if m.density_source != "tip":
@@ -72,20 +74,26 @@ class MembraneDensity:
         chi.interpolate(lambda x: np.exp(-np.abs(g.length - axial(x)) / m.density_source_length))
         return chi
 
-    def residual(self, E_eff, fields, tests, step_u, increment):
+    def residual(self, E_eff, fields, tests, phi_step, increment):
         """The nu row (nu = dF_eff/drho per unit area) and the transport row of b rho.
-        ``step_u``: dt u of the step; ``increment(expr_of)``: dt d/dt of expr_of(fields)."""
+        ``phi_step``: dt d phi/dt of the scheme; ``increment(expr_of)``: dt d/dt of expr_of(fields)."""
         model, rho, nu, b = self.model, self.rho, self.nu, self.b
         q_rho, q_nu = tests[self.index], tests[self.index + 1]
         concentration = lambda f: self.surface_delta(f[0]) * f[self.index]
         mobility = self.diffusion * _clipped(rho) * (1 - _clipped(rho)) / self.kT
         nu_row = model._lumped(b * nu * q_nu) - ufl.derivative(E_eff, rho, q_nu)
         transport = (model._lumped(increment(concentration) * q_rho)
-                     - model._integral(b * rho * ufl.inner(step_u, ufl.grad(q_rho)))
+                     - model._integral(rho * ufl.inner(self._carried(fields[0], phi_step), ufl.grad(q_rho)))
                      + model._integral(model.dt * mobility * b * ufl.inner(ufl.grad(nu), ufl.grad(q_rho)))
                      - model._lumped(self._source(b, rho) * q_rho))
         held = model._lumped((rho - ufl.split(model.u_n)[self.index]) * q_rho)
         return nu_row + self.active * transport + (1 - self.active) * held
+
+    def _carried(self, phi, phi_step):
+        """dt a[phi] u, u = -(d phi/dt) grad phi / |grad phi|^2 the level sets' normal velocity:
+        with a = AREA_DENSITY eps |grad phi|^2 the quotient cancels, -AREA_DENSITY eps (dt d phi/dt)
+        grad phi, exact wherever the level sets are (no regularisation); the floor is not carried."""
+        return -AREA_DENSITY * self.model._eps * phi_step * ufl.grad(phi)
 
     def _source(self, b, rho):
         """dt x the polymer added per unit volume over the step (zero outside the window)."""

@@ -99,7 +99,8 @@ class MembraneModel:
         tests = ufl.TestFunctions(self.W)
         residual = self._residual(E_eff, fields, tests, m)
         if self.density is not None:
-            residual += self.density.residual(E_eff, fields, tests, self._level_set_step(phi),
+            residual += self.density.residual(E_eff, fields, tests,
+                                              self._phi_increment(phi, ufl.split(self.u_n)[0]),
                                               self._increment)
             self.density.compile()
         self._compile(residual, Phi, phi, area)
@@ -279,15 +280,6 @@ class MembraneModel:
             out = loc.array.copy()
         vec.destroy()
         return out
-
-    def _level_set_step(self, phi):
-        """dt u with u = -(d phi/dt) grad phi / |grad phi|^2, the level sets' normal velocity
-        (regularised in the tails, see _local_constraint), d phi/dt of the scheme (BE or BDF2):
-        the flux to pair with _increment."""
-        phi_n = ufl.split(self.u_n)[0]
-        floor = self._grad_floor()
-        return (-self._phi_increment(phi, phi_n) * ufl.grad(phi)
-                / (ufl.inner(ufl.grad(phi), ufl.grad(phi)) + floor))
 
     def _increment(self, expr_of):
         """dt * d/dt of expr_of(fields) in the scheme: expr_of(u) - expr_of(u_n) (BE) or the BDF2

@@ -108,7 +108,7 @@ cap = false
 radius = 8.0
 length = 40.0
 domain_length = 40.0
-domain_radius = 12.0
+domain_radius = 16.0
 [mesh]
 h = 0.5
 h_far = 1.0
@@ -177,8 +177,8 @@ def test_coupling_drives_rho_toward_matching_curvature(tmp_path):
 
 
 MOVING = ["--set", "geometry.length=6", "--set", "model.density_initial=tip",
-          "--set", "model.density_value=0.6", "--set", "model.density_length=4",
-          "--set", "model.density_entropy=0.05", "--set", "model.c0_polymer=1.0",
+          "--set", "model.density_value=0.4", "--set", "model.density_length=4",
+          "--set", "model.density_entropy=0.2", "--set", "model.c0_polymer=0.3",
           "--set", "time.t_end=40", "--set", "time.dt=0.5", "--set", "time.energy_guard=false"]
 
 
