@@ -138,8 +138,10 @@ def main(argv=None):
         return _refuse(e, rank, mpi_up=False)
     if args.command == "list":
         if rank == 0:
-            for name, desc in scenes.available().items():
-                print(f"{name:16s} {desc}")
+            shipped = scenes.available()
+            width = max(map(len, shipped))
+            for name, desc in shipped.items():
+                print(f"{name:{width}s} {desc}")
         return 0
     if args.command == "show":
         if rank == 0:
