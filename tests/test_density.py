@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from numpy.polynomial import legendre
 
-from conftest import cli, history, summary
+from conftest import cli, history, stored_frames, summary
 
 SPHERE = """
 [scene]
@@ -233,3 +233,26 @@ def test_no_density_no_unknowns_or_columns(sphere_scene, tmp_path):
     s, rows = summary(out), history(out)
     assert set(s["unknowns"]) == {"phi", "Phi", "mu"}
     assert "density_total" not in rows[0] and "density_total" not in s
+
+
+def test_source_adds_polymer_only_inside_its_window_and_the_balance_holds(tmp_path):
+    """A global source over t in [2, 12]: the total grows by what the source added (to 1e-8),
+    nothing before or after the window, and the history's added amount is positive in it."""
+    out = tmp_path / "source"
+    cli("run", _sphere_file(tmp_path), "--out", out, "--set", "model.density_source=global",
+        "--set", "model.density_source_rate=0.01", "--set", "model.density_source_start=2",
+        "--set", "model.density_source_duration=10", "--set", "model.c0_polymer=0.3",
+        "--set", "model.density_value=0.2", "--set", "time.t_end=20", "--set", "time.dt=1",
+        "--set", "time.adaptive=fixed", "--set", "output.fields=['phi', 'rho']")
+    s, rows = summary(out), history(out)
+    t = np.array([float(r["t"]) for r in rows])
+    added = np.array([float(r["density_added"]) for r in rows])
+    total = np.array([float(r["density_total"]) for r in rows])
+    assert np.all(added[t <= 2] == 0) and np.all(added[t >= 12] == added[-1])
+    assert np.all(np.diff(added[(t >= 2) & (t <= 12)]) > 0)
+    # d N/dt = rate \int b (1 - rho) ~ 0.01 x 0.8 x N0 / 0.2 at the start: a real increase
+    assert added[-1] > 0.2 * total[0]
+    assert abs(s["density_drift"]) < 1e-8 and np.max(np.abs([float(r["density_drift"]) for r in rows])) < 1e-8
+    assert s["density_total"] == pytest.approx(s["density_total_initial"] + s["density_added"], rel=1e-8)
+    frames = stored_frames(out, "rho")  # rho in the XDMF series, every step
+    assert len(frames) == len(rows) and frames[-1].values.mean() > frames[0].values.mean()
