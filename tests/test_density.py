@@ -239,11 +239,11 @@ def test_source_adds_polymer_only_inside_its_window_and_the_balance_holds(tmp_pa
     """A global source over t in [2, 12]: the total grows by what the source added (to 1e-8),
     nothing before or after the window, and the history's added amount is positive in it."""
     out = tmp_path / "source"
-    cli("run", _sphere_file(tmp_path), "--out", out, "--set", "model.density_source=global",
-        "--set", "model.density_source_rate=0.01", "--set", "model.density_source_start=2",
-        "--set", "model.density_source_duration=10", "--set", "model.c0_polymer=0.3",
-        "--set", "model.density_value=0.2", "--set", "time.t_end=20", "--set", "time.dt=1",
-        "--set", "time.adaptive=fixed", "--set", "output.fields=['phi', 'rho']")
+    source = ["--set", "model.density_source=global", "--set", "model.density_source_rate=0.01",
+              "--set", "model.density_source_start=2", "--set", "model.density_source_duration=10",
+              "--set", "model.c0_polymer=0.3", "--set", "model.density_value=0.2", "--set", "time.dt=1",
+              "--set", "time.adaptive=fixed", "--set", "output.fields=['phi', 'rho']"]
+    cli("run", _sphere_file(tmp_path), "--out", out, *source, "--set", "time.t_end=20")
     s, rows = summary(out), history(out)
     t = np.array([float(r["t"]) for r in rows])
     added = np.array([float(r["density_added"]) for r in rows])
@@ -256,3 +256,12 @@ def test_source_adds_polymer_only_inside_its_window_and_the_balance_holds(tmp_pa
     assert s["density_total"] == pytest.approx(s["density_total_initial"] + s["density_added"], rel=1e-8)
     frames = stored_frames(out, "rho")  # rho in the XDMF series, every step
     assert len(frames) == len(rows) and frames[-1].values.mean() > frames[0].values.mean()
+    # stopped inside the window and restarted: the same history (rho, nu, the added amount and N0
+    # come back from the checkpoint)
+    part = tmp_path / "part"
+    cli("run", _sphere_file(tmp_path), "--out", part, *source, "--set", "time.t_end=7")
+    cli("run", "--restart", part, "--set", "time.t_end=20")
+    for col in ["energy_helfrich", "density_total", "density_added"]:
+        a = np.array([float(r[col]) for r in rows])
+        b = np.array([float(r[col]) for r in history(part)])
+        assert len(a) == len(b) and np.allclose(a, b, rtol=1e-10, atol=0), col
