@@ -22,7 +22,7 @@ import ufl
 from dolfinx import fem
 
 from . import compat
-from .shapes import AREA_DENSITY, helfrich_scale
+from .shapes import helfrich_scale
 
 FIELDS = ["rho", "nu"]
 FLOOR = 1e-4  # b_floor as a fraction of b's peak 3 / (4 sqrt2 eps)
@@ -90,10 +90,14 @@ class MembraneDensity:
         return nu_row + self.active * transport + (1 - self.active) * held
 
     def _carried(self, phi, phi_step):
-        """dt a[phi] u, u = -(d phi/dt) grad phi / |grad phi|^2 the level sets' normal velocity:
-        with a = AREA_DENSITY eps |grad phi|^2 the quotient cancels, -AREA_DENSITY eps (dt d phi/dt)
-        grad phi, exact wherever the level sets are (no regularisation); the floor is not carried."""
-        return -AREA_DENSITY * self.model._eps * phi_step * ufl.grad(phi)
+        """dt b u (the floor not carried), u = -(d phi/dt) grad phi / |grad phi|^2 the level sets'
+        normal velocity, regularised as the local constraint's (model._grad_floor, 1 % of |grad
+        phi|^2 at the interface centre, acts in the tails only): the polymer never moves faster
+        than the level sets.  (a[phi] u = -AREA_DENSITY eps (d phi/dt) grad phi would need no
+        regularisation, but where a > b -- squeezed profiles at a neck -- it carries rho faster
+        than the level sets: measured, rho ~ 10^3 grew at a node on the axis inside a neck.)"""
+        grad2 = ufl.inner(ufl.grad(phi), ufl.grad(phi))
+        return -(self.surface_delta(phi) - self.floor) * phi_step * ufl.grad(phi) / (grad2 + self.model._grad_floor())
 
     def _source(self, b, rho):
         """dt x the polymer added per unit volume over the step (zero outside the window)."""
