@@ -1,21 +1,20 @@
 r"""The dynamic polymer density (model.density = "dynamic"): rho, a site fraction in (0, 1) on
 the diffuse membrane, and its chemical potential nu, two unknowns in the model's Newton system.
 
-Surface formulation (docs/model.md has the equations with their units).  The membrane's surface
-delta is the area density b[phi] = a[phi] + b_floor, a[phi] = 3/(2 sqrt2) eps |grad phi|^2
-(integral of a across a tanh interface: 1); the floor (1e-6 of a's peak) keeps the rows of
-nodes far from the membrane regular and holds a negligible share of the total.  The polymer
-per unit volume is c = b rho and the conserved total is N = \int b rho.
+Surface formulation (docs/model.md has the equations with their units and why each choice).
+The membrane's surface delta is b[phi] = 3/(4 sqrt2 eps) (1 - phi^2)^2 + b_floor (= a[phi] at a
+tanh profile, so \int b = area; b_floor = FLOOR x its peak keeps the rows of nodes away from
+the membrane regular).  The polymer per unit volume is b rho; the conserved total N = \int b rho.
 
-    F_eff += \int kT_rho b g(rho),  g = rho ln rho + (1 - rho) ln(1 - rho)   (mixing entropy)
-    (b nu, q)              = dF_eff/drho [q]     (the C0(rho) coupling and the entropy, by ufl.derivative)
-    d(b rho)/dt + div(b rho u) = div(M(rho) b grad nu) + s chi(x) b (1 - rho)
-    M(rho) = D rho (1 - rho) / kT_rho   (coupling off: the flux is D b grad rho, Fick's law on the membrane)
+    F_eff += \int kT_rho b g(rho),  g = rho ln(rho/rho0) + (1 - rho) ln((1 - rho)/(1 - rho0))
+    (b nu, q)  = dF_eff/drho [q]     (the C0(rho) coupling and the entropy, by ufl.derivative)
+    d(b rho)/dt + div(rho (b - b_floor) u) = div(M(rho) b grad nu) + s chi(x) b (1 - rho)
+    M(rho) = D rho (1 - rho) / kT_rho   (coupling off: the flux is D b grad rho, Fick's law)
 
-u = -(d phi/dt) grad phi / |grad phi|^2 is the level sets' normal velocity (as for the local
-area constraint's reference density, model._local_constraint): it carries the polymer with the
-moving membrane.  With the test function q = 1 every flux term drops, so the discrete N changes
-only by the source: conserved to round-off on a closed system, with either time scheme.
+u = -(d phi/dt) grad phi / (|grad phi|^2 + floor) is the level sets' normal velocity (as for the
+local constraint's reference density, model._local_constraint): it carries the polymer with
+the moving membrane.  With the test function q = 1 every flux term drops, so the discrete N
+changes only by the source: conserved to the Newton tolerance, with either time scheme.
 """
 import numpy as np
 import ufl
