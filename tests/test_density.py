@@ -94,7 +94,6 @@ def test_legendre_modes_decay_at_the_laplace_beltrami_rate(tmp_path, ell):
         a.append(amplitude(mode))
     rates = [(a[k] / a[k + 1] - 1) / dt for k in range(len(a) - 1)]
     expected = ell * (ell + 1) * D / R ** 2
-    print(ell, rates, expected)
     assert rates[-1] == pytest.approx(expected, rel=0.02), (rates, expected)
     assert abs(rates[-1] - rates[-2]) < 1e-3 * expected  # a single mode by then
 
