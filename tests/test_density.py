@@ -10,6 +10,8 @@ from numpy.polynomial import legendre
 
 from conftest import cli, history, stored_frames, summary
 
+_trapezoid = getattr(np, "trapezoid", None) or np.trapz  # numpy 2 renamed it (Debian 13)
+
 SPHERE = """
 [scene]
 name = "density-sphere"
@@ -154,7 +156,7 @@ def test_coupling_drives_rho_toward_matching_curvature(tmp_path):
     z = np.linspace(0, 40, 4001)
     arc = np.sqrt(1 + dr(z) ** 2)
     weight = 2 * math.pi * r(z) * arc  # dA / dz
-    mean_2h = np.trapz(two_h(z) * weight, z) / np.trapz(weight, z)
+    mean_2h = _trapezoid(two_h(z) * weight, z) / _trapezoid(weight, z)
     curvature = fem.Function(m.sub_maps[m.density.index][0])
     curvature.interpolate(lambda x: two_h(x[0]) - mean_2h)
     correlation = _weighted(m, lambda rho, f: (rho - rho0) * f)
@@ -165,7 +167,7 @@ def test_coupling_drives_rho_toward_matching_curvature(tmp_path):
         c.append(correlation(curvature))
     grad_s = np.gradient(two_h(z), z) / arc
     p = sim.scene.model
-    predicted = p.density_diffusion * rho0 * (1 - rho0) * p.c0_polymer / p.density_entropy * np.trapz(
+    predicted = p.density_diffusion * rho0 * (1 - rho0) * p.c0_polymer / p.density_entropy * _trapezoid(
         grad_s ** 2 * weight, z)
     rates = np.diff(c) / dt
     assert np.all(rates > 0), rates  # toward matching curvature, step after step
