@@ -35,12 +35,15 @@ relax = 0.0
 """
 
 
-def _in_process(text, tmp_path, extra=()):
+def _in_process(text, tmp_path, comm=None):
     from mpi4py import MPI
     from dolfinx_pearl import scenes, simulation
+    comm = comm or MPI.COMM_SELF
     f = tmp_path / "scene.toml"
-    f.write_text(text)
-    return simulation.Simulation.from_scene(scenes.load(f, list(extra)), MPI.COMM_SELF)
+    if comm.rank == 0:
+        f.write_text(text)
+    comm.barrier()
+    return simulation.Simulation.from_scene(scenes.load(f), comm)
 
 
 def _set_rho(model, values_of_x):
@@ -80,9 +83,24 @@ def test_legendre_modes_decay_at_the_laplace_beltrami_rate(tmp_path, ell):
     l(l+1) D / R^2.  Backward Euler damps an eigenmode by 1/(1 + lambda dt) per step exactly,
     so lambda is read from the amplitude ratio of the last steps, once the radial transients
     across the interface (time eps^2/D) have gone."""
+    _legendre_decay(tmp_path, ell)
+
+
+@pytest.mark.mpi
+def test_legendre_decay_on_two_ranks_in_process(tmp_path_factory):
+    """The same under mpirun -n 2, the mesh partitioned: the forms and totals are collective."""
+    from mpi4py import MPI
+    comm = MPI.COMM_WORLD
+    import pathlib
+    base = pathlib.Path(comm.bcast(str(tmp_path_factory.mktemp("legendre")) if comm.rank == 0 else None))
+    rate = _legendre_decay(base, 2, comm)
+    assert comm.allgather(rate) == [rate] * comm.size
+
+
+def _legendre_decay(tmp_path, ell, comm=None):
     from dolfinx import fem
     R, D, dt = 10.0, 1.0, 0.5
-    sim = _in_process(SPHERE.format(radius=R, box=26.0, half=13.0, D=D, c0p=0.0), tmp_path)
+    sim = _in_process(SPHERE.format(radius=R, box=26.0, half=13.0, D=D, c0p=0.0), tmp_path, comm)
     p_ell = legendre.Legendre.basis(ell)
     cos_theta = lambda x: x[0] / np.maximum(np.hypot(x[0], x[1]), 1e-12)  # axial x[0], radial x[1]
     _set_rho(sim.model, lambda x: 0.5 + 0.01 * p_ell(cos_theta(x)))
@@ -98,6 +116,7 @@ def test_legendre_modes_decay_at_the_laplace_beltrami_rate(tmp_path, ell):
     expected = ell * (ell + 1) * D / R ** 2
     assert rates[-1] == pytest.approx(expected, rel=0.02), (rates, expected)
     assert abs(rates[-1] - rates[-2]) < 1e-3 * expected  # a single mode by then
+    return rates[-1]
 
 
 UNDULOID = """
