@@ -75,17 +75,20 @@ def test_the_mesh_is_split_by_coordinate_bisection():
     assert owned > 0 and np.all(mine == comm.rank)
 
 
+# The factorisation gathered on one rank: MUMPS' parallel factorisation schedules its fronts by
+# the ranks' load at run time, so on 2 ranks it sums in a different order from run to run
+# (Debian 12 and 13 alike; docs/robustness.md).  Everything else in the run stays parallel.
+SERIAL_LU = ["-pc_type", "telescope", "-pc_telescope_reduction_factor", "2",
+             "-telescope_ksp_type", "preonly", "-telescope_pc_type", "lu",
+             "-telescope_pc_factor_mat_solver_type", "mumps", "-telescope_mat_mumps_icntl_14", "200"]
+
+
 def test_two_parallel_runs_are_the_same_bit_for_bit(tmp_path):
     """The mesh is split by coordinate bisection on rank 0 (partition.py), not by a graph
     partitioner that splits differently from run to run: two mpirun -n 2 runs of one scene
     write the same history.csv in every column but the wall clock."""
-    from dolfinx_pearl import compat
-    if not compat.LEGACY:
-        pytest.skip("Debian 13's MUMPS 5.7 factorises differently from run to run on 2 ranks "
-                    "even on one partition (~1 ulp from the third step; serial is bit for bit): "
-                    "results/redesign/README.md")
     rows = []
     for name in ("first", "second"):
-        cli("run", "tip-pearling", *TUBE, "--out", tmp_path / name, ranks=2)
+        cli("run", "tip-pearling", *TUBE, "--out", tmp_path / name, *SERIAL_LU, ranks=2)
         rows.append([{k: v for k, v in r.items() if k != "wall_s"} for r in history(tmp_path / name)])
     assert len(rows[0]) > 5 and rows[0] == rows[1]
