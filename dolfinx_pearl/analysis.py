@@ -38,10 +38,13 @@ class Profile:
     ``r[i]`` is the outermost radius of the contour at ``z[i]``; 0 where the whole column is
     outside (beyond the tip, pinched neck); the largest r of the mesh where the whole column
     is inside.  ``segments`` is ``(s, 2, 2)``: ``segments[k] = [[z0, r0], [z1, r1]]``.
+    From a 3D field (``membrane_profile_3d``) ``r`` is the average over azimuth, ``segments``
+    its polyline and ``spread`` the non-axisymmetry: max - min of r over azimuth at each z.
     """
     z: np.ndarray
     r: np.ndarray
     segments: np.ndarray
+    spread: Optional[np.ndarray] = None  # 3D: max - min of r over azimuth at each station
 
     @property
     def z_tip(self) -> Optional[float]:
@@ -121,6 +124,8 @@ def membrane_profile(points, phi, z_bins=None, cells=None, level: float = 0.0,
     pts = np.asarray(points, dtype=float)
     if pts.ndim != 2 or pts.shape[1] < 2:
         raise ValueError("points must be (n, 2) or (n, 3)")
+    if coords.gdim == 3:
+        return membrane_profile_3d(pts, phi, cells, z_bins=z_bins, level=level, coords=coords)
     pts = coords.profile_points(pts)
     phi = np.asarray(phi, dtype=float).ravel()
     if phi.shape[0] != pts.shape[0]:
@@ -139,6 +144,85 @@ def membrane_profile(points, phi, z_bins=None, cells=None, level: float = 0.0,
         inside = _axis_phi(pts, phi, zs[missing], h) < level
         r[missing] = np.where(inside, pts[:, 1].max(), 0.0)
     return Profile(z=zs, r=r, segments=segments)
+
+
+def membrane_profile_3d(points, phi, cells, z_bins=None, level: float = 0.0, coords=None,
+                        sectors=None) -> Profile:
+    """The profile of a 3D P1 field on tetrahedra ``cells`` (points (n, 3), coordinates a
+    coordinates.Cartesian3D): r(z) averaged over azimuth, and its spread over azimuth.
+
+    phi is linear in a tetrahedron, so the membrane there is a plane polygon through the
+    crossings of its edges; every chord between two crossings lies on it.  The chords are taken
+    to (z, r) and grouped by azimuth into ``sectors`` (default 8 over the quarter, 32 over the
+    full body); in each the outermost r at each station is the 2D rule's (``_outermost``,
+    columns without a crossing from phi on the axis), so r(z, sector) is that sector's
+    meridional profile.  z_bins as for membrane_profile."""
+    if cells is None:
+        raise ValueError("a 3D profile needs the tetrahedra (cells)")
+    phi = np.asarray(phi, dtype=float).ravel()
+    cells = np.asarray(cells, dtype=np.intp).reshape(-1, 4)
+    zr = coords.profile_points(points)
+    quarter = getattr(coords, "symmetry", "full") == "quarter"
+    sectors = sectors or (8 if quarter else 32)
+    lo, width = (0.0, 0.5 * math.pi) if quarter else (-math.pi, 2.0 * math.pi)
+    chords, theta, h = _chords_3d(points, phi, cells, level, coords)
+    zs = _stations(z_bins, zr[:, 0].min(), zr[:, 0].max(), h)
+    if z_bins is None:
+        zs = np.union1d(zs, _axis_pinch_stations(zr, phi, h, level))
+    sector = np.clip(((theta - lo) / width * sectors).astype(np.intp), 0, sectors - 1)
+    r = np.empty((sectors, len(zs)))
+    for k in range(sectors):
+        r[k] = _outermost(chords[sector == k], zs)
+    missing = r < 0
+    if missing.any():
+        inside = np.broadcast_to(_axis_phi(zr, phi, zs, h) < level, r.shape)
+        r[missing] = np.where(inside[missing], zr[:, 1].max(), 0.0)
+    mean = r.mean(axis=0)
+    return Profile(z=zs, r=mean, segments=_polyline(zs, mean), spread=r.max(axis=0) - r.min(axis=0))
+
+
+def _chords_3d(points, phi, cells, level, coords):
+    """The (z, r) chords between the level crossings of each crossed tetrahedron's edges, each
+    chord's azimuth (at its midpoint) and the median edge length of the crossed cells."""
+    pc = phi[cells]
+    n_in = (pc < level).sum(axis=1)
+    c = cells[(n_in > 0) & (n_in < 4)]
+    if not len(c):
+        return np.zeros((0, 2, 2)), np.zeros(0), _median_edge(points, cells[:: max(1, len(cells) // 10000)])
+    edges = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+    xs, ok = [], []
+    for a, b in edges:
+        pa, pb = phi[c[:, a]], phi[c[:, b]]
+        crossed = (pa < level) != (pb < level)
+        t = (level - pa) / np.where(crossed, pb - pa, 1.0)
+        xs.append(points[c[:, a]] + t[:, None] * (points[c[:, b]] - points[c[:, a]]))
+        ok.append(crossed)
+    xs, ok = np.stack(xs, axis=1), np.stack(ok, axis=1)       # (k, 6, 3), (k, 6)
+    pairs = [(i, j) for i in range(6) for j in range(i + 1, 6)]
+    ends = []
+    for i, j in pairs:
+        both = ok[:, i] & ok[:, j]
+        ends.append(np.stack([xs[both, i], xs[both, j]], axis=1))
+    ends = np.concatenate(ends)                               # (s, 2, 3)
+    mid = ends.mean(axis=1).T
+    flat = ends.reshape(-1, 3).T
+    chords = np.column_stack([coords.axial(flat), coords.radial(flat)]).reshape(-1, 2, 2)
+    return chords, coords.azimuth(mid), _median_edge(points, c)
+
+
+def _median_edge(points, cells):
+    if not len(cells):
+        return 0.0
+    e = points[cells] - points[np.roll(cells, -1, axis=1)]
+    return float(np.median(np.linalg.norm(e, axis=-1)))
+
+
+def _polyline(z, r):
+    """(z, r) segments between consecutive stations, where the profile is off the axis."""
+    keep = (r[:-1] > 0) | (r[1:] > 0)
+    a = np.column_stack([z[:-1], r[:-1]])[keep]
+    b = np.column_stack([z[1:], r[1:]])[keep]
+    return np.stack([a, b], axis=1) if len(a) else np.zeros((0, 2, 2))
 
 
 def _contour(pts, phi, cells, level):

@@ -7,11 +7,11 @@ Every function of the coordinates takes ``x`` the way dolfinx and UFL index it: 
 (its components are UFL expressions), so the same ``weight(x)`` is the numpy weight of the
 output readers and the UFL weight of the model's integrals.
 
-The scenes are axisymmetric (``of_scene``).  ``Cartesian2D`` shows the plug: another geometry
-is a new subclass of ``Coordinates`` (its radial coordinate, weight, gdim and gmsh builder) and
-a name in ``BY_NAME``; the model, the mesh, the initial shapes, the checkpoints and the readers
-ask the object.  3D needs a gmsh builder in geometry/ and the profile by azimuthal averaging in
-analysis.py besides (``profile_points`` gives (z, r) of 3D points already).
+``geometry.coordinates`` picks them (``of_scene``): "axisymmetric" (the default) or "3d"
+(``Cartesian3D``, the full or quarter body in 3D).  ``Cartesian2D`` has no scene key.  Another
+geometry is a new subclass of ``Coordinates`` (its radial coordinate, weight, gdim and gmsh
+builder) and a name in ``BY_NAME``; the model, the mesh, the initial shapes, the checkpoints and
+the readers ask the object.
 """
 import math
 
@@ -49,14 +49,15 @@ class Coordinates:
         return np.column_stack([self.axial(x), self.radial(x)])
 
     def vertex_weights(self, points, cells):
-        """Lumped vertex masses of int (.) w over a P1 triangulation: the vertex rule with the
-        weight at each cell's centroid (what the model's mass terms use)."""
-        p = np.asarray(points, dtype=float)[cells]          # (m, 3, gdim)
-        area = 0.5 * np.abs((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
-                            - (p[:, 2, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1]))
+        """Lumped vertex masses of int (.) w over P1 simplices (triangles, or tetrahedra in 3D):
+        the vertex rule with the weight at each cell's centroid (what the model's mass terms use)."""
+        p = np.asarray(points, dtype=float)[cells]          # (m, d + 1, gdim)
+        d = p.shape[1] - 1
+        edges = p[:, 1:, :d] - p[:, :1, :d]                 # (m, d, d)
+        size = np.abs(np.linalg.det(edges)) / math.factorial(d)
         w_c = self.weight(p.mean(axis=1).T) * np.ones(len(cells))
         w = np.zeros(len(points))
-        np.add.at(w, np.asarray(cells).ravel(), np.repeat(w_c * area / 3.0, 3))
+        np.add.at(w, np.asarray(cells).ravel(), np.repeat(w_c * size / (d + 1), d + 1))
         return w
 
     def __repr__(self):
@@ -108,10 +109,57 @@ class Cartesian2D(_HalfPlane):
         return 1.0
 
 
+class Cartesian3D(Coordinates):
+    """The body in 3D, its axis the z axis x[2], r = sqrt(x^2 + y^2).  ``symmetry = "quarter"``
+    meshes x >= 0, y >= 0 only (the two mirror planes carry the natural no-flux condition, which
+    is a mirror condition) and weighs every integral 4 (so that, as in the other coordinates, the
+    integrals are the whole body's); "full" meshes the whole body, weight 1."""
+
+    name = "3d"
+    gdim = 3
+
+    def __init__(self, symmetry="full"):
+        self.symmetry = symmetry
+        self._weight = 4.0 if symmetry == "quarter" else 1.0
+
+    def axial(self, x):
+        return x[2]
+
+    def radial(self, x):
+        return (x[0] ** 2 + x[1] ** 2) ** 0.5  # numpy and UFL alike
+
+    def azimuth(self, x):
+        """The angle about the axis, in (-pi, pi] (quarter: [0, pi/2])."""
+        return np.arctan2(x[1], x[0])
+
+    def weight(self, x):
+        return self._weight
+
+    def build_gmsh(self, gmsh_model, domains, scene):
+        g, h = scene.geometry, scene.mesh
+        quarter = self.symmetry == "quarter"
+        if g.shape == "tube":
+            domains.tube_3d(gmsh_model, g.domain_length, g.domain_radius, h.h, h.h_far,
+                            fine_radius=g.fine_radius, fine_length=min(g.domain_length, g.length + g.fine_margin),
+                            quarter=quarter)
+        elif g.shape == "sphere":
+            domains.sphere_3d(gmsh_model, g.domain_length / 2, g.domain_radius, h.h, h.h_far,
+                              fine_radius=g.radius + g.fine_margin, quarter=quarter)
+        else:
+            raise ValueError(f"geometry.shape={g.shape} has no 3D mesh")  # scenes.py refuses it
+
+    def __repr__(self):
+        return f"coordinates.Cartesian3D({self.symmetry!r})"
+
+
 AXISYMMETRIC = Axisymmetric()
-BY_NAME = {c.name: c for c in (AXISYMMETRIC, Cartesian2D())}
+BY_NAME = {c.name: c for c in (AXISYMMETRIC, Cartesian2D(), Cartesian3D())}
 
 
 def of_scene(scene):
-    """The coordinates a scene is posed in (every shipped scene is axisymmetric)."""
-    return AXISYMMETRIC
+    """The coordinates a scene is posed in: ``geometry.coordinates`` (and, in 3D,
+    ``geometry.symmetry``)."""
+    g = scene.geometry
+    if g.coordinates == "3d":
+        return Cartesian3D(g.symmetry)
+    return BY_NAME[g.coordinates]

@@ -254,7 +254,8 @@ def build(sim, run_dir, baseline, summary, resumed=None):
     xdmf = run_dir / "fields.xdmf"
     track = p.output.pearls and p.geometry.shape == "tube"
     pearls = Pearls(model, p.time.t_end, run_dir, resumed and resumed.t) if track else None
-    pearl_columns = output.PEARL_COLUMNS if track else ()
+    pearl_columns = (output.PEARL_COLUMNS + [output.SPREAD_COLUMN] * (model.coords.gdim == 3)
+                     if track else ())
     if resumed:
         writer = fieldio.FieldWriter(comm, xdmf, model, p.output.fields, new_file=False,
                                      mesh_xpath=resumed.mesh_xpath)

@@ -17,6 +17,7 @@ HISTORY_COLUMNS = ["step", "t", "dt", "newton_its", "linear_its", "wall_s", "ene
                    "area", "volume", "area_drift", "volume_drift", "c0_lambda", "sigma", "snes_fnorm",
                    "rejected_steps", "error_estimate", "jacobian_builds"]
 PEARL_COLUMNS = ["n_pearls", "min_neck", "connected"]  # when the scene tracks pearls
+SPREAD_COLUMN = "azimuthal_spread"  # 3D, besides: the membrane's largest spread of r over azimuth
 
 
 LOCK_NAME = ".run.lock"  # held by the run using the folder (see locks.py); not run output

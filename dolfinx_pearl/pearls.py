@@ -7,7 +7,14 @@ for the strip figure.  A restart replays the stored frames up to its checkpoint 
 """
 import numpy as np
 
-from . import analysis, fieldio
+from . import analysis, fieldio, output
+
+
+def membrane_spread(profile):
+    """The non-axisymmetry of a 3D profile: the largest spread of r over azimuth at the
+    stations where the membrane is off the axis (0 for an axisymmetric membrane)."""
+    on = profile.r > 0
+    return float(profile.spread[on].max()) if on.any() else 0.0
 
 
 class PearlTracker:
@@ -33,7 +40,7 @@ class PearlTracker:
             self._record(frame.points, frame.values, frame.cells, frame.t)
 
     def _record(self, points, phi, cells, t):
-        profile, pa = analysis.analyse(points, phi, cells=cells, t=t)
+        profile, pa = analysis.analyse(points, phi, cells=cells, t=t, coords=self.model.coords)
         self.history.append(pa)
         self.last_profile = profile
         due = False
@@ -42,9 +49,12 @@ class PearlTracker:
             due = True
         if due:
             self.snapshots.append((t, profile.segments))
-        return dict(n_pearls=pa.n_pearls,
-                    min_neck=pa.min_neck_radius if pa.min_neck_radius is not None else "",
-                    connected=int(pa.connected))
+        row = dict(n_pearls=pa.n_pearls,
+                   min_neck=pa.min_neck_radius if pa.min_neck_radius is not None else "",
+                   connected=int(pa.connected))
+        if profile.spread is not None:
+            row[output.SPREAD_COLUMN] = membrane_spread(profile)
+        return row
 
     def finish(self, t):
         """Summary entries; makes sure the final state is among the snapshots."""
@@ -66,6 +76,8 @@ class PearlTracker:
             "pearl_size_ratio": (pa.largest_pearl_radius / pa.smallest_pearl_radius
                                  if pa.n_pearls else None),
             "tube_radius": pa.tube_radius,
+            **({"azimuthal_spread": membrane_spread(self.last_profile)}
+               if self.last_profile.spread is not None else {}),
             "pearl_order": analysis.to_dict(order),
             "pearls_tip_first": order.tip_first,
         }

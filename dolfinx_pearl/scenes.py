@@ -58,6 +58,12 @@ PDE_SCHEMA = {
         "kind": Key("pde", str, choices=["pde", "energetics"]),
     },
     "geometry": {
+        "coordinates": Key("axisymmetric", str, choices=["axisymmetric", "3d"],
+                           doc="axisymmetric: the meridional half-plane (z, r); 3d: the body in 3D, "
+                               "its axis the z axis (shapes tube and sphere)"),
+        "symmetry": Key("quarter", str, choices=["quarter", "full"],
+                        doc="3d: mesh the quarter x >= 0, y >= 0 (two mirror planes: every mode "
+                            "symmetric about both) or the full body"),
         "shape": Key("tube", str, choices=["tube", "sphere", "spheres"],
                      doc="tube, sphere, or spheres: a prepared chain on the axis (radii, gap)"),
         "radius": Key(15.0, float, pos, "tube radius r0 or sphere radius R"),
@@ -405,6 +411,7 @@ def _check_pde(p):
         if g.radius + room > min(g.domain_radius, g.domain_length / 2):
             raise SceneError(f"geometry.radius={g.radius:g} does not fit: radius + 3 eps must be "
                              f"<= domain_radius and <= domain_length/2")
+    _check_3d(p)
     if g.shape != "tube":
         if p.boundary.base != "closed":
             raise SceneError(f"boundary.base={p.boundary.base} needs geometry.shape=tube")
@@ -434,6 +441,17 @@ def _check_pde(p):
     check_mesh(p)
 
 
+def _check_3d(p):
+    """What the 3D coordinates do not build."""
+    g = p.geometry
+    if g.coordinates != "3d":
+        return
+    if g.shape not in ("tube", "sphere"):
+        raise SceneError(f"geometry.coordinates=3d builds shapes tube and sphere, not {g.shape}")
+    if p.mesh.structured:
+        raise SceneError("mesh.structured=true is a 2D mesh; geometry.coordinates=3d meshes tetrahedra")
+
+
 # -- mesh sizes that cannot work, found before gmsh runs ---------------------------------------
 # The interface (tanh over ~2 sqrt2 eps) must be resolved where the membrane starts: h <= 2 eps,
 # the coarsest set-up studied (results/stability/, case eps-h-0.5, completed).  Memory: the
@@ -444,7 +462,10 @@ def _check_pde(p):
 # with the LU fill; the guard takes twice that per unknown.
 MAX_H_OVER_EPS = 2.0
 NODES_PER_H2 = 2.0 / math.sqrt(3.0)
+NODES_PER_H3 = 1.0  # gmsh's tetrahedra of size s: 1.0-1.1 measured on domains.tube_3d / sphere_3d
 MB_PER_UNKNOWN = 0.006
+# 3D: MUMPS LU of 80 700 P1 unknowns on tetrahedra took 1.2 GB (issue 15): ~15 kB per unknown
+MB_PER_UNKNOWN_3D = 0.03
 MB_PER_RANK = 150.0     # python + dolfinx + PETSc before any mesh
 
 
@@ -466,6 +487,8 @@ def estimate_nodes(p):
             boxes = [(-w, w, w)]
     if m.structured:
         return (round((z_hi - z_lo) / h) + 1) * (round(r_max / h) + 1)
+    if g.coordinates == "3d":
+        return _estimate_nodes_3d(p, z_lo, z_hi, r_max, boxes[0])
 
     def clipped_area(grow):  # overlaps of neighbouring boxes counted twice: an upper estimate
         return sum(max(0.0, min(z_hi, b[1] + grow) - max(z_lo, b[0] - grow))
@@ -475,6 +498,26 @@ def estimate_nodes(p):
     far = (z_hi - z_lo) * r_max - with_ramp
     # across the ramp s grows linearly from h to h_far: the mean of 1/s^2 is 1/(h h_far)
     return NODES_PER_H2 * (fine / h**2 + (with_ramp - fine) / (h * h_far) + far / h_far**2)
+
+
+def _estimate_nodes_3d(p, z_lo, z_hi, r_max, box):
+    """The 3D mesh's vertices (domains.tube_3d / sphere_3d: a cylinder, fine in the cylinder r <=
+    box[2] over box[0] <= z <= box[1] for a tube, in the ball of radius box[2] for a sphere)."""
+    g, h, h_far = p.geometry, p.mesh.h, p.mesh.h_far
+    ball = g.shape == "sphere"
+
+    def clipped_volume(grow):
+        r = min(r_max, box[2] + grow)
+        if ball:
+            return min(4.0 / 3.0 * math.pi * r ** 3, math.pi * r_max ** 2 * (z_hi - z_lo))
+        return math.pi * r ** 2 * max(0.0, min(z_hi, box[1] + grow) - max(z_lo, box[0] - grow))
+    total = math.pi * r_max ** 2 * (z_hi - z_lo)
+    fine, with_ramp = clipped_volume(0.0), min(clipped_volume(4.0 * h_far), total)
+    # across the ramp s grows linearly from h to h_far: the mean of 1/s^3 is (h + H)/(2 h^2 H^2)
+    ramp_density = (h + h_far) / (2.0 * h ** 2 * h_far ** 2)
+    nodes = NODES_PER_H3 * (fine / h ** 3 + (with_ramp - fine) * ramp_density
+                            + (total - with_ramp) / h_far ** 3)
+    return nodes / 4.0 if g.symmetry == "quarter" else nodes
 
 
 def estimate_unknowns(p, nodes):
@@ -508,7 +551,8 @@ def check_mesh(p):
                          f"{h_max:g} (model.eps={eps:g})")
     nodes = estimate_nodes(p)
     unknowns = estimate_unknowns(p, nodes)
-    need_mb = MB_PER_RANK + MB_PER_UNKNOWN * unknowns
+    per_unknown = MB_PER_UNKNOWN_3D if g.coordinates == "3d" else MB_PER_UNKNOWN
+    need_mb = MB_PER_RANK + per_unknown * unknowns
     limit_mb = m.max_memory_mb or machine_memory_mb()
     if need_mb > limit_mb:
         raise SceneError(f"mesh.h={m.h:g}, mesh.h_far={m.h_far:g}: ~{nodes:.3g} mesh nodes, "

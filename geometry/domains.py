@@ -1,4 +1,6 @@
-"""gmsh models of the computational domains (axisymmetric meridional half-plane).
+"""gmsh models of the computational domains: the axisymmetric meridional half-plane, and the
+body in 3D (``tube_3d``, ``sphere_3d``: a cylinder about the z axis, whole or its quarter
+x >= 0, y >= 0, meshed with tetrahedra).
 
 Coordinates: x = z (along the tube axis), y = r >= 0 (distance from the axis).
 Every domain is a rectangle [z0, z1] x [0, r_max] meshed with triangles that are
@@ -13,6 +15,9 @@ Physical groups (the solver looks boundaries up by these names and tags):
     curve   3 "base"   z = z0       (tube: the end that may be a lipid reservoir)
     curve   4 "end"    z = z1       (beyond the tip)
 
+In 3D (axis z = x[2]): volume 1 "domain"; surfaces 2 "wall" (r = r_max), 3 "base" (z = z0),
+4 "end" (z = z1) and, in the quarter, 5 "mirror_x" (x = 0) and 6 "mirror_y" (y = 0).
+
 Runnable on its own, e.g.::
 
     python geometry/domains.py tube --radius 15 --length 170 -o tube.msh
@@ -25,8 +30,11 @@ import argparse
 
 import gmsh
 
-AXIS, WALL, BASE, END = 1, 2, 3, 4
-BOUNDARY_NAMES = {AXIS: "axis", WALL: "wall", BASE: "base", END: "end"}
+import math
+
+AXIS, WALL, BASE, END, MIRROR_X, MIRROR_Y = 1, 2, 3, 4, 5, 6
+BOUNDARY_NAMES = {AXIS: "axis", WALL: "wall", BASE: "base", END: "end",
+                  MIRROR_X: "mirror_x", MIRROR_Y: "mirror_y"}
 
 
 def _rectangle(model, z0, z1, r_max, h_fine, h_far, fine_box, ramp, structured=False):
@@ -125,6 +133,63 @@ def spheres(model, centres, radii, domain_half_length, domain_radius, h_fine, h_
              for z, R in zip(centres, radii)]
     _rectangle(model, -domain_half_length, domain_half_length, domain_radius, h_fine, h_far,
                boxes, ramp=4.0 * h_far, structured=structured)
+
+
+def _cylinder_3d(model, z0, z1, r_max, h_fine, h_far, outside, quarter):
+    """The cylinder r <= r_max, z0 <= z <= z1 (``quarter``: its part x, y >= 0) with named
+    surfaces, meshed with tetrahedra of size ``h_fine`` where ``outside(x, y, z)`` (the distance
+    outside the fine region) is 0, ramping linearly to ``h_far`` over 4 h_far, as in 2D."""
+    occ = model.occ
+    volume = occ.addCylinder(0.0, 0.0, z0, 0.0, 0.0, z1 - z0, r_max,
+                             angle=0.5 * math.pi if quarter else 2.0 * math.pi)
+    occ.synchronize()
+    tol = 1e-5 * max(r_max, z1 - z0)  # OCC pads bounding boxes by ~1e-7
+    groups = {}
+    for dim, tag in model.getBoundary([(3, volume)], oriented=False):
+        xc, yc, zc = occ.getCenterOfMass(dim, tag)
+        bbox = model.getBoundingBox(dim, tag)
+        if bbox[5] - bbox[2] < tol:  # flat in z: an end
+            side = BASE if abs(zc - z0) < tol else END
+        elif bbox[3] - bbox[0] < tol:
+            side = MIRROR_X
+        elif bbox[4] - bbox[1] < tol:
+            side = MIRROR_Y
+        else:
+            side = WALL
+        groups.setdefault(side, []).append(tag)
+    model.addPhysicalGroup(3, [volume], 1)
+    model.setPhysicalName(3, 1, "domain")
+    for side, tags in sorted(groups.items()):
+        model.addPhysicalGroup(2, tags, side)
+        model.setPhysicalName(2, side, BOUNDARY_NAMES[side])
+    ramp = 4.0 * h_far
+
+    def size(dim, tag, x, y, z, *lc):  # gmsh 4.8 passes 5 arguments, 4.13 also lc
+        return h_fine + (h_far - h_fine) * min(1.0, outside(x, y, z) / ramp)
+    model.mesh.setSizeCallback(size)
+    gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
+    gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
+    gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
+    gmsh.option.setNumber("Mesh.Algorithm", 6)
+    model.mesh.generate(3)
+
+
+def tube_3d(model, domain_length, domain_radius, h_fine, h_far, fine_radius, fine_length,
+            quarter=True):
+    """The 3D tube's domain, 0 <= z <= domain_length, r <= domain_radius, fine where the 2D
+    tube is: r <= ``fine_radius``, z <= ``fine_length``."""
+    def outside(x, y, z):
+        return max(math.hypot(x, y) - fine_radius, z - fine_length, 0.0)
+    _cylinder_3d(model, 0.0, domain_length, domain_radius, h_fine, h_far, outside, quarter)
+
+
+def sphere_3d(model, domain_half_length, domain_radius, h_fine, h_far, fine_radius, quarter=True):
+    """The 3D sphere's domain, |z| <= domain_half_length, r <= domain_radius, fine within
+    ``fine_radius`` of the centre (the sphere and its margin)."""
+    def outside(x, y, z):
+        return max(math.sqrt(x * x + y * y + z * z) - fine_radius, 0.0)
+    _cylinder_3d(model, -domain_half_length, domain_half_length, domain_radius, h_fine, h_far,
+                 outside, quarter)
 
 
 def main(argv=None):
