@@ -154,9 +154,9 @@ def membrane_profile_3d(points, phi, cells, z_bins=None, level: float = 0.0, coo
     phi is linear in a tetrahedron, so the membrane there is a plane polygon through the
     crossings of its edges; every chord between two crossings lies on it.  The chords are taken
     to (z, r) and grouped by azimuth into ``sectors`` (default 8 over the quarter, 32 over the
-    full body); in each the outermost r at each station is the 2D rule's (``_outermost``,
-    columns without a crossing from phi on the axis), so r(z, sector) is that sector's
-    meridional profile.  z_bins as for membrane_profile."""
+    full body); in each the outermost r at each station is the 2D rule's (``_outermost``;
+    a sector without a crossing takes the other sectors' mean, a station without any the axis
+    rule), so r(z, sector) is that sector's meridional profile.  z_bins as for membrane_profile."""
     if cells is None:
         raise ValueError("a 3D profile needs the tetrahedra (cells)")
     phi = np.asarray(phi, dtype=float).ravel()
@@ -174,9 +174,12 @@ def membrane_profile_3d(points, phi, cells, z_bins=None, level: float = 0.0, coo
     for k in range(sectors):
         r[k] = _outermost(chords[sector == k], zs)
     missing = r < 0
-    if missing.any():
-        inside = np.broadcast_to(_axis_phi(zr, phi, zs, h) < level, r.shape)
-        r[missing] = np.where(inside[missing], zr[:, 1].max(), 0.0)
+    found = (~missing).sum(axis=0)
+    if missing.any():  # a sector the chords miss (a station on the domain's end): the others' mean
+        others = np.where(missing, 0.0, r).sum(axis=0) / np.maximum(found, 1)
+        inside = _axis_phi(zr, phi, zs, h) < level  # no crossing in any sector: ask the axis
+        column = np.where(found > 0, others, np.where(inside, zr[:, 1].max(), 0.0))
+        r = np.where(missing, column, r)
     mean = r.mean(axis=0)
     return Profile(z=zs, r=mean, segments=_polyline(zs, mean), spread=r.max(axis=0) - r.min(axis=0))
 

@@ -74,6 +74,9 @@ class FDExplicit:
 
     def __init__(self, p, h, bound=2.0, noise=0.0, seed=0):
         g, m = p.geometry, p.model
+        if g.coordinates != "axisymmetric":
+            raise ValueError(f"fd_explicit: geometry.coordinates={g.coordinates} is not implemented "
+                             "(an axisymmetric lattice only)")
         if m.area_constraint != "none":
             raise ValueError(f"fd_explicit: model.area_constraint={m.area_constraint} is not "
                              "implemented (only 'none')")

@@ -66,7 +66,8 @@ class Step:
 
 @dataclass(frozen=True)
 class Frame:
-    """A step's data: vertex coordinates (n, 2) (z, r), triangles (m, 3), values (n,)."""
+    """A step's data: vertex coordinates (n, 2) (z, r) and triangles (m, 3), or from a 3D run
+    (n, 3) (x, y, z) and tetrahedra (m, 4); values (n,)."""
     step: Step
     points: np.ndarray
     cells: np.ndarray
@@ -257,11 +258,12 @@ class RunOutput:
         cells = np.asarray(self._dataset(files, step.topology))
         if points.ndim != 2 or points.shape[1] not in (2, 3) or len(points) == 0:
             raise RunOutputError(f"{step.geometry} has shape {points.shape}, expected (n, 2) or (n, 3)")
-        if cells.ndim != 2 or cells.shape[1] != 3:
-            raise RunOutputError(f"{step.topology} has shape {cells.shape}, expected (m, 3) triangles")
+        if cells.ndim != 2 or cells.shape[1] not in (3, 4) or (cells.shape[1] == 4 and points.shape[1] < 3):
+            raise RunOutputError(f"{step.topology} has shape {cells.shape}, expected (m, 3) triangles "
+                                 "or (m, 4) tetrahedra in 3D")
         if cells.size and (cells.min() < 0 or cells.max() >= len(points)):
             raise RunOutputError(f"{step.topology} refers to missing vertices")
-        return points[:, :2].astype(float), cells.astype(np.intp)
+        return points[:, :cells.shape[1] - 1].astype(float), cells.astype(np.intp)
 
     def _dataset(self, files, ref, missing_is_late=False):
         h5 = files.open(ref.file)
