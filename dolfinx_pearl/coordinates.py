@@ -156,6 +156,16 @@ AXISYMMETRIC = Axisymmetric()
 BY_NAME = {c.name: c for c in (AXISYMMETRIC, Cartesian2D(), Cartesian3D())}
 
 
+def of_mesh(points, cells):
+    """The coordinates a stored mesh was written in, for readers without the scene: triangles
+    are the axisymmetric half-plane, tetrahedra 3D (the quarter when no vertex has x or y < 0)."""
+    if np.shape(cells)[1] != 4:
+        return AXISYMMETRIC
+    p = np.asarray(points, dtype=float)
+    tol = 1e-9 * max(float(np.abs(p).max()), 1.0)
+    return Cartesian3D("quarter" if p[:, :2].min() >= -tol else "full")
+
+
 def of_scene(scene):
     """The coordinates a scene is posed in: ``geometry.coordinates`` (and, in 3D,
     ``geometry.symmetry``)."""

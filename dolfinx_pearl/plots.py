@@ -13,8 +13,12 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
 
-def plot_shape(path, points, phi, title):
-    """The phi = 0 contour in the (z, r) plane, mirrored about the axis."""
+def plot_shape(path, points, phi, title, profile=None):
+    """The phi = 0 contour in the (z, r) plane, mirrored about the axis (a 3D field: its
+    ``profile``, the analysis.Profile averaged over azimuth)."""
+    if profile is not None:
+        plot_strip(path, [(None, profile.segments)], title)
+        return
     z, r = points[:, 0], points[:, 1]
     tri = mtri.Triangulation(np.concatenate([z, z]), np.concatenate([r, -r]))
     fig, ax = plt.subplots(figsize=(10, 10 * (np.ptp(r) * 2) / max(np.ptp(z), 1e-12) + 1.0))
@@ -80,7 +84,8 @@ def plot_strip(path, snapshots, title, r_max=None):
         ax.yaxis.set_major_formatter(radius_labels)  # mirrored: |r| on both sides
         ax.tick_params(axis="y", labelsize=7)
         ax.set_ylabel("r", fontsize=8)
-        ax.text(0.005, 0.5, f"t = {t:.3g}", transform=ax.transAxes, fontsize=8, va="center")
+        if t is not None:
+            ax.text(0.005, 0.5, f"t = {t:.3g}", transform=ax.transAxes, fontsize=8, va="center")
     axes[-1, 0].set_xlabel("z")
     axes[0, 0].set_title(title)
     fig.tight_layout()
@@ -137,11 +142,26 @@ def _mirrored(frame):
     return tri, np.concatenate([frame.values, frame.values])
 
 
+def _draw_membrane(ax, frame, profile):
+    """phi < 0 filled on the frame's own triangles, mirrored; a 3D frame (tetrahedra): its
+    azimuthally averaged profile r(z), mirrored."""
+    if frame.cells.shape[1] == 4:
+        ax.add_collection(LineCollection(profile.mirrored_segments(), colors="k", linewidths=0.8))
+        return
+    mirrored, both = _mirrored(frame)
+    ax.tricontourf(mirrored, both, levels=[-1e9, 0.0], colors=["#9ecae1"])
+    ax.tricontour(mirrored, both, levels=[0.0], colors="k", linewidths=0.8)
+
+
 def plot_analysis(path, stored, profiles, snapshots, title):
     """Strip of mirrored shapes (phi < 0 filled, pearls marked) over time + pearl count vs t;
-    each shape drawn on the mesh its frame was stored on (``stored``: the runio Frames)."""
+    each shape drawn on the mesh its frame was stored on (``stored``: the runio Frames; 3D
+    frames: the averaged profile)."""
     frames = snapshot_frames(snapshots)
-    z, r = stored[-1].points[:, 0], stored[-1].points[:, 1]
+    if stored[-1].cells.shape[1] == 4:  # the (z, r) extent of the 3D domain: the profile's
+        z, r = profiles[-1].z, np.array([0.0, float(np.hypot(*stored[-1].points[:, :2].T).max())])
+    else:
+        z, r = stored[-1].points[:, 0], stored[-1].points[:, 1]
     # crop to the membrane: the far field of the domain is empty
     seg = np.concatenate([profiles[k].segments.reshape(-1, 2) for k in frames])
     if len(seg):
@@ -158,9 +178,7 @@ def plot_analysis(path, stored, profiles, snapshots, title):
     for row, k in enumerate(frames):
         ax = fig.add_subplot(grid[row])
         pa = snapshots[k]
-        mirrored, both = _mirrored(stored[k])
-        ax.tricontourf(mirrored, both, levels=[-1e9, 0.0], colors=["#9ecae1"])
-        ax.tricontour(mirrored, both, levels=[0.0], colors="k", linewidths=0.8)
+        _draw_membrane(ax, stored[k], profiles[k])
         if pa.pearls:
             pz, pr = np.array(pa.pearls).T
             ax.plot(pz, pr, "v", color="#d62728", ms=4)

@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from . import analysis, runio
+from . import analysis, coordinates, runio
 from .plots import plot_analysis
 from .runio import write_json_atomic
 
@@ -83,6 +83,7 @@ def analyse_run(run_dir, **find_pearls_kwargs):
         for step in steps:
             frame = output.read(step)
             prof, pa = analysis.analyse(frame.points, frame.values, cells=frame.cells, t=frame.t,
+                                        coords=coordinates.of_mesh(frame.points, frame.cells),
                                         **find_pearls_kwargs)
             frames.append(frame)
             profiles.append(prof)

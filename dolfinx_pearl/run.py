@@ -15,7 +15,7 @@ import time
 from mpi4py import MPI
 
 # domain imports gmsh, which (4.8) resets SIGINT at import: here, before the guard's handlers
-from . import (checkpoint, compat, domain, energetics_run, fieldio, guard, locks, output,  # noqa: F401
+from . import (analysis, checkpoint, compat, domain, energetics_run, fieldio, guard, locks, output,  # noqa: F401
                petsc_check, plots, resume, runio, sentinel, stepper as S)
 from .observers import Baseline, FieldSeries, HistoryFile, Pearls, build as build_observers, log
 from .simulation import Simulation
@@ -223,13 +223,15 @@ def final_summary(sim, observers, summary, status, message, base):
 def write_figures_and_summary(sim, observers, summary, out_dir):
     """shape.png, energy.png (strip.png and pearls.png with the pearl analysis), summary.json."""
     name, comm = sim.scene.scene.name, sim.comm
-    points, phi, _ = fieldio.gather_phi(sim.model)
+    points, phi, cells = fieldio.gather_phi(sim.model)
     rows, pearls = observers.of(HistoryFile).rows, observers.of(Pearls)
 
     def write():
         title = f"{name}: t = {summary['t']:.4g}" + (
             f", E = {summary['energy_helfrich']:.4g}" if rows else " (no state computed)")
-        plots.plot_shape(out_dir / "shape.png", points, phi, title)
+        coords = sim.model.coords  # 3D: the shape is the profile averaged over azimuth
+        profile = analysis.membrane_profile(points, phi, cells=cells, coords=coords) if coords.gdim == 3 else None
+        plots.plot_shape(out_dir / "shape.png", points, phi, title, profile)
         plots.plot_energy(out_dir / "energy.png", rows, name)
         if pearls and rows:  # no rows: the initial state or its relaxation failed
             plots.plot_strip(out_dir / "strip.png", pearls.tracker.snapshots, f"{name}: membrane over time")
