@@ -462,7 +462,7 @@ def _check_3d(p):
 # with the LU fill; the guard takes twice that per unknown.
 MAX_H_OVER_EPS = 2.0
 NODES_PER_H2 = 2.0 / math.sqrt(3.0)
-NODES_PER_H3 = 1.0  # gmsh's tetrahedra of size s: 1.0-1.1 measured on domains.tube_3d / sphere_3d
+NODES_PER_H3 = 1.2  # gmsh's tetrahedra of size s, boundary layers included: 1.0-1.4 measured (tests/test_3d.py)
 MB_PER_UNKNOWN = 0.006
 # 3D: MUMPS LU of 80 700 P1 unknowns on tetrahedra took 1.2 GB (issue 15): ~15 kB per unknown
 MB_PER_UNKNOWN_3D = 0.03

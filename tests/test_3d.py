@@ -1,0 +1,216 @@
+"""geometry.coordinates = "3d": the coordinates object, the azimuthally averaged profile on a
+tetrahedral mesh against the analytic shape, the door's refusals, the sphere's energy against
+the sharp-interface oracle, a small tube run read back from its files, and the same run on two
+ranks against serial."""
+import json
+import math
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import cli, history, stored_frames, summary
+from dolfinx_pearl import analysis, coordinates, scenes
+
+QUARTER, FULL = coordinates.Cartesian3D("quarter"), coordinates.Cartesian3D("full")
+
+# A capped tube in the quarter domain (1 160 vertices, 3 480 unknowns): ~15 s serial.
+TINY_TUBE_3D = """
+[scene]
+name = "tiny-tube-3d"
+[geometry]
+coordinates = "3d"
+symmetry = "quarter"
+shape = "tube"
+radius = 4.0
+length = 16.0
+domain_length = 20.0
+domain_radius = 8.0
+[mesh]
+h = 1.0
+h_far = 2.0
+[model]
+eps = 1.0
+c0 = "0.68/lambda"
+[boundary]
+base = "reservoir"
+[initial]
+perturbation = 0.1
+[time]
+t_end = 100.0
+dt = 1.0
+[output]
+progress = false
+"""
+
+
+def box_tets(lo, hi, n):
+    """A structured tetrahedral mesh of the box [lo, hi] with n cells per side (6 per cube,
+    the Kuhn split): (points (N, 3), cells (M, 4))."""
+    axes = [np.linspace(a, b, k + 1) for a, b, k in zip(lo, hi, n)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    index = np.arange(len(grid)).reshape([k + 1 for k in n])
+    corner = index[:-1, :-1, :-1].ravel()
+    stride = np.array([(n[1] + 1) * (n[2] + 1), n[2] + 1, 1])
+    cells = []
+    for perm in ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0)):
+        path = [corner]
+        for axis in perm:  # walk from the cube's corner to the opposite one, one axis at a time
+            path.append(path[-1] + stride[axis])
+        cells.append(np.column_stack(path))
+    return grid, np.concatenate(cells)
+
+
+def test_cartesian3d_axis_radius_and_weights():
+    x = np.array([[3.0, 0.0], [4.0, -2.0], [7.0, 1.0]])  # two points, (3, n) as dolfinx passes
+    assert QUARTER.axial(x).tolist() == [7.0, 1.0]
+    assert QUARTER.radial(x).tolist() == [5.0, 2.0]
+    assert QUARTER.azimuth(x)[1] == pytest.approx(-math.pi / 2)
+    points, cells = box_tets((0, 0, 0), (2, 3, 5), (4, 3, 5))
+    # the lumped masses sum to the volume; the quarter counts the whole body (4 quarters)
+    assert FULL.vertex_weights(points, cells).sum() == pytest.approx(30.0, rel=1e-12)
+    assert QUARTER.vertex_weights(points, cells).sum() == pytest.approx(120.0, rel=1e-12)
+    assert coordinates.of_mesh(points, cells).symmetry == "quarter"
+    assert coordinates.of_mesh(points - 1.0, cells).symmetry == "full"
+    assert coordinates.of_mesh(points[:, :2], np.zeros((1, 3), int)) is coordinates.AXISYMMETRIC
+
+
+def tube_field(points, radius_of, eps=0.7):
+    """tanh((r - R(z, theta)) / (sqrt2 eps)) (the radial distance: enough for a profile)."""
+    x = points.T
+    return np.tanh((QUARTER.radial(x) - radius_of(x[2], np.arctan2(x[1], x[0]))) / (math.sqrt(2) * eps))
+
+
+@pytest.mark.parametrize("symmetry", ["quarter", "full"])
+def test_profile_averages_over_azimuth_and_measures_the_spread(symmetry):
+    """An m = 2 tube R(z, theta) = R_z (1 + a cos 2 theta), R_z = 5 (1 + 0.1 cos(2 pi z / 20)):
+    the averaged profile is R_z and the spread over azimuth 2 a R_z.  The sector's outermost r
+    is taken over its width (pi/16), so both carry an error of about the slope times the
+    width (a R_z 2 x pi/32 ~ 0.15 at a = 0.1); the P1 interpolant adds ~0.05 at h = 0.5."""
+    lo = (0, 0, 0) if symmetry == "quarter" else (-8, -8, 0)
+    n = (16, 16, 40) if symmetry == "quarter" else (32, 32, 40)
+    points, cells = box_tets(lo, (8, 8, 20), n)
+    coords = coordinates.Cartesian3D(symmetry)
+
+    def r_z(z):
+        return 5.0 * (1 + 0.1 * np.cos(2 * np.pi * z / 20.0))
+    for a in (0.0, 0.1):
+        phi = tube_field(points, lambda z, th: r_z(z) * (1 + a * np.cos(2 * th)))
+        prof = analysis.membrane_profile(points, phi, cells=cells, coords=coords)
+        inner = (prof.z > 0.5) & (prof.z < 19.5)
+        assert np.abs(prof.r[inner] - r_z(prof.z[inner])).max() < 0.05 + 1.5 * a
+        assert np.abs(prof.spread[inner] - 2 * a * r_z(prof.z[inner])).max() < 0.1 + 1.5 * a
+        if a:
+            assert np.abs(prof.spread[inner] - 2 * a * r_z(prof.z[inner])).mean() < 0.15
+        else:
+            assert prof.spread.max() < 0.1
+        assert abs(prof.z[inner][np.argmin(prof.r[inner])] - 10.0) < 1.0  # the waist
+
+
+def test_door_refuses_what_3d_does_not_build(tmp_path):
+    for sets, says in ((["geometry.shape=spheres", "geometry.radii=[3, 3]", "boundary.base=closed"],
+                        "builds shapes tube and sphere"),
+                       (["mesh.structured=true"], "mesh.structured=true is a 2D mesh")):
+        out = tmp_path / "refused"
+        p = cli("run", "tip-pearling", "--out", out, "--set", 'geometry.coordinates="3d"',
+                *[a for s in sets for a in ("--set", s)], check=False)
+        assert p.returncode == 2 and p.stderr.strip().count("\n") == 0, p.stderr
+        assert says in p.stderr and not out.exists()
+    fd = subprocess.run([sys.executable, "-m", "dolfinx_pearl.fd_explicit", "tip-pearling",
+                         "--set", 'geometry.coordinates="3d"', "--set", "mesh.h=2",
+                         "--set", "geometry.domain_length=40", "--set", "geometry.length=30",
+                         "--set", "geometry.radius=6", "--set", "geometry.domain_radius=14"],
+                        capture_output=True, text=True)
+    assert fd.returncode == 2 and "an axisymmetric lattice only" in fd.stderr, fd.stderr
+
+
+def test_memory_estimate_counts_tetrahedra(tmp_path):
+    """The door's vertex estimate against gmsh's count for the tiny tube (1 160 vertices)."""
+    scene = tmp_path / "tiny-tube-3d.toml"
+    scene.write_text(TINY_TUBE_3D)
+    assert 1160 / 1.3 < scenes.estimate_nodes(scenes.load(scene)) < 1160 * 1.3
+
+
+def test_sphere_energy_against_the_sharp_interface_oracle(tmp_path):
+    """8 pi (1 - C0 R / 2)^2 at R = 8, C0 = 0.1 (9.048), eps = 2, h = eps/2 in the quarter
+    (11 541 unknowns): measured -4.0 %, of which the axisymmetric run at the same eps and h
+    shows -4.4 % (the eps/R = 0.25 profile error and the h = eps/2 interface error, both in
+    tests/test_oracles.py's range), so the 3D discretisation itself is within 0.5 % of it.
+    The area against 4 pi R^2: -0.2 %."""
+    R, c0, eps = 8.0, 0.1, 2.0
+    args = ["--set", "geometry.shape=sphere", "--set", "boundary.base=closed",
+            "--set", f"geometry.radius={R}", "--set", "geometry.domain_length=36",
+            "--set", "geometry.domain_radius=18", "--set", f"model.eps={eps}",
+            "--set", f"model.c0={c0}", "--set", f"mesh.h={eps / 2}", "--set", "time.t_end=0"]
+    cli("run", "tip-pearling", "--out", tmp_path / "3d", "--set", 'geometry.coordinates="3d"', *args)
+    cli("run", "tip-pearling", "--out", tmp_path / "axi", *args)
+    e3, e2 = summary(tmp_path / "3d")["energy_helfrich"], summary(tmp_path / "axi")["energy_helfrich"]
+    oracle = 8 * math.pi * (1 - c0 * R / 2) ** 2
+    print("3d", e3 / oracle - 1, "axisymmetric", e2 / oracle - 1)
+    assert abs(e3 / oracle - 1) < 0.06
+    assert abs(e3 / e2 - 1) < 0.01
+    assert summary(tmp_path / "3d")["area"] == pytest.approx(4 * math.pi * R ** 2, rel=0.01)
+
+
+@pytest.fixture(scope="module")
+def tiny_tube_3d(tmp_path_factory):
+    base = tmp_path_factory.mktemp("tube3d")
+    scene = base / "tiny-tube-3d.toml"
+    scene.write_text(TINY_TUBE_3D)
+    cli("run", scene, "--out", base / "run")
+    return base / "run"
+
+
+def test_tube_run_writes_tetrahedra_history_and_pearl_columns(tiny_tube_3d):
+    s = summary(tiny_tube_3d)
+    assert s["status"] == "completed" and s["unknowns"]["phi"] > 1000
+    frames = stored_frames(tiny_tube_3d)
+    assert len(frames) == s["steps"] + 1
+    assert all(f.points.shape[1] == 3 and f.cells.shape[1] == 4 for f in frames)
+    assert frames[-1].points[:, :2].min() > -1e-9  # the quarter x, y >= 0
+    rows = history(tiny_tube_3d)
+    # an axisymmetric start stays axisymmetric: the spread is mesh noise (h = 1), under h / 2
+    assert max(float(r["azimuthal_spread"]) for r in rows) < 0.5
+    assert s["azimuthal_spread"] == pytest.approx(float(rows[-1]["azimuthal_spread"]))
+    # the tube is there in the averaged profile: about r0 = 4, closed at the tip (z = 16)
+    prof = analysis.membrane_profile(frames[-1].points, frames[-1].values, cells=frames[-1].cells,
+                                     coords=QUARTER)
+    assert 3.0 < np.median(prof.r[(prof.z > 2) & (prof.z < 10)]) < 5.0
+    spacing = np.diff(prof.z).max()
+    assert 16.0 - spacing <= prof.z[prof.r > 0].max() < 16.0 + spacing
+    assert prof.r[prof.z > 16.0 + spacing].max() == 0.0
+
+
+def test_analyze_reads_a_3d_run(tiny_tube_3d, tmp_path):
+    out = tmp_path / "analysis.json"
+    cli("analyze", tiny_tube_3d, "--out", out)
+    report = json.loads(out.read_text())
+    assert report["n_pearls"] == summary(tiny_tube_3d)["n_pearls"]
+    assert out.with_suffix(".png").stat().st_size > 0
+
+
+@pytest.mark.mpi
+def test_two_ranks_agree_with_serial_in_3d(tmp_path_factory):
+    """Under mpirun -n 2: the tiny 3D tube on both ranks and, on rank 0 alone, serially; every
+    history column the same to 1e-8."""
+    from mpi4py import MPI
+
+    from dolfinx_pearl import run
+    comm = MPI.COMM_WORLD
+    base = pathlib.Path(comm.bcast(str(tmp_path_factory.mktemp("mpi3d")) if comm.rank == 0 else None))
+    scene = base / "tiny-tube-3d.toml"
+    if comm.rank == 0:
+        scene.write_text(TINY_TUBE_3D)
+    comm.barrier()
+    p = scenes.load(scene, ["time.t_end=30"])
+    assert run.run(p, base / "n2", comm=comm)["status"] == "completed"
+    if comm.rank == 0:
+        assert run.run(p, base / "n1", comm=MPI.COMM_SELF)["status"] == "completed"
+        h1, h2 = history(base / "n1"), history(base / "n2")
+        assert len(h1) == len(h2) > 3
+        for col in ("energy_helfrich", "area", "volume", "newton_its", "min_neck", "azimuthal_spread"):
+            a, b = (np.array([float(r[col]) for r in h]) for h in (h1, h2))
+            assert np.max(np.abs(a - b) / np.maximum(np.abs(a), 1e-300)) < 1e-8, col
+    comm.barrier()
