@@ -22,6 +22,8 @@ Runnable on its own, e.g.::
 
     python geometry/domains.py tube --radius 15 --length 170 -o tube.msh
     python geometry/domains.py sphere --radius 10 -o sphere.msh
+    python geometry/domains.py tube --3d quarter --radius 8 --length 60 --domain-length 80 \
+        --domain-radius 20 --h-fine 1 -o tube3d.msh
 
 (A chain of spheres, ``spheres``, is built from a scene: its centres come from
 dolfinx_pearl/shapes.py.)
@@ -201,12 +203,21 @@ def main(argv=None):
     p.add_argument("--domain-radius", type=float, default=40.0)
     p.add_argument("--h-fine", type=float, default=0.5)
     p.add_argument("--h-far", type=float, default=2.0)
+    p.add_argument("--3d", dest="three_d", choices=["quarter", "full"], default=None,
+                   help="the body in 3D (tetrahedra), its quarter x, y >= 0 or the whole")
     p.add_argument("-o", "--output", default=None)
     a = p.parse_args(argv)
     gmsh.initialize()
     gmsh.option.setNumber("General.Terminal", 0)
     gmsh.model.add(a.shape)
-    if a.shape == "tube":
+    quarter = a.three_d == "quarter"
+    if a.three_d and a.shape == "tube":
+        tube_3d(gmsh.model, a.domain_length, a.domain_radius, a.h_fine, a.h_far,
+                fine_radius=1.8 * a.radius, fine_length=a.length + 0.5 * a.radius, quarter=quarter)
+    elif a.three_d:
+        sphere_3d(gmsh.model, a.domain_length / 2, a.domain_radius, a.h_fine, a.h_far,
+                  fine_radius=1.3 * a.radius, quarter=quarter)
+    elif a.shape == "tube":
         tube(gmsh.model, a.radius, a.length, a.domain_length, a.domain_radius, a.h_fine,
              a.h_far, fine_radius=1.8 * a.radius, fine_margin=0.5 * a.radius)
     else:
