@@ -135,9 +135,11 @@ def test_memory_estimate_counts_tetrahedra(tmp_path):
 
 def test_sphere_energy_against_the_sharp_interface_oracle(tmp_path):
     """8 pi (1 - C0 R / 2)^2 at R = 8, C0 = 0.1 (9.048), eps = 2, h = eps/2 in the quarter
-    (11 541 unknowns): measured -4.0 %, of which the axisymmetric run at the same eps and h
-    shows -4.4 % (the eps/R = 0.25 profile error and the h = eps/2 interface error, both in
-    tests/test_oracles.py's range), so the 3D discretisation itself is within 0.5 % of it.
+    (~11 500 unknowns): measured -4.0 % (gmsh 4.8, Debian 12) and -3.5 % (gmsh 4.13, Debian 13:
+    another tetrahedral mesh), where the axisymmetric run at the same eps and h shows -4.4 %
+    (the eps/R = 0.25 profile error and the h = eps/2 interface error, both in
+    tests/test_oracles.py's range): the 3D discretisation is 0.4-1.0 % from it.  (A wrong
+    quarter weight would be a factor 4, a mirror plane that is not one a different shape.)
     The area against 4 pi R^2: -0.2 %."""
     R, c0, eps = 8.0, 0.1, 2.0
     args = ["--set", "geometry.shape=sphere", "--set", "boundary.base=closed",
@@ -150,7 +152,7 @@ def test_sphere_energy_against_the_sharp_interface_oracle(tmp_path):
     oracle = 8 * math.pi * (1 - c0 * R / 2) ** 2
     print("3d", e3 / oracle - 1, "axisymmetric", e2 / oracle - 1)
     assert abs(e3 / oracle - 1) < 0.06
-    assert abs(e3 / e2 - 1) < 0.01
+    assert abs(e3 / e2 - 1) < 0.02
     assert summary(tmp_path / "3d")["area"] == pytest.approx(4 * math.pi * R ** 2, rel=0.01)
 
 
@@ -170,6 +172,9 @@ def test_tube_run_writes_tetrahedra_history_and_pearl_columns(tiny_tube_3d):
     assert len(frames) == s["steps"] + 1
     assert all(f.points.shape[1] == 3 and f.cells.shape[1] == 4 for f in frames)
     assert frames[-1].points[:, :2].min() > -1e-9  # the quarter x, y >= 0
+    base = [np.abs(f.points[:, 2]) < 1e-9 for f in (frames[0], frames[-1])]
+    assert base[0].sum() > 20  # the reservoir (facet tag "base", the plane z = 0) holds phi
+    assert np.array_equal(frames[0].values[base[0]], frames[-1].values[base[1]])
     rows = history(tiny_tube_3d)
     # an axisymmetric start stays axisymmetric: the spread is mesh noise (h = 1), under h / 2
     assert max(float(r["azimuthal_spread"]) for r in rows) < 0.5
