@@ -87,8 +87,9 @@ def tube_field(points, radius_of, eps=0.7):
 def test_profile_averages_over_azimuth_and_measures_the_spread(symmetry):
     """An m = 2 tube R(z, theta) = R_z (1 + a cos 2 theta), R_z = 5 (1 + 0.1 cos(2 pi z / 20)):
     the averaged profile is R_z and the spread over azimuth 2 a R_z.  The sector's outermost r
-    is taken over its width (pi/16), so both carry an error of about the slope times the
-    width (a R_z 2 x pi/32 ~ 0.15 at a = 0.1); the P1 interpolant adds ~0.05 at h = 0.5."""
+    is taken over its width (pi/16), so at a = 0.1 both carry an error of about the slope times
+    the width (measured: r 0.07, spread 0.055 at most); axisymmetric (a = 0), what is left is
+    the P1 interpolant's at h = 0.5 (measured: r 0.006, spread 0.014)."""
     lo = (0, 0, 0) if symmetry == "quarter" else (-8, -8, 0)
     n = (16, 16, 40) if symmetry == "quarter" else (32, 32, 40)
     points, cells = box_tets(lo, (8, 8, 20), n)
@@ -96,16 +97,12 @@ def test_profile_averages_over_azimuth_and_measures_the_spread(symmetry):
 
     def r_z(z):
         return 5.0 * (1 + 0.1 * np.cos(2 * np.pi * z / 20.0))
-    for a in (0.0, 0.1):
+    for a, r_tol, spread_tol in ((0.0, 0.02, 0.03), (0.1, 0.1, 0.1)):
         phi = tube_field(points, lambda z, th: r_z(z) * (1 + a * np.cos(2 * th)))
         prof = analysis.membrane_profile(points, phi, cells=cells, coords=coords)
         inner = (prof.z > 0.5) & (prof.z < 19.5)
-        assert np.abs(prof.r[inner] - r_z(prof.z[inner])).max() < 0.05 + 1.5 * a
-        assert np.abs(prof.spread[inner] - 2 * a * r_z(prof.z[inner])).max() < 0.1 + 1.5 * a
-        if a:
-            assert np.abs(prof.spread[inner] - 2 * a * r_z(prof.z[inner])).mean() < 0.15
-        else:
-            assert prof.spread.max() < 0.1
+        assert np.abs(prof.r[inner] - r_z(prof.z[inner])).max() < r_tol
+        assert np.abs(prof.spread[inner] - 2 * a * r_z(prof.z[inner])).max() < spread_tol
         assert abs(prof.z[inner][np.argmin(prof.r[inner])] - 10.0) < 1.0  # the waist
 
 
