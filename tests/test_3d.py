@@ -1,7 +1,7 @@
 """geometry.coordinates = "3d": the coordinates object, the azimuthally averaged profile on a
 tetrahedral mesh against the analytic shape, the door's refusals, the sphere's energy against
-the sharp-interface oracle, a small tube run read back from its files, and the same run on two
-ranks against serial."""
+the sharp-interface oracle, a small tube run read back from its files, the block solver against
+LU on it, and the same run on two ranks against serial."""
 import json
 import math
 import pathlib
@@ -183,6 +183,20 @@ def test_tube_run_writes_tetrahedra_history_and_pearl_columns(tiny_tube_3d):
     spacing = np.diff(prof.z).max()
     assert 16.0 - spacing <= prof.z[prof.r > 0].max() < 16.0 + spacing
     assert prof.r[prof.z > 16.0 + spacing].max() == 0.0
+
+
+def test_block_solver_reproduces_lu_in_3d(tiny_tube_3d, tmp_path):
+    """solver.linear = "gmres-fprime" on tetrahedra: the same steps and energies as LU
+    (measured: ~20 GMRES iterations per Newton step, energies equal to round-off)."""
+    scene = tmp_path / "tiny-tube-3d.toml"
+    scene.write_text(TINY_TUBE_3D)
+    cli("run", scene, "--out", tmp_path / "gmres", "--set", 'solver.linear="gmres-fprime"')
+    lu, gm = history(tiny_tube_3d), history(tmp_path / "gmres")
+    assert len(lu) == len(gm)
+    assert max(int(r["linear_its"]) / max(int(r["newton_its"]), 1) for r in gm[1:]) < 40
+    for col in ("t", "energy_helfrich", "area", "volume"):
+        a, b = (np.array([float(r[col]) for r in h]) for h in (lu, gm))
+        assert np.max(np.abs(a - b) / np.maximum(np.abs(a), 1e-300)) < 1e-8, col
 
 
 def test_analyze_reads_a_3d_run(tiny_tube_3d, tmp_path):
