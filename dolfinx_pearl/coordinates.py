@@ -140,8 +140,8 @@ class Cartesian3D(Coordinates):
         quarter = self.symmetry == "quarter"
         if g.shape == "tube":
             domains.tube_3d(gmsh_model, g.domain_length, g.domain_radius, h.h, h.h_far,
-                            fine_radius=g.fine_radius, fine_length=min(g.domain_length, g.length + g.fine_margin),
-                            quarter=quarter)
+                            fine_radius=g.fine_radius,
+                            fine_length=min(g.domain_length, g.length + g.fine_margin), quarter=quarter)
         elif g.shape == "sphere":
             domains.sphere_3d(gmsh_model, g.domain_length / 2, g.domain_radius, h.h, h.h_far,
                               fine_radius=g.radius + g.fine_margin, quarter=quarter)

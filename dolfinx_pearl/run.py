@@ -15,8 +15,8 @@ import time
 from mpi4py import MPI
 
 # domain imports gmsh, which (4.8) resets SIGINT at import: here, before the guard's handlers
-from . import (analysis, checkpoint, compat, domain, energetics_run, fieldio, guard, locks, output,  # noqa: F401
-               petsc_check, plots, resume, runio, sentinel, stepper as S)
+from . import (analysis, checkpoint, compat, domain, energetics_run, fieldio, guard, locks,  # noqa: F401
+               output, petsc_check, plots, resume, runio, sentinel, stepper as S)
 from .observers import Baseline, FieldSeries, HistoryFile, Pearls, build as build_observers, log
 from .simulation import Simulation
 
@@ -230,7 +230,8 @@ def write_figures_and_summary(sim, observers, summary, out_dir):
         title = f"{name}: t = {summary['t']:.4g}" + (
             f", E = {summary['energy_helfrich']:.4g}" if rows else " (no state computed)")
         coords = sim.model.coords  # 3D: the shape is the profile averaged over azimuth
-        profile = analysis.membrane_profile(points, phi, cells=cells, coords=coords) if coords.gdim == 3 else None
+        profile = (analysis.membrane_profile(points, phi, cells=cells, coords=coords)
+                   if coords.gdim == 3 else None)
         plots.plot_shape(out_dir / "shape.png", points, phi, title, profile)
         plots.plot_energy(out_dir / "energy.png", rows, name)
         if pearls and rows:  # no rows: the initial state or its relaxation failed

@@ -29,10 +29,9 @@ Runnable on its own, e.g.::
 dolfinx_pearl/shapes.py.)
 """
 import argparse
+import math
 
 import gmsh
-
-import math
 
 AXIS, WALL, BASE, END, MIRROR_X, MIRROR_Y = 1, 2, 3, 4, 5, 6
 BOUNDARY_NAMES = {AXIS: "axis", WALL: "wall", BASE: "base", END: "end",
@@ -148,7 +147,7 @@ def _cylinder_3d(model, z0, z1, r_max, h_fine, h_far, outside, quarter):
     tol = 1e-5 * max(r_max, z1 - z0)  # OCC pads bounding boxes by ~1e-7
     groups = {}
     for dim, tag in model.getBoundary([(3, volume)], oriented=False):
-        xc, yc, zc = occ.getCenterOfMass(dim, tag)
+        zc = occ.getCenterOfMass(dim, tag)[2]
         bbox = model.getBoundingBox(dim, tag)
         if bbox[5] - bbox[2] < tol:  # flat in z: an end
             side = BASE if abs(zc - z0) < tol else END
@@ -172,7 +171,7 @@ def _cylinder_3d(model, z0, z1, r_max, h_fine, h_far, outside, quarter):
     gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
     gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
     gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
-    gmsh.option.setNumber("Mesh.Algorithm", 6)
+    gmsh.option.setNumber("Mesh.Algorithm", 6)  # the surfaces Frontal-Delaunay, as in 2D
     model.mesh.generate(3)
 
 
