@@ -1,0 +1,178 @@
+"""The paper's scenes at fixed lambda (issue 13, section 3): constrained variants of onset (C0 lambda
+0.48), tip-pearling (0.68) and inhomogeneous (1.1), and the phase diagram of the closed,
+constrained tube.
+
+Variants (``--set`` items on the shipped scenes, ``VARIANTS``):
+  closed  boundary.base = closed (no flux: the volume is exact) + model.area_constraint = global
+          (the area exact), C0 chosen so that C0 V/A of the initial shape is the target (below)
+  local   the scene's own reservoir/open base + model.area_constraint = local (section 2)
+A closed tube's lambda = V/A is its own (caps, diffuse profile, mesh), not the cylinder's r0/2 that
+``"x/lambda"`` uses: "tuned" runs first measure V/A of the initial state (the same scene with
+time.t_end = 0) and set model.c0 = target / (V/A); "untuned" keeps "x/lambda" (C0 r0/2 = x).
+The phase diagram: one closed tube (tip-pearling's r0 = 13, 190 long) at C0 lambda = 0.48, 0.60,
+0.68, 1.1, tuned, at h = eps (mesh.h = 1), and untuned beside it at 0.48 and 0.68.
+
+    ./run.sh py list >/dev/null && .venv/bin/python results/constraints/constraints.py \
+        [variants|local|phase|report ...] [--ranks N] [--dry-run]
+
+Runs go to results/runs/constraints/ (not committed); finished runs are reused.  ``report``
+(always done last) writes constraints.csv, phase.csv and the figures here from every finished run.
+"""
+import argparse
+import csv
+import json
+import math
+import pathlib
+
+from dolfinx_pearl import study
+
+HERE = pathlib.Path(__file__).resolve().parent
+RUNS = HERE.parents[1] / "results" / "runs" / "constraints"
+PAPER = HERE.parent / "paper"
+TARGETS = {"onset": 0.48, "tip-pearling": 0.68, "inhomogeneous": 1.1}
+VARIANTS = {"closed": {"boundary.base": "closed", "model.area_constraint": "global"},
+            "local": {"model.area_constraint": "local"}}
+# the closed tube runs long enough for its slowest shape change; the scene's own t_end otherwise
+T_END = {"closed": 3.0e6}
+PHASE_SCENE, PHASE_C0L, PHASE_H = "tip-pearling", (0.48, 0.60, 0.68, 1.1), 1.0
+QUIET = {"output.progress": False}
+
+
+def calibrated_c0(name, scene, sets, target, ranks):
+    """model.c0 such that C0 V/A of the initial state is ``target``: V/A from the same scene at
+    t_end = 0 (the relaxed profile of history row 0)."""
+    probe = study.Run(name + "-lambda", scene, {**sets, "time.t_end": 0.0, **QUIET},
+                      RUNS / (name + "-lambda"), ranks=ranks)
+    (done,) = study.run_all([probe])
+    return target / done.summary["paper_units"]["lambda"]
+
+
+def variant_run(name, scene, variant, target, ranks, tuned=True, extra=None):
+    sets = {**VARIANTS[variant], **(extra or {}), **QUIET}
+    if variant in T_END:
+        sets["time.t_end"] = T_END[variant]
+    if tuned and variant == "closed":
+        sets["model.c0"] = calibrated_c0(name, scene, sets, target, ranks)
+    else:
+        sets["model.c0"] = f"{target:g}/lambda"
+    return study.Run(name, scene, sets, RUNS / name, ranks=ranks)
+
+
+def plan_variants(variant, ranks):
+    return [variant_run(f"{scene}-{variant}", scene, variant, target, ranks)
+            for scene, target in TARGETS.items()]
+
+
+def plan_phase(ranks):
+    runs = []
+    for c0l in PHASE_C0L:
+        for tuned in (True, False) if c0l in (0.48, 0.68) else (True,):
+            name = f"phase-{c0l:g}" + ("" if tuned else "-untuned")
+            runs.append(variant_run(name, PHASE_SCENE, "closed", c0l, ranks, tuned,
+                                    {"mesh.h": PHASE_H}))
+    return runs
+
+
+def history(out):
+    with open(pathlib.Path(out) / "history.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def scene_c0(parameters):
+    """C0 in 1/length as the scene resolved it ("x/lambda": lambda = r0/2 for a tube)."""
+    c0 = parameters["model"]["c0"]
+    if isinstance(c0, str):
+        return float(c0.split("/")[0]) / (parameters["geometry"]["radius"] / 2.0)
+    return c0
+
+
+def row(label, variant, target, summary, rows):
+    """One table row: pearls, necks, radii, order, and how well C0 V/A and the area were held."""
+    s = summary
+    c0 = scene_c0(s["parameters"])
+    c0l = [float(r["volume"]) / float(r["area"]) * c0 for r in rows]
+    order = (s.get("pearl_order") or {}).get("appeared") or []
+    e0, e1 = s.get("energy_helfrich_initial"), s.get("energy_helfrich")
+    return dict(
+        run=label, variant=variant, c0_lambda_target=target, c0=c0,
+        c0_lambda_initial=c0l[0] if c0l else None, c0_lambda_final=c0l[-1] if c0l else None,
+        c0_lambda_max_dev=max(abs(x - target) for x in c0l) if c0l else None,
+        area_drift_max=max(abs(float(r["area_drift"])) for r in rows),
+        volume_drift_max=max(abs(float(r["volume_drift"])) for r in rows),
+        status=s["status"], t=s["t"], steps=s["steps"], energy_initial=e0, energy_final=e1,
+        energy_ratio=e1 / e0 if e0 else None, n_pearls=s.get("n_pearls"),
+        pearl_radii=" ".join(f"{r:.1f}" for _, r in s.get("pearls") or []),
+        neck_radii=" ".join(f"{r:.2f}" for _, r in s.get("necks") or []),
+        min_neck=s.get("min_neck_radius"), connected=s.get("connected"),
+        pearl_size_ratio=s.get("pearl_size_ratio"), first_pearl_neck_ratio=s.get("first_pearl_neck_ratio"),
+        tip_first=s.get("pearls_tip_first"),
+        appeared=" ".join(f"{t:.3g}@{d:.0f}" for t, _, d in order),  # time @ distance from the tip
+        tube_radius=s.get("tube_radius"), mesh_h=(s.get("parameters") or {}).get("mesh", {}).get("h", s.get("mesh_h")),
+        ranks=s.get("ranks"), wall_s=s.get("wall_s"))
+
+
+def present_row(scene):
+    """The shipped (unconstrained, reservoir/open) run from results/paper/<scene>/ (its summary
+    subset has no parameters: C0 from the scene's nominal lambda = r0/2)."""
+    s = json.loads((PAPER / scene / "summary.json").read_text())
+    rows = history(PAPER / scene)
+    r0 = {"onset": 15.0, "tip-pearling": 13.0, "inhomogeneous": 10.0}[scene]
+    s = dict(s, parameters={"model": {"c0": f"{TARGETS[scene]}/lambda"}, "geometry": {"radius": r0},
+                            "mesh": {"h": s.get("mesh_h")}})
+    return row(f"{scene}-present", "present", TARGETS[scene], s, rows)
+
+
+def done_row(run, variant, target):
+    s = study.read_summary(run.out)
+    if s is None or not (run.out / "history.csv").exists():
+        return None
+    return row(run.name, variant, target, s, history(run.out))
+
+
+def report(ranks):
+    table = []
+    for scene, target in TARGETS.items():
+        table.append(present_row(scene))
+        for variant in VARIANTS:
+            (run,) = [r for r in plan_variants(variant, ranks) if r.name.startswith(scene + "-")]
+            table.append(done_row(run, variant, target))
+    table = [r for r in table if r]
+    study.write_csv(HERE / "constraints.csv", table)
+    phase = [done_row(run, "closed" + ("" if "untuned" not in run.name else "-untuned"),
+                      float(run.name.split("-")[1])) for run in plan_phase(ranks)]
+    phase = [r for r in phase if r]
+    if phase:
+        study.write_csv(HERE / "phase.csv", phase)
+    for r in table + phase:
+        print({k: r[k] for k in ("run", "status", "c0_lambda_initial", "c0_lambda_max_dev", "area_drift_max",
+                                 "n_pearls", "pearl_radii", "neck_radii", "energy_ratio", "appeared")})
+    figures(table + phase)
+
+
+def figures(rows):
+    """strip figures of every finished run side by side (copied from the run folders)."""
+    import shutil
+    for r in rows:
+        src = RUNS / r["run"] / "strip.png"
+        if src.exists():
+            shutil.copy(src, HERE / f"{r['run']}-strip.png")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("parts", nargs="*", default=["variants", "local", "phase"],
+                    choices=["variants", "local", "phase", "report"])
+    ap.add_argument("--ranks", type=int, default=1)
+    a = study.arguments(ap)
+    plans = {"variants": lambda: plan_variants("closed", a.ranks),
+             "local": lambda: plan_variants("local", a.ranks), "phase": lambda: plan_phase(a.ranks)}
+    for part in a.parts:
+        if part in plans:
+            # one run at a time, each planned after the last (a calibration runs before its run)
+            for run in plans[part]():
+                study.run_all([run], ok=None)
+    report(a.ranks)
+
+
+if __name__ == "__main__":
+    main()
