@@ -11,7 +11,9 @@ range; ``--set section.key=value`` overrides take TOML syntax (``--set model.c0=
 
 ``model.c0`` is the Helfrich spontaneous curvature in 1/length, or a string ``"x/lambda"``
 meaning x / lambda with lambda = V/A of the initial shape (r/2 for a tube, R/3 for a sphere):
-the paper's figure captions quote C0 in those units.
+the paper's figure captions quote C0 in those units.  A closed tube's own V/A is lower than r/2
+(its caps): to hold a C0 lambda there, give C0 in 1/length from the measured V/A (docs/usage.md,
+"The paper's scenes at fixed lambda"; results/constraints/).
 
 This module knows nothing of dolfinx.
 """

@@ -5,15 +5,17 @@ constrained tube.
 Variants (``--set`` items on the shipped scenes, ``VARIANTS``):
   closed  boundary.base = closed (no flux: the volume is exact) + model.area_constraint = global
           (the area exact), C0 chosen so that C0 V/A of the initial shape is the target (below)
-  local   the scene's own reservoir/open base + model.area_constraint = local (section 2)
+  local   the scene's own reservoir/open base + model.area_constraint = local (section 2), at
+          h = eps (mesh.h = 1; beside results/paper/<scene>@h1)
 A closed tube's lambda = V/A is its own (caps, diffuse profile, mesh), not the cylinder's r0/2 that
 ``"x/lambda"`` uses: "tuned" runs first measure V/A of the initial state (the same scene with
 time.t_end = 0) and set model.c0 = target / (V/A); "untuned" keeps "x/lambda" (C0 r0/2 = x).
 The phase diagram: one closed tube (tip-pearling's r0 = 13, 190 long) at C0 lambda = 0.48, 0.60,
-0.68, 1.1, tuned, at h = eps (mesh.h = 1), and untuned beside it at 0.48 and 0.68.
+0.68, 1.1 (and 0.8 for section 4: ``dynamic``), tuned, at h = eps (mesh.h = 1), and untuned beside
+it at 0.68.
 
     ./run.sh py list >/dev/null && .venv/bin/python results/constraints/constraints.py \
-        [variants|local|phase|report ...] [--ranks N] [--dry-run]
+        [variants|local|phase|dynamic|report ...] [--ranks N] [--dry-run]
 
 Runs go to results/runs/constraints/ (not committed); finished runs are reused.  ``report``
 (always done last) writes constraints.csv, phase.csv and the figures here from every finished run.
@@ -36,6 +38,10 @@ VARIANTS = {"closed": {"boundary.base": "closed", "model.area_constraint": "glob
 T_END = {"closed": 3.0e6}
 PHASE_SCENE, PHASE_C0L, PHASE_H = "tip-pearling", (0.48, 0.60, 0.68, 1.1), 1.0
 QUIET = {"output.progress": False}
+RUN = True   # False: plan from finished calibrations only (the report runs nothing)
+# the local runs at h = eps (beside results/paper/<scene>@h1): the machine was shared 3-4 ways
+VARIANT_SETS = {"local": {"mesh.h": 1.0}}
+DYNAMIC_C0L = (0.8,)   # section 4's equal-pearl case, same tube
 
 
 def calibrated_c0(name, scene, sets, target, ranks):
@@ -43,8 +49,8 @@ def calibrated_c0(name, scene, sets, target, ranks):
     t_end = 0 (the relaxed profile of history row 0)."""
     probe = study.Run(name + "-lambda", scene, {**sets, "time.t_end": 0.0, **QUIET},
                       RUNS / (name + "-lambda"), ranks=ranks)
-    (done,) = study.run_all([probe])
-    return target / done.summary["paper_units"]["lambda"]
+    done = study.run_all([probe])[0] if RUN else study.finished(probe)
+    return None if done is None else target / done.summary["paper_units"]["lambda"]
 
 
 def variant_run(name, scene, variant, target, ranks, tuned=True, extra=None):
@@ -53,20 +59,23 @@ def variant_run(name, scene, variant, target, ranks, tuned=True, extra=None):
         sets["time.t_end"] = T_END[variant]
     if tuned and variant == "closed":
         sets["model.c0"] = calibrated_c0(name, scene, sets, target, ranks)
+        if sets["model.c0"] is None:
+            return None
     else:
         sets["model.c0"] = f"{target:g}/lambda"
     return study.Run(name, scene, sets, RUNS / name, ranks=ranks)
 
 
 def plan_variants(variant, ranks):
-    return [variant_run(f"{scene}-{variant}", scene, variant, target, ranks)
+    extra = VARIANT_SETS.get(variant)
+    return [variant_run(f"{scene}-{variant}", scene, variant, target, ranks, extra=extra)
             for scene, target in TARGETS.items()]
 
 
-def plan_phase(ranks):
+def plan_phase(ranks, c0ls=PHASE_C0L):
     runs = []
-    for c0l in PHASE_C0L:
-        for tuned in (True, False) if c0l in (0.48, 0.68) else (True,):
+    for c0l in c0ls:
+        for tuned in (True, False) if c0l == 0.68 else (True,):
             name = f"phase-{c0l:g}" + ("" if tuned else "-untuned")
             runs.append(variant_run(name, PHASE_SCENE, "closed", c0l, ranks, tuned,
                                     {"mesh.h": PHASE_H}))
@@ -111,35 +120,36 @@ def row(label, variant, target, summary, rows):
         ranks=s.get("ranks"), wall_s=s.get("wall_s"))
 
 
-def present_row(scene):
-    """The shipped (unconstrained, reservoir/open) run from results/paper/<scene>/ (its summary
+def present_row(scene, tag):
+    """The shipped (unconstrained, reservoir/open) run from results/paper/<tag>/ (its summary
     subset has no parameters: C0 from the scene's nominal lambda = r0/2)."""
-    s = json.loads((PAPER / scene / "summary.json").read_text())
-    rows = history(PAPER / scene)
+    s = json.loads((PAPER / tag / "summary.json").read_text())
+    rows = history(PAPER / tag)
     r0 = {"onset": 15.0, "tip-pearling": 13.0, "inhomogeneous": 10.0}[scene]
     s = dict(s, parameters={"model": {"c0": f"{TARGETS[scene]}/lambda"}, "geometry": {"radius": r0},
                             "mesh": {"h": s.get("mesh_h")}})
-    return row(f"{scene}-present", "present", TARGETS[scene], s, rows)
+    return row(f"{tag}-present", "present", TARGETS[scene], s, rows)
 
 
 def done_row(run, variant, target):
-    s = study.read_summary(run.out)
-    if s is None or not (run.out / "history.csv").exists():
+    s = study.read_summary(run.out) if run else None
+    if s is None or s["status"] == "running" or not (run.out / "history.csv").exists():
         return None
     return row(run.name, variant, target, s, history(run.out))
 
 
 def report(ranks):
-    table = []
+    global RUN
+    RUN, table = False, []
     for scene, target in TARGETS.items():
-        table.append(present_row(scene))
+        table += [present_row(scene, scene), present_row(scene, scene + "@h1")]
         for variant in VARIANTS:
-            (run,) = [r for r in plan_variants(variant, ranks) if r.name.startswith(scene + "-")]
+            run = dict(zip(TARGETS, plan_variants(variant, ranks)))[scene]
             table.append(done_row(run, variant, target))
     table = [r for r in table if r]
     study.write_csv(HERE / "constraints.csv", table)
     phase = [done_row(run, "closed" + ("" if "untuned" not in run.name else "-untuned"),
-                      float(run.name.split("-")[1])) for run in plan_phase(ranks)]
+                      float(run.name.split("-")[1])) for run in plan_phase(ranks, PHASE_C0L + DYNAMIC_C0L) if run]
     phase = [r for r in phase if r]
     if phase:
         study.write_csv(HERE / "phase.csv", phase)
@@ -161,11 +171,12 @@ def figures(rows):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("parts", nargs="*", default=["variants", "local", "phase"],
-                    choices=["variants", "local", "phase", "report"])
+                    choices=["variants", "local", "phase", "dynamic", "report"])
     ap.add_argument("--ranks", type=int, default=1)
     a = study.arguments(ap)
     plans = {"variants": lambda: plan_variants("closed", a.ranks),
-             "local": lambda: plan_variants("local", a.ranks), "phase": lambda: plan_phase(a.ranks)}
+             "local": lambda: plan_variants("local", a.ranks), "phase": lambda: plan_phase(a.ranks),
+             "dynamic": lambda: plan_phase(a.ranks, DYNAMIC_C0L)}
     for part in a.parts:
         if part in plans:
             # one run at a time, each planned after the last (a calibration runs before its run)

@@ -11,6 +11,7 @@ per scene as SCENE:KEY=VALUE (e.g. tip-pearling:mesh.h=1 for the paper's resolut
 stored as tip-pearling@h1).
 """
 import argparse
+import csv
 import json
 import pathlib
 import shutil
@@ -19,6 +20,7 @@ from dolfinx_pearl import study
 
 HERE = pathlib.Path(__file__).resolve().parent
 RUNS = HERE.parent / "runs" / "paper"
+CONSTRAINTS = HERE.parent / "constraints"
 SCENES = ["energetics", "onset", "tip-pearling", "inhomogeneous"]
 KEEP = ["status", "steps", "t", "wall_s", "ranks", "unknowns_total", "peak_memory_mb",
         "energy_helfrich_initial", "energy_helfrich", "volume_drift", "area_drift", "rejected_steps",
@@ -54,6 +56,28 @@ def fmt(x, spec=".3g"):
     return "–" if x is None else format(x, spec)
 
 
+def constrained_rows(scene, paper):
+    """The scene's constrained variants (results/constraints/constraints.csv: closed tube with
+    exact area and volume, C0 V/A held; the local constraint), beside the present run."""
+    path = CONSTRAINTS / "constraints.csv"
+    if not path.exists():
+        return []
+    out = []
+    with open(path) as f:
+        for r in csv.DictReader(f):
+            if r["variant"] == "present" or not r["run"].startswith(scene + "-"):
+                continue
+            f3 = lambda k: fmt(float(r[k]) if r[k] not in ("", "None") else None)  # noqa: E731
+            ours = (f"{r['n_pearls']} pearls (radii {r['pearl_radii'] or '–'}, necks {r['neck_radii'] or '–'}, "
+                    f"from the tip first: {r['tip_first']}), size ratio {f3('pearl_size_ratio')}, "
+                    f"first pearl/neck {f3('first_pearl_neck_ratio')}; 𝖢₀V/A {f3('c0_lambda_initial')} → "
+                    f"{f3('c0_lambda_final')}, area drift {f3('area_drift_max')}, E/E₀ {f3('energy_ratio')}")
+            out.append(f"| {r['run']} ({r['status']}, t = {f3('t')}) | {paper} | {ours} | "
+                       f"`results/constraints/constraints.py` | {fmt(float(r['wall_s']), '.0f')}, "
+                       f"{r['ranks']} | {r['mesh_h']} |")
+    return out
+
+
 def table():
     rows = ["| result | paper | ours | command | wall (s) | mesh h / unknowns |", "|---|---|---|---|---|---|"]
     for d in sorted(p for p in HERE.iterdir() if (p / "summary.json").exists()):
@@ -81,6 +105,8 @@ def table():
         else:
             continue
         rows.append(f"| {name} ({s.get('status')}) | {paper} | {ours} | `{s['command']}` | {wall} | {size} |")
+        if "@" not in name:
+            rows.extend(constrained_rows(name, paper))
     (HERE / "table.md").write_text("\n".join(rows) + "\n")
     print("\n".join(rows))
 
