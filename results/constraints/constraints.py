@@ -26,7 +26,7 @@ import json
 import math
 import pathlib
 
-from dolfinx_pearl import study
+from dolfinx_pearl import energetics, study
 
 HERE = pathlib.Path(__file__).resolve().parent
 RUNS = HERE.parents[1] / "results" / "runs" / "constraints"
@@ -138,6 +138,15 @@ def done_row(run, variant, target):
     return row(run.name, variant, target, s, history(run.out))
 
 
+def homogeneous_chain_energy(out, c0):
+    """Sharp Helfrich energy of equal spheres R = 3 lambda with the run's area and volume (a
+    continuous count A / 4 pi R^2; the half tube z > 0, as the run's own energy): section 4's
+    reference."""
+    s = study.read_summary(out)
+    R = 3.0 * s["volume_initial"] / s["area_initial"]
+    return s["area_initial"] / (4 * math.pi * R ** 2) * energetics.helfrich_sphere_energy(R, c0)
+
+
 def report(ranks):
     global RUN
     RUN, table = False, []
@@ -150,7 +159,8 @@ def report(ranks):
     study.write_csv(HERE / "constraints.csv", table)
     phase = [done_row(run, "closed" + ("" if "untuned" not in run.name else "-untuned"),
                       float(run.name.split("-")[1])) for run in plan_phase(ranks, PHASE_C0L + DYNAMIC_C0L) if run]
-    phase = [r for r in phase if r]
+    phase = [dict(r, energy_homogeneous_chain=homogeneous_chain_energy(RUNS / r["run"], r["c0"]))
+             for r in phase if r]
     if phase:
         study.write_csv(HERE / "phase.csv", phase)
     for r in table + phase:
@@ -173,6 +183,8 @@ def main():
     ap.add_argument("parts", nargs="*", default=["variants", "local", "phase"],
                     choices=["variants", "local", "phase", "dynamic", "report"])
     ap.add_argument("--ranks", type=int, default=1)
+    ap.add_argument("--only", nargs="+", default=None, metavar="RUN",
+                    help="run only these (e.g. inhomogeneous-closed phase-1.1); the report covers all")
     a = study.arguments(ap)
     plans = {"variants": lambda: plan_variants("closed", a.ranks),
              "local": lambda: plan_variants("local", a.ranks), "phase": lambda: plan_phase(a.ranks),
@@ -181,7 +193,8 @@ def main():
         if part in plans:
             # one run at a time, each planned after the last (a calibration runs before its run)
             for run in plans[part]():
-                study.run_all([run], ok=None)
+                if a.only is None or run.name in a.only:
+                    study.run_all([run], ok=None)
     report(a.ranks)
 
 
