@@ -166,16 +166,45 @@ def report(ranks):
     for r in table + phase:
         print({k: r[k] for k in ("run", "status", "c0_lambda_initial", "c0_lambda_max_dev", "area_drift_max",
                                  "n_pearls", "pearl_radii", "neck_radii", "energy_ratio", "appeared")})
-    figures(table + phase)
+    dirs = {r["run"]: (RUNS / r["run"]) if r["variant"] != "present"
+            else HERE.parent / "runs" / "paper" / r["run"].removesuffix("-present") for r in table + phase}
+    figures("constraints.png", table, dirs)
+    figures("phase.png", phase, dirs)
 
 
-def figures(rows):
-    """strip figures of every finished run side by side (copied from the run folders)."""
+def final_segments(run_dir):
+    """The phi = 0 contour (mirrored) of the last stored step of a run."""
+    from dolfinx_pearl import analysis, runio
+    frame = list(runio.RunOutput(run_dir).frames("phi"))[-1]
+    return analysis.membrane_profile(frame.points, frame.values, cells=frame.cells).mirrored_segments()
+
+
+def figures(name, rows, dirs):
+    """The final membrane of each run, one panel per run (``dirs``: run -> folder with fields.h5;
+    the present runs' XDMF is in results/runs/paper/); and each run's strip.png copied."""
     import shutil
-    for r in rows:
-        src = RUNS / r["run"] / "strip.png"
-        if src.exists():
-            shutil.copy(src, HERE / f"{r['run']}-strip.png")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+    rows = [r for r in rows if (dirs[r["run"]] / "fields.h5").exists()]
+    if not rows:
+        return
+    fig, axes = plt.subplots(len(rows), 1, figsize=(8, 2.1 * len(rows)), sharex=True, squeeze=False)
+    for ax, r in zip(axes[:, 0], rows):
+        ax.add_collection(LineCollection(final_segments(dirs[r["run"]]), colors="k", linewidths=0.8))
+        ax.set_aspect("equal")
+        ax.set_ylim(-26, 26)
+        ax.set_xlim(0, 200)
+        ax.set_yticks([])
+        ax.set_title(f"{r['run']}: t = {r['t']:.3g}, C0 V/A {r['c0_lambda_final']:.3f}, "
+                     f"E/E0 {r['energy_ratio']:.3f}, {r['n_pearls']} pearls", fontsize=7, loc="left")
+        if (dirs[r["run"]] / "strip.png").exists() and dirs[r["run"]].parent == RUNS:
+            shutil.copy(dirs[r["run"]] / "strip.png", HERE / f"{r['run']}-strip.png")
+    axes[-1, 0].set_xlabel("z")
+    fig.tight_layout()
+    fig.savefig(HERE / name, dpi=110)
+    plt.close(fig)
 
 
 def main():
