@@ -5,8 +5,9 @@ constrained tube.
 Variants (``--set`` items on the shipped scenes, ``VARIANTS``):
   closed  boundary.base = closed (no flux: the volume is exact) + model.area_constraint = global
           (the area exact), C0 chosen so that C0 V/A of the initial shape is the target (below)
-  local   the scene's own reservoir/open base + model.area_constraint = local (section 2), at
-          h = eps (mesh.h = 1; beside results/paper/<scene>@h1)
+  local   the scene's own reservoir/open base + model.area_constraint = local (section 2)
+closed onset and tip-pearling at the scenes' h = eps/2; local and closed inhomogeneous at h = eps
+(mesh.h = 1; beside results/paper/<scene>@h1): ``VARIANT_SETS``.
 A closed tube's lambda = V/A is its own (caps, diffuse profile, mesh), not the cylinder's r0/2 that
 ``"x/lambda"`` uses: "tuned" runs first measure V/A of the initial state (the same scene with
 time.t_end = 0) and set model.c0 = target / (V/A); "untuned" keeps "x/lambda" (C0 r0/2 = x).
@@ -39,8 +40,9 @@ T_END = {"closed": 3.0e6}
 PHASE_SCENE, PHASE_C0L, PHASE_H = "tip-pearling", (0.48, 0.60, 0.68, 1.1), 1.0
 QUIET = {"output.progress": False}
 RUN = True   # False: plan from finished calibrations only (the report runs nothing)
-# the local runs at h = eps (beside results/paper/<scene>@h1): the machine was shared 3-4 ways
-VARIANT_SETS = {"local": {"mesh.h": 1.0}}
+# the local runs and the closed inhomogeneous tube at h = eps (beside results/paper/<scene>@h1):
+# the machine was shared 3-4 ways (load 8-11 on 2 cores)
+VARIANT_SETS = {"local": {"mesh.h": 1.0}, ("closed", "inhomogeneous"): {"mesh.h": 1.0}}
 DYNAMIC_C0L = (0.8,)   # section 4's equal-pearl case, same tube
 
 
@@ -67,8 +69,8 @@ def variant_run(name, scene, variant, target, ranks, tuned=True, extra=None):
 
 
 def plan_variants(variant, ranks):
-    extra = VARIANT_SETS.get(variant)
-    return [variant_run(f"{scene}-{variant}", scene, variant, target, ranks, extra=extra)
+    return [variant_run(f"{scene}-{variant}", scene, variant, target, ranks,
+                        extra={**VARIANT_SETS.get(variant, {}), **VARIANT_SETS.get((variant, scene), {})})
             for scene, target in TARGETS.items()]
 
 
