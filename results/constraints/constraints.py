@@ -140,6 +140,29 @@ def done_row(run, variant, target):
     return row(run.name, variant, target, s, history(run.out))
 
 
+COLUMNS = [("run", "run", "{}"), ("h", "mesh_h", "{}"), ("status", "status", "{}"), ("t", "t", "{:.3g}"),
+           ("𝖢₀V/A initial", "c0_lambda_initial", "{:.4f}"), ("final", "c0_lambda_final", "{:.4f}"),
+           ("max abs(𝖢₀V/A − target)", "c0_lambda_max_dev", "{:.1e}"), ("max abs area drift", "area_drift_max", "{:.1e}"),
+           ("E/E(0)", "energy_ratio", "{:.3f}"), ("pearls", "n_pearls", "{}"),
+           ("pearl radii (tip first)", "pearl_radii", "{}"), ("neck radii", "neck_radii", "{}"),
+           ("large/small", "pearl_size_ratio", "{:.2f}"), ("first pearl/neck", "first_pearl_neck_ratio", "{:.2f}"),
+           ("appeared (t@distance from tip)", "appeared", "{}"), ("tip first", "tip_first", "{}"),
+           ("wall s (ranks)", "wall_s", "{:.0f}")]
+
+
+def markdown(rows, extra=()):
+    """The rows as a markdown table (the README's numbers come from here)."""
+    cols = COLUMNS + list(extra)
+    out = ["| " + " | ".join(c[0] for c in cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        cells = []
+        for _, key, spec in cols:
+            v = r.get(key)
+            cells.append("–" if v in (None, "") else spec.format(v) + (f" ({r['ranks']})" if key == "wall_s" else ""))
+        out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
 def homogeneous_chain_energy(out, c0):
     """Sharp Helfrich energy of equal spheres R = 3 lambda with the run's area and volume (a
     continuous count A / 4 pi R^2; the half tube z > 0, as the run's own energy): section 4's
@@ -163,8 +186,12 @@ def report(ranks):
                       float(run.name.split("-")[1])) for run in plan_phase(ranks, PHASE_C0L + DYNAMIC_C0L) if run]
     phase = [dict(r, energy_homogeneous_chain=homogeneous_chain_energy(RUNS / r["run"], r["c0"]))
              for r in phase if r]
+    md = "## The paper's scenes and their constrained variants\n\n" + markdown(table)
     if phase:
         study.write_csv(HERE / "phase.csv", phase)
+        md += ("\n## The closed, constrained tube (r0 = 13, 190 long, h = eps)\n\n"
+               + markdown(phase, [("E sharp homogeneous chain", "energy_homogeneous_chain", "{:.3f}")]))
+    (HERE / "table.md").write_text(md)
     for r in table + phase:
         print({k: r[k] for k in ("run", "status", "c0_lambda_initial", "c0_lambda_max_dev", "area_drift_max",
                                  "n_pearls", "pearl_radii", "neck_radii", "energy_ratio", "appeared")})
