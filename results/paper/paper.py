@@ -67,11 +67,11 @@ def constrained_rows(scene, paper):
         for r in csv.DictReader(f):
             if r["variant"] == "present" or not r["run"].startswith(scene + "-"):
                 continue
-            f3 = lambda k: fmt(float(r[k]) if r[k] not in ("", "None") else None)  # noqa: E731
+            f3 = lambda k, spec=".3g": fmt(float(r[k]) if r[k] not in ("", "None") else None, spec)  # noqa: E731
             ours = (f"{r['n_pearls']} pearls (radii {r['pearl_radii'] or '–'}, necks {r['neck_radii'] or '–'}, "
                     f"from the tip first: {r['tip_first']}), size ratio {f3('pearl_size_ratio')}, "
-                    f"first pearl/neck {f3('first_pearl_neck_ratio')}; 𝖢₀V/A {f3('c0_lambda_initial')} → "
-                    f"{f3('c0_lambda_final')}, area drift {f3('area_drift_max')}, E/E₀ {f3('energy_ratio')}")
+                    f"first pearl/neck {f3('first_pearl_neck_ratio')}; 𝖢₀V/A {f3('c0_lambda_initial', '.4f')} → "
+                    f"{f3('c0_lambda_final', '.4f')}, area drift {f3('area_drift_max', '.1e')}, E/E₀ {f3('energy_ratio')}")
             out.append(f"| {r['run']} ({r['status']}, t = {f3('t')}) | {paper} | {ours} | "
                        f"`results/constraints/constraints.py` | {fmt(float(r['wall_s']), '.0f')}, "
                        f"{r['ranks']} | {r['mesh_h']} |")
