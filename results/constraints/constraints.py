@@ -238,15 +238,22 @@ def figures(name, rows, dirs):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("parts", nargs="*", default=["variants", "local", "phase"],
-                    choices=["variants", "local", "phase", "dynamic", "report"])
+    ap.add_argument("parts", nargs="*", metavar="PART",
+                    help="variants, local, phase, dynamic, report (default: the first three)")
     ap.add_argument("--ranks", type=int, default=1)
     ap.add_argument("--only", nargs="+", default=None, metavar="RUN",
                     help="run only these (e.g. inhomogeneous-closed phase-1.1); the report covers all")
     a = study.arguments(ap)
+    a.parts = a.parts or ["variants", "local", "phase"]
+    if set(a.parts) - {"variants", "local", "phase", "dynamic", "report"}:
+        ap.error(f"unknown part in {a.parts}")
     plans = {"variants": lambda: plan_variants("closed", a.ranks),
              "local": lambda: plan_variants("local", a.ranks), "phase": lambda: plan_phase(a.ranks),
              "dynamic": lambda: plan_phase(a.ranks, DYNAMIC_C0L)}
+    if a.dry_run:  # tuned runs are planned from finished calibrations only (no run starts)
+        global RUN
+        RUN = False
+        study.run_all([r for part in a.parts if part in plans for r in plans[part]() if r])
     for part in a.parts:
         if part in plans:
             # one run at a time, each planned after the last (a calibration runs before its run)
