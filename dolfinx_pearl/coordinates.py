@@ -99,8 +99,9 @@ class Axisymmetric(_HalfPlane):
 
 class Cartesian2D(_HalfPlane):
     """Plane 2D on the same half-plane meshes, integrals per unit depth over the mesh itself
-    (weight 1): a "tube" is a flat membrane at y = radius, a "sphere" a circle.  No scene uses it
-    yet (tests/test_coordinates.py checks it against the flat membrane's sharp-interface energy)."""
+    (weight 1): a "tube" is a flat membrane at y = radius, a "sphere" a circle
+    (``geometry.coordinates = "cartesian2d"``; tests/test_coordinates.py checks it against the
+    flat membrane's sharp-interface energy, tests/test_noise.py its fluctuation spectrum)."""
 
     name = "cartesian2d"
 
@@ -113,5 +114,6 @@ BY_NAME = {c.name: c for c in (AXISYMMETRIC, Cartesian2D())}
 
 
 def of_scene(scene):
-    """The coordinates a scene is posed in (every shipped scene is axisymmetric)."""
-    return AXISYMMETRIC
+    """The coordinates a scene is posed in (``geometry.coordinates``; every shipped scene is
+    axisymmetric)."""
+    return BY_NAME[scene.geometry.coordinates]

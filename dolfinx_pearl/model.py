@@ -90,6 +90,7 @@ class MembraneModel:
         self.mobility = self._constant(m.mobility)
         self._eps = self._constant(self.eps)
         self._weighted_measures(m.degree)
+        self.noise = self._thermal_noise(m, p.initial.seed)
         C0 = self._spontaneous_curvature(m) / SQRT2  # the paper's C0
         E_eff, area = self._energy(fields, C0)
         residual = self._residual(E_eff, fields, ufl.TestFunctions(self.W), m)
@@ -123,6 +124,13 @@ class MembraneModel:
             self._dxL = ufl.dx(metadata={"quadrature_rule": "vertex", "quadrature_degree": 1})
         else:
             self._wL, self._dxL = self._w, ufl.dx
+
+    def _thermal_noise(self, m, seed):
+        """The random flux of model.kT > 0 (noise.py), or None: nothing is built at kT = 0."""
+        if m.kT == 0:
+            return None
+        from .noise import ThermalNoise
+        return ThermalNoise(self.mesh, self._w, self._assemble_with_ghosts, m.kT, m.eps, m.mobility, seed)
 
     def _integral(self, integrand):
         return integrand * self._w * ufl.dx
@@ -174,6 +182,8 @@ class MembraneModel:
                     # the initial Phi and mu are computed from an initial phi.
                     + self._lumped(self._phi_increment(phi, phi_n) * q_mu)
                     + self._integral(self.dt * self.mobility * ufl.inner(ufl.grad(mu), ufl.grad(q_mu))))
+        if self.noise is not None:  # conserved noise, -div(dt xi) (noise.py: its covariance)
+            residual += self._integral(ufl.inner(self.noise.flux(), ufl.grad(q_mu)))
         if self.constraint == "local":
             self.local_rate = self._constant(m.local_rate)
             b_phi = self.level_set_area_density(phi)

@@ -68,6 +68,9 @@ PDE_SCHEMA = {
         "domain_length": Key(200.0, float, pos, "tube: domain extent in z; sphere(s): box length"),
         "domain_radius": Key(40.0, float, pos, "domain extent in r"),
         "fine_radius": Key(0.0, float, nonneg, "r extent of the fine mesh (0: 1.8 x radius)"),
+        "coordinates": Key("axisymmetric", str, choices=["axisymmetric", "cartesian2d"],
+                           doc="axisymmetric: (z, r) meridional plane, weight 2 pi r; cartesian2d: "
+                               "the same meshes as a plane, weight 1 (a tube is a flat membrane)"),
         "fine_margin": Key(0.0, float, nonneg, "fine mesh beyond the tip / sphere (0: 0.5 x radius; "
                                                "spheres: 0.5 x the smallest)"),
     },
@@ -92,6 +95,8 @@ PDE_SCHEMA = {
         "local_rate": Key(1e-3, float, pos, "local multiplier: ascent rate beta (results/local-constraint/)"),
         "local_penalty": Key(0.0, float, nonneg, "local constraint: augmented-Lagrangian penalty c"),
         "degree": Key(1, int, positive_int, "Lagrange degree of every field"),
+        "kT": Key(0.0, float, nonneg, "thermal noise: temperature in units of kappa (0: deterministic; "
+                                      "needs time.scheme=be, time.adaptive fixed or newton; seeded by initial.seed)"),
     },
     "boundary": {
         "base": Key("closed", str, choices=["closed", "reservoir", "open"],
@@ -429,6 +434,10 @@ def _check_pde(p):
     if p.solver.linear != "lu" and (m.area_constraint == "local" or m.degree != 1):
         raise SceneError(f"solver.linear={p.solver.linear} needs model.degree=1 and model.area_constraint "
                          "none or global (not local)")
+    if m.kT > 0 and (t.scheme != "be" or t.adaptive == "error" or m.degree != 1):
+        raise SceneError("model.kT > 0 needs time.scheme=be, time.adaptive fixed or newton and "
+                         "model.degree=1 (the noise's fluctuation-dissipation balance is backward "
+                         "Euler's with P1; an error estimate would reject steps for the noise itself)")
     if "rho" in fields and m.density == "uniform":
         raise SceneError("output.fields: 'rho' is a field only with model.density=tip")
     check_mesh(p)

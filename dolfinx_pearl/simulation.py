@@ -74,7 +74,7 @@ class Simulation:
         if self.model.constraint == "global":
             self.solver = S.NewtonSolver(S.BorderedProblem(self.problem, area_target), self.scene.solver)
         self.stepper = S.TimeStepper(self.model, self.solver, time_params or self.scene.time,
-                                     area_target=area_target)
+                                     area_target=area_target, noise=self.model.noise)
         if state is not None:
             self.stepper.load_state_dict(state)
         return self.stepper

@@ -279,8 +279,10 @@ class TimeStepper:
     model.state_functions().  Restore those first: load_state_dict() re-evaluates the energy.
     """
 
-    def __init__(self, model, solver, time_params, area_target):
-        self.model, self.solver = model, solver
+    def __init__(self, model, solver, time_params, area_target, noise=None):
+        """``noise``: the model's noise.ThermalNoise, drawn before every step (None: the steps
+        are deterministic even when the model has noise, as in the profile relaxation)."""
+        self.model, self.solver, self.noise = model, solver, noise
         self.tp, self.area_target = time_params, area_target
         self.scheme, self.adaptive = time_params.scheme, time_params.adaptive
         self.order = timeint.ORDER[self.scheme]
@@ -291,7 +293,9 @@ class TimeStepper:
         self.error_total = 0.0    # sum of the accepted steps' local error estimates
         # a gradient flow never gains energy: reject a step that does (BDF2 can overshoot near
         # equilibrium).  Not with the local multiplier, whose dynamics are no gradient flow of E.
-        self.energy_guard = time_params.energy_guard and model.constraint != "local"
+        # Nor with thermal noise, which raises the energy by design (kT per mode at equilibrium).
+        self.energy_guard = (time_params.energy_guard and model.constraint != "local"
+                             and model.noise is None)
         self.energy_n = model.helfrich_energy() if self.energy_guard else None
         self.rejected_energy = 0
         self.stop_requested = False
@@ -305,11 +309,15 @@ class TimeStepper:
                     rejected=self.rejected, rejected_error=self.rejected_error,
                     rejected_energy=self.rejected_energy, energy_n=self.energy_n,
                     error_total=self.error_total, scheme=self.scheme,
-                    sigma=float(m.sigma.value) if m.sigma is not None else None)
+                    sigma=float(m.sigma.value) if m.sigma is not None else None,
+                    noise_seed=self.noise.seed if self.noise is not None else None)
 
     def load_state_dict(self, d):
         if d["scheme"] != self.scheme:
             raise ValueError(f"state of a {d['scheme']} run cannot continue with scheme {self.scheme}")
+        if self.noise is not None and d.get("noise_seed") not in (None, self.noise.seed):
+            raise ValueError(f"the run's noise was seeded with {d['noise_seed']}, not {self.noise.seed}: "
+                             "a restart keeps initial.seed")
         self.t, self.step, self.dt = float(d["t"]), int(d["step"]), float(d["dt"])
         self.dt_history = [float(v) for v in d["dt_history"]][:len(self.model.u_old)]
         self.rejected, self.rejected_error = int(d["rejected"]), int(d["rejected_error"])
@@ -354,6 +362,8 @@ class TimeStepper:
             model.set_time_step(dt, self.dt_history[0]
                                 if self.dt_history and self.scheme == "bdf2" else None)
             self.before_step()
+            if self.noise is not None:  # the step's normals: keyed by its index (noise.py)
+                self.noise.draw(self.step + 1, dt)
             if tp.predictor:
                 self.predict(dt)
             t0 = time.perf_counter()

@@ -1,0 +1,97 @@
+r"""Thermal noise in the phi equation, consistent with fluctuation-dissipation (``model.kT``).
+
+The continuum: d phi/dt = M lap(mu) + div(eta), <eta_a(x,t) eta_b(x',t')> = 2 M kT d_ab d(x-x') d(t-t').
+
+The discrete scheme.  With P1 fields the dynamics row of model.py is, per step,
+
+    M_L (phi - phi_n) = -dt K mu - b,   K_ij = M \int w grad v_i . grad v_j,   b_j = dt \int w xi . grad v_j,
+
+M_L the lumped (weighted) mass and M_L mu = dF/dphi (model.py: mu = dE_eff/dphi, the envelope
+theorem).  So phi follows d phi/dt = -A dF/dphi + noise with A = M_L^-1 K M_L^-1, and the
+stationary law is the Boltzmann distribution exp(-F / T) of the *discrete* energy when the noise
+has the covariance 2 T A dt per step, i.e. when cov(b) = 2 T dt K.  Take xi constant on each
+cell c with independent components: since grad v_i is constant on a P1 cell,
+cov(b)_ij = dt^2 sum_c var(xi_c) W_c^2 grad v_i . grad v_j with W_c = \int_c w dx (the cell's
+weighted measure; exact for the linear axisymmetric weight 2 pi r), and K_ij = M sum_c W_c
+grad v_i . grad v_j.  Hence
+
+    dt xi_c = sqrt(2 T M dt / W_c) N_c,   N_c ~ N(0, 1) per component, independent,
+
+the variance of the noise per cell falling as its weighted measure grows (axisymmetric: cells
+near the axis, small 2 pi r, get the largest xi; the flux \int_c w xi through the cell has
+variance 2 T M dt W_c, growing with it).  T is kT in the units of F: the Canham-Helfrich energy
+is helfrich_scale(eps) F (kappa = 1), so T = kT / helfrich_scale(eps), kT in units of kappa.
+This holds for backward Euler in the limit dt -> 0 (weak order 1); a mode with decay rate
+lambda has the stationary variance of the Boltzmann law times 2 / (2 + lambda dt).
+
+The random numbers are counter-based: the normals of step n are drawn from a Philox generator
+keyed by SeedSequence((initial.seed, n, STREAM)), one row per mesh cell in the order of the cells'
+*input* keys (the sorted input indices of their vertices, as checkpoint.py keys vertices), so
+they do not depend on the partition, and the generator's whole state is the step counter (a
+restart continues the same sequence; a rejected step retries with the same normals, rescaled).
+"""
+import numpy as np
+import ufl
+from dolfinx import fem
+from mpi4py import MPI
+
+from . import compat
+from .shapes import helfrich_scale
+
+STREAM = 14  # the third word of the key: keeps these numbers apart from any other use of the seed
+
+
+def cell_input_keys(mesh):
+    """(local cells, vertices per cell) int64: each local cell's input vertex indices, sorted
+    (gmsh's node numbers: the same for a scene however the mesh is partitioned)."""
+    nodes = compat.cell_nodes(mesh)
+    keys = np.asarray(mesh.geometry.input_global_indices, dtype=np.int64)[nodes]
+    return np.sort(keys, axis=1)
+
+
+def global_cell_order(comm, keys, n_owned):
+    """For each local cell, its index in the global order of cell keys (rank-independent)."""
+    everyone = np.concatenate(comm.allgather(keys[:n_owned]))
+    ordered = everyone[np.lexsort(everyone.T[::-1])]
+    position = {tuple(row): i for i, row in enumerate(ordered.tolist())}
+    return np.array([position[tuple(row)] for row in keys.tolist()], dtype=np.int64), len(ordered)
+
+
+class ThermalNoise:
+    """The per-cell random flux dt*xi (gdim DG0 fields) and its term in the dynamics row."""
+
+    def __init__(self, mesh, weight, assemble_with_ghosts, kT, eps, mobility, seed):
+        """``weight``: the model's UFL measure weight w(x); ``assemble_with_ghosts``: a linear
+        form -> its local array, ghosts included (MembraneModel._assemble_with_ghosts)."""
+        self.mesh, self.seed = mesh, int(seed)
+        self.temperature = kT / helfrich_scale(eps)  # T: kT in the units of F
+        self.mobility = mobility
+        V = compat.cellwise_constant_space(mesh)
+        self.components = [fem.Function(V, name=f"noise_{i}") for i in range(mesh.geometry.dim)]
+        tdim = mesh.topology.dim
+        cells = mesh.topology.index_map(tdim)
+        n_local = cells.size_local + cells.num_ghosts
+        # DG0: one dof per cell; the dof of local cell c (ghost cells included)
+        self._dof = compat.cell_dofs(V)[:n_local, 0]
+        self._order, self.n_cells = global_cell_order(mesh.comm, cell_input_keys(mesh)[:n_local],
+                                                      cells.size_local)
+        # W_c = int_c w dx (w linear on a cell: the default quadrature is exact)
+        self._measure = assemble_with_ghosts(fem.form(weight * ufl.TestFunction(V) * ufl.dx))[self._dof]
+        self.step = None  # the step whose normals are in the fields (None: zero)
+
+    def flux(self):
+        return ufl.as_vector(self.components)
+
+    def draw(self, step, dt):
+        """Fill dt*xi with step ``step``'s normals for a step of length dt."""
+        rng = np.random.Generator(np.random.Philox(np.random.SeedSequence((self.seed, int(step), STREAM))))
+        normals = rng.standard_normal((self.n_cells, len(self.components)))[self._order]
+        scale = np.sqrt(2.0 * self.temperature * self.mobility * dt / self._measure)
+        for i, f in enumerate(self.components):
+            f.x.array[self._dof] = scale * normals[:, i]
+        self.step = step
+
+    def clear(self):
+        for f in self.components:
+            f.x.array[:] = 0.0
+        self.step = None
