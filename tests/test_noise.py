@@ -1,0 +1,120 @@
+"""Thermal noise (model.kT, noise.py): the discrete fluctuation-dissipation covariance, the same
+noise on 1 and 2 ranks and after --restart, no energy guard, and the equilibrium height spectrum
+of a flat membrane against equipartition."""
+import math
+
+import numpy as np
+import pytest
+
+from conftest import SPHERE, cli, history, summary
+from dolfinx_pearl import fluctuations as fl
+from dolfinx_pearl import scenes
+
+
+def build(scene):
+    from mpi4py import MPI
+    from dolfinx_pearl import simulation
+    return simulation.Simulation.from_scene(scene, MPI.COMM_SELF)
+
+
+def small_sphere(tmp_path, *overrides):
+    f = tmp_path / "sphere.toml"
+    f.write_text(SPHERE)
+    return scenes.load(f, list(overrides))
+
+
+def test_noise_covariance_is_2T_dt_times_the_weighted_stiffness_matrix(tmp_path):
+    """The random load b_j = int w (dt xi).grad v_j of the dynamics row, sampled over 3000 steps'
+    draws on an axisymmetric mesh (weight 2 pi r), has the covariance 2 T dt K with
+    K = M int w grad v_i.grad v_j (assembled by UFL) and T = kT / helfrich_scale(eps): the
+    condition for the Boltzmann distribution of the discrete energy.  Each diagonal entry is
+    estimated to sqrt(2/3000) = 2.6 %."""
+    import ufl
+    from dolfinx import fem
+    from dolfinx.fem import petsc as fem_petsc
+    from dolfinx_pearl.shapes import helfrich_scale
+    kT, dt, M = 0.01, 0.7, 1.3
+    sim = build(small_sphere(tmp_path, f"model.kT={kT}", f"model.mobility={M}", "time.adaptive=fixed"))
+    model, noise = sim.model, sim.model.noise
+    V = model.sub_maps[0][0]
+    v, u = ufl.TestFunction(V), ufl.TrialFunction(V)
+    load = fem.form(model._integral(ufl.inner(noise.flux(), ufl.grad(v))))
+    K = fem_petsc.assemble_matrix(fem.form(model._integral(M * ufl.inner(ufl.grad(u), ufl.grad(v)))))
+    K.assemble()
+    expected = 2.0 * kT / helfrich_scale(1.0) * dt * K.convert("dense").getDenseArray()
+    samples = []
+    for step in range(1, 3001):
+        noise.draw(step, dt)
+        samples.append(fem.assemble_vector(load).array.copy())
+    C = np.cov(np.array(samples).T, bias=True)
+    ratio = np.diag(C) / np.diag(expected)
+    assert abs(ratio.mean() - 1) < 0.01 and np.max(np.abs(ratio - 1)) < 0.15, (ratio.mean(), ratio.min(), ratio.max())
+    pattern = (expected != 0) & ~np.eye(len(C), dtype=bool)
+    assert C[pattern].sum() / expected[pattern].sum() == pytest.approx(1.0, abs=0.03)
+    # outside K's pattern (vertices sharing no cell) the loads are uncorrelated: each sample
+    # correlation ~ N(0, 1/3000), the largest of ~10^6 below 5.5 sigma = 0.10
+    d = np.sqrt(np.diag(expected))
+    assert np.abs(C / np.outer(d, d))[expected == 0].max() < 0.12
+    # the normals of one step do not depend on the order of the draws (counter-based)
+    noise.draw(17, dt)
+    again = fem.assemble_vector(load).array.copy()
+    assert np.array_equal(again, samples[16])
+
+
+def test_nothing_is_built_at_kT_zero(tmp_path):
+    sim = build(small_sphere(tmp_path))
+    assert sim.model.noise is None
+    assert sim.start_stepping(1.0).noise is None
+
+
+@pytest.mark.parametrize("bad", ["time.scheme=bdf2", "time.adaptive=error", "model.degree=2"])
+def test_noise_refuses_schemes_it_is_not_balanced_for(sphere_scene, tmp_path, bad):
+    p = cli("run", sphere_scene, "--out", tmp_path / "out", "--set", "model.kT=0.1", "--set", bad,
+            check=False)
+    assert p.returncode == 2 and p.stderr.strip().startswith("dolfinx_pearl: error: model.kT > 0 needs")
+    assert not (tmp_path / "out").exists()
+
+
+FLAT = [a for s in fl.flat_scene_overrides(10.47, 12.0, 1e-3, t_end=200, dt=20) for a in ("--set", s)]
+
+
+def test_same_seed_same_noise_on_two_ranks_and_after_restart(tmp_path):
+    """A noisy flat membrane: serial and mpirun -n 2 agree to solver tolerance, a run stopped
+    after 4 steps and restarted continues bit for bit, and the energy goes up without a single
+    rejected step (no energy guard).  Another seed gives another run."""
+    cli("run", "tip-pearling", *FLAT, "--out", tmp_path / "n1")
+    cli("run", "tip-pearling", *FLAT, "--out", tmp_path / "n2", ranks=2)
+    cli("run", "tip-pearling", *FLAT, "--set", "time.max_steps=4", "--out", tmp_path / "r")
+    cli("run", "--restart", tmp_path / "r", "--set", "time.max_steps=0")
+    cli("run", "tip-pearling", *FLAT, "--set", "initial.seed=2", "--out", tmp_path / "s2")
+    energy = {k: np.array([float(r["energy_helfrich"]) for r in history(tmp_path / k)])
+              for k in ("n1", "n2", "r", "s2")}
+    assert len(energy["n1"]) == 11 and summary(tmp_path / "n2")["ranks"] == 2
+    assert np.allclose(energy["n2"], energy["n1"], rtol=1e-8, atol=0)
+    assert np.array_equal(energy["r"], energy["n1"])
+    assert np.any(np.diff(energy["n1"]) > 0) and summary(tmp_path / "n1")["rejected_energy_steps"] == 0
+    assert np.max(np.abs(energy["s2"][1:] / energy["n1"][1:] - 1)) > 0.05
+
+
+def test_flat_membrane_modes_match_equipartition(tmp_path):
+    """The q = 0.3/eps height mode of a flat line (L = pi/q, tension-free, kappa = 1: the
+    Helfrich units of the code, measured 1.025 at this q in results/noise/) at kT = 1e-3:
+    <a^2> = 2 kT / (kappa q^4 L) within 15 %, backward Euler's stationary factor 2/(2 + lambda dt)
+    taken from the measured step-to-step correlation r = 1/(1 + lambda dt).  1000 steps of
+    dt = 0.3/lambda (lambda ~ M kappa_F q^5 / 2, the sharp-interface model-B rate)."""
+    q, kT = 0.3, 1e-3
+    length = math.pi / q
+    rate = 0.5 * (4.0 * math.sqrt(2.0) / 3.0) * q ** 5
+    dt = 0.3 / rate
+    sim = build(scenes.load("tip-pearling", fl.flat_scene_overrides(length, 12.0, kT, t_end=1000 * dt, dt=dt)))
+    sim.compute_initial_state()
+    sim.relax(log=lambda m: None)
+    mode = fl.HeightModes(sim.model, length, [1])
+    stepper = sim.start_stepping(sim.model.assemble(sim.model.area_form))
+    series = []
+    stepper.run(lambda info: series.append(mode()))
+    a = np.array(series)[100:]
+    r = fl.lag1_correlation(a)
+    predicted = fl.equipartition(kT, 1.0, mode.q, length) * fl.backward_euler_factor(r)
+    assert 0.5 < r[0] < 0.9  # the mode relaxes and is resolved in time (lambda dt ~ 0.1..1)
+    assert np.mean(a ** 2, axis=0)[0] / predicted[0] == pytest.approx(1.0, abs=0.15)
