@@ -27,7 +27,8 @@ def flat_scene_overrides(length, height, kT, h=0.5, eps=1.0, t_end=0.0, dt=1.0):
             f"geometry.radius={height / 2}", f"geometry.domain_length={length}",
             f"geometry.domain_radius={height}", f"model.eps={eps}", "model.c0=0.0",
             f"mesh.h={h}", f"mesh.h_far={max(h, 2.0)}", "mesh.structured=true",
-            f"time.t_end={t_end}", f"time.dt={dt}", "time.adaptive=fixed", f"model.kT={kT}",
+            f"time.t_end={t_end}", f"time.dt={dt}", f"time.dt_max={max(dt, 1e6)}",
+            "time.adaptive=fixed", f"model.kT={kT}",
             "output.pearls=false"]
 
 
