@@ -3,8 +3,10 @@
 What is saved is generic: every Function in ``model.state_functions()`` (name -> Function,
 scalar or mixed P1), the stepper's ``state_dict()`` (scalars and small arrays: t, dt, step
 counters, multiplier, whatever a time scheme adds) and the run's own bookkeeping (initial
-area/volume/energy, wall time so far).  Nothing draws random numbers after t = 0 (the initial
-perturbation is regenerated from ``initial.seed`` in scene.toml), so there is no random state.
+area/volume/energy, wall time so far).  There is no generator state to save: the initial
+perturbation is regenerated from ``initial.seed`` in scene.toml, and the thermal noise
+(model.kT, noise.py) is counter-based, its normals a function of (seed, step index, cell), so
+the stepper's step counter is its whole state (and the seed is saved with it, to be checked).
 
 Partition independence.  Field values are stored per mesh vertex under the vertex's *input*
 index (gmsh's node order on rank 0, which is deterministic for a scene), sorted by it, with the
