@@ -33,7 +33,6 @@ restart continues the same sequence; a rejected step retries with the same norma
 import numpy as np
 import ufl
 from dolfinx import fem
-from mpi4py import MPI
 
 from . import compat
 from .shapes import helfrich_scale
@@ -77,7 +76,6 @@ class ThermalNoise:
                                                       cells.size_local)
         # W_c = int_c w dx (w linear on a cell: the default quadrature is exact)
         self._measure = assemble_with_ghosts(fem.form(weight * ufl.TestFunction(V) * ufl.dx))[self._dof]
-        self.step = None  # the step whose normals are in the fields (None: zero)
 
     def flux(self):
         return ufl.as_vector(self.components)
@@ -89,9 +87,3 @@ class ThermalNoise:
         scale = np.sqrt(2.0 * self.temperature * self.mobility * dt / self._measure)
         for i, f in enumerate(self.components):
             f.x.array[self._dof] = scale * normals[:, i]
-        self.step = step
-
-    def clear(self):
-        for f in self.components:
-            f.x.array[:] = 0.0
-        self.step = None

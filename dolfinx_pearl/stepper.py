@@ -271,8 +271,8 @@ class TimeStepper:
     * ``fixed``  -- dt stays (rejections on SNES failure still halve it).
 
     In every mode a step counts only if SNES converged, the new state is finite and (with
-    ``time.energy_guard``; never with thermal noise) the energy did not rise; otherwise the state is restored and dt is
-    cut, down to dt_min, below which the run stops with StepFailed.  BDF2 starts with one BE
+    ``time.energy_guard``; never with thermal noise) the energy did not rise; otherwise the
+    state is restored and dt is cut, down to dt_min, below which the run stops with StepFailed.  BDF2 starts with one BE
     step and keeps dt_n / dt_{n-1} <= timeint.OMEGA_MAX.
 
     Checkpoints: state_dict() / load_state_dict() carry the stepper's scalars; the Functions are
