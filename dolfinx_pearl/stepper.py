@@ -272,8 +272,8 @@ class TimeStepper:
 
     In every mode a step counts only if SNES converged, the new state is finite and (with
     ``time.energy_guard``; never with thermal noise) the energy did not rise; otherwise the
-    state is restored and dt is cut, down to dt_min, below which the run stops with StepFailed.  BDF2 starts with one BE
-    step and keeps dt_n / dt_{n-1} <= timeint.OMEGA_MAX.
+    state is restored and dt is cut, down to dt_min, below which the run stops with StepFailed.
+    BDF2 starts with one BE step and keeps dt_n / dt_{n-1} <= timeint.OMEGA_MAX.
 
     Checkpoints: state_dict() / load_state_dict() carry the stepper's scalars; the Functions are
     model.state_functions().  Restore those first: load_state_dict() re-evaluates the energy.
