@@ -103,10 +103,9 @@ def main():
     ap.add_argument("--q", type=float, nargs="+", default=list(np.round(np.geomspace(0.03, 0.3, 6), 4)))
     args = ap.parse_args()
     out = HERE / "spectrum.csv"
-    done = {float(r["q"]) for r in csv.DictReader(open(out))} if out.exists() else set()
     for q in args.q:
-        if q in done:
-            continue
+        if out.exists() and q in {float(r["q"]) for r in csv.DictReader(open(out))}:
+            continue  # done (by an earlier or a concurrent run of this script)
         row = noisy_spectrum(q, args.steps)
         row["kappa_q"] = measured_kappa(q, row["L"])
         row["ratio_kappa_q"] = row["ratio"] * row["kappa_q"]

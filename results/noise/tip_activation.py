@@ -3,13 +3,17 @@ with thermal noise: a few seeds at each kT against the deterministic run.
 
     .venv/bin/python results/noise/tip_activation.py [--dry-run]      (about 10 min serial)
 
-Per run: the first pearl's time and place, whether the pearls appeared tip first (the pearl
-analysis' pearl_order), and the energy around the first pearl: its rise over the 10 steps
-(100 time units) before it, max E - E(t_p - 100).  Writes tip_activation.csv and
-tip_activation.png (the energy against t - t_first_pearl).
+Per run: the first two pearls' times and places (z; the tip is at z = 50), whether the pearls
+appeared tip first (the pearl analysis' pearl_order), and the energy before the first and the
+second pearl: its rise over the 10 steps (100 time units) before each, max E - E(t_p - 100),
+against the median of the same rise over every 10-step window of the run (what the noise does
+anywhere).  Writes tip_activation.csv and tip_activation.png (the energy against
+t - t_first_pearl).
 """
 import csv
 import pathlib
+
+import numpy as np
 
 from dolfinx_pearl import study
 
@@ -39,6 +43,18 @@ def first_pearl(rows):
     return None, None
 
 
+def rise(energies, end, window=10):
+    """max E - E(start) over the ``window`` steps up to row ``end`` (None without a pearl)."""
+    if end is None:
+        return None
+    e = energies[max(end - window, 0):end + 1]
+    return max(e) - e[0]
+
+
+def row_of(hist, t):
+    return next((i for i, r in enumerate(hist) if t is not None and r["t"] >= t - 1e-9), None)
+
+
 def main():
     study.arguments()
     rows, curves = [], []
@@ -46,11 +62,17 @@ def main():
         s, hist = done.summary, history(done.run.out)
         t_p, i = first_pearl(hist)
         appeared = s["pearl_order"]["appeared"] if s.get("pearl_order") else []
-        before = [r["energy_helfrich"] for r in hist[max(i - 10, 0):i + 1]] if i else []
+        energies = [r["energy_helfrich"] for r in hist]
+        t_2 = appeared[1][0] if len(appeared) > 1 else None
         rows.append(dict(kT=kT, seed=seed, n_pearls=s["n_pearls"], first_pearl_t=t_p,
                          first_pearl_z=appeared[0][1] if appeared else None,
+                         second_pearl_t=appeared[1][0] if len(appeared) > 1 else None,
+                         second_pearl_z=appeared[1][1] if len(appeared) > 1 else None,
                          tip_first=s.get("pearls_tip_first"),
-                         energy_rise_before=max(before) - before[0] if before else None,
+                         energy_rise_before=rise(energies, i),
+                         energy_rise_before_second=rise(energies, row_of(hist, t_2)),
+                         # the same rise over every 10-step window of the run: what noise alone does
+                         energy_rise_typical=float(np.median([rise(energies, j) for j in range(10, len(energies))])),
                          energy_at_pearl=hist[i]["energy_helfrich"] if i else None,
                          energy_end=hist[-1]["energy_helfrich"], status=s["status"]))
         curves.append((kT, [(r["t"] - t_p, r["energy_helfrich"]) for r in hist] if t_p is not None else []))
