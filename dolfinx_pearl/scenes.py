@@ -60,9 +60,10 @@ PDE_SCHEMA = {
         "kind": Key("pde", str, choices=["pde", "energetics"]),
     },
     "geometry": {
-        "coordinates": Key("axisymmetric", str, choices=["axisymmetric", "3d"],
-                           doc="axisymmetric: the meridional half-plane (z, r); 3d: the body in 3D, "
-                               "its axis the z axis (shapes tube and sphere)"),
+        "coordinates": Key("axisymmetric", str, choices=["axisymmetric", "cartesian2d", "3d"],
+                           doc="axisymmetric: the meridional half-plane (z, r), weight 2 pi r; "
+                               "cartesian2d: the same meshes as a plane, weight 1 (a tube is a flat "
+                               "membrane); 3d: the body in 3D, its axis the z axis (shapes tube and sphere)"),
         "symmetry": Key("quarter", str, choices=["quarter", "full"],
                         doc="3d: mesh the quarter x >= 0, y >= 0 (two mirror planes: every mode "
                             "symmetric about both) or the full body"),
@@ -114,6 +115,8 @@ PDE_SCHEMA = {
         "local_rate": Key(1e-3, float, pos, "local multiplier: ascent rate beta (results/local-constraint/)"),
         "local_penalty": Key(0.0, float, nonneg, "local constraint: augmented-Lagrangian penalty c"),
         "degree": Key(1, int, positive_int, "Lagrange degree of every field"),
+        "kT": Key(0.0, float, nonneg, "thermal noise: temperature in units of kappa (0: deterministic; "
+                                      "needs time.scheme=be, time.adaptive fixed or newton; seeded by initial.seed)"),
     },
     "boundary": {
         "base": Key("closed", str, choices=["closed", "reservoir", "open"],
@@ -452,6 +455,10 @@ def _check_pde(p):
     if p.solver.linear != "lu" and (m.area_constraint == "local" or m.degree != 1):
         raise SceneError(f"solver.linear={p.solver.linear} needs model.degree=1 and model.area_constraint "
                          "none or global (not local)")
+    if m.kT > 0 and (t.scheme != "be" or t.adaptive == "error" or m.degree != 1):
+        raise SceneError("model.kT > 0 needs time.scheme=be, time.adaptive fixed or newton and "
+                         "model.degree=1 (the noise's fluctuation-dissipation balance is backward "
+                         "Euler's with P1; an error estimate would reject steps for the noise itself)")
     if "rho" in fields and m.density == "uniform":
         raise SceneError("output.fields: 'rho' is a field only with model.density=tip or dynamic")
     _check_density(p)

@@ -271,16 +271,18 @@ class TimeStepper:
     * ``fixed``  -- dt stays (rejections on SNES failure still halve it).
 
     In every mode a step counts only if SNES converged, the new state is finite and (with
-    ``time.energy_guard``) the energy did not rise; otherwise the state is restored and dt is
-    cut, down to dt_min, below which the run stops with StepFailed.  BDF2 starts with one BE
-    step and keeps dt_n / dt_{n-1} <= timeint.OMEGA_MAX.
+    ``time.energy_guard``; never with thermal noise) the energy did not rise; otherwise the
+    state is restored and dt is cut, down to dt_min, below which the run stops with StepFailed.
+    BDF2 starts with one BE step and keeps dt_n / dt_{n-1} <= timeint.OMEGA_MAX.
 
     Checkpoints: state_dict() / load_state_dict() carry the stepper's scalars; the Functions are
     model.state_functions().  Restore those first: load_state_dict() re-evaluates the energy.
     """
 
-    def __init__(self, model, solver, time_params, area_target):
-        self.model, self.solver = model, solver
+    def __init__(self, model, solver, time_params, area_target, noise=None):
+        """``noise``: the model's noise.ThermalNoise, drawn before every step (None: the steps
+        are deterministic even when the model has noise, as in the profile relaxation)."""
+        self.model, self.solver, self.noise = model, solver, noise
         self.tp, self.area_target = time_params, area_target
         self.scheme, self.adaptive = time_params.scheme, time_params.adaptive
         self.order = timeint.ORDER[self.scheme]
@@ -291,9 +293,11 @@ class TimeStepper:
         self.error_total = 0.0    # sum of the accepted steps' local error estimates
         # a gradient flow never gains energy: reject a step that does (BDF2 can overshoot near
         # equilibrium).  Not with the local multiplier, whose dynamics are no gradient flow of E.
-        # Nor with a polymer source, which adds energy.
+        # Nor with a polymer source, which adds energy, nor with thermal noise, which raises the
+        # energy by design (kT per mode at equilibrium).
         self.energy_guard = (time_params.energy_guard and model.constraint != "local"
-                             and not (model.density is not None and model.density.rate > 0))
+                             and not (model.density is not None and model.density.rate > 0)
+                             and model.noise is None)
         self.energy_n = model.helfrich_energy() if self.energy_guard else None
         self.rejected_energy = 0
         self.stop_requested = False
@@ -308,11 +312,15 @@ class TimeStepper:
                     rejected_energy=self.rejected_energy, energy_n=self.energy_n,
                     error_total=self.error_total, scheme=self.scheme,
                     sigma=float(m.sigma.value) if m.sigma is not None else None,
-                    density_added=m.density.added if m.density is not None else None)
+                    density_added=m.density.added if m.density is not None else None,
+                    noise_seed=self.noise.seed if self.noise is not None else None)
 
     def load_state_dict(self, d):
         if d["scheme"] != self.scheme:
             raise ValueError(f"state of a {d['scheme']} run cannot continue with scheme {self.scheme}")
+        if self.noise is not None and d.get("noise_seed") not in (None, self.noise.seed):
+            raise ValueError(f"the run's noise was seeded with {d['noise_seed']}, not {self.noise.seed}: "
+                             "a restart keeps initial.seed")
         self.t, self.step, self.dt = float(d["t"]), int(d["step"]), float(d["dt"])
         self.dt_history = [float(v) for v in d["dt_history"]][:len(self.model.u_old)]
         self.rejected, self.rejected_error = int(d["rejected"]), int(d["rejected_error"])
@@ -360,6 +368,8 @@ class TimeStepper:
                                 if self.dt_history and self.scheme == "bdf2" else None)
             model.begin_step(self.t, dt)
             self.before_step()
+            if self.noise is not None:  # the step's normals: keyed by its index (noise.py)
+                self.noise.draw(self.step + 1, dt)
             if tp.predictor:
                 self.predict(dt)
             t0 = time.perf_counter()
