@@ -10,14 +10,13 @@ drift), rho_profiles.csv (rho along the membrane's arc length from the tip at th
 steps) and rho_arclength.png (those profiles, coloured by t).
 """
 import pathlib
-import sys
 
 import numpy as np
 
+from dolfinx_pearl import study
+
 HERE = pathlib.Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
-sys.path.insert(0, str(ROOT))
-from dolfinx_pearl import study  # noqa: E402
 
 RUNS = ROOT / "results" / "runs" / "density"
 SMALL_TUBE = {"geometry.radius": 5.0, "geometry.length": 50.0, "geometry.domain_length": 60.0,

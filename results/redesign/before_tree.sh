@@ -2,7 +2,7 @@
 # results/redesign/before_tree.sh DIR: main before the redesign (117d98e, the last commit before
 # the typed scene) exported into DIR, with this checkout's mesh partition (partition.py and
 # compat.mesh_from_gmsh) put in, so that parallel runs of before and after split the mesh alike.
-# The package has no pyproject there: run it with PYTHONPATH=DIR (its run.sh does).
+# The package has no pyproject there: its own run.sh puts DIR on the path.
 set -e
 here=$(cd "$(dirname "$0")/../.." && pwd)
 dir=$(realpath -m "$1")
