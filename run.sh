@@ -136,12 +136,34 @@ ensure_paraview() {
     || echo "run.sh: could not install ParaView; tests/test_paraview.py will be skipped" >&2
 }
 
+# mpirun for the main job and `mpi N`: Open MPI's banner ("Primary job terminated normally, but 1
+# process returned a non-zero exit code ...") would wrap every one-line error, so it is off
+# (4.1 reads the first variable, 5.0 the second). Quiet mode also drops its note when a rank dies
+# on a signal, so that note is given here in one line. SIGTERM/SIGINT/SIGHUP to this script go
+# to mpirun, which hands them to the ranks (they stop with a checkpoint: `status: interrupted`).
+run_mpi() {
+  local n="$1" pid rc; shift
+  OMPI_MCA_orte_execute_quiet=1 PRTE_MCA_prte_execute_quiet=1 \
+    mpirun -n "$n" python -m dolfinx_pearl "$@" &
+  pid=$!
+  trap 'kill -TERM "$pid" 2>/dev/null' TERM INT HUP
+  while true; do  # wait returns early when a trapped signal arrives: wait again
+    rc=0; wait "$pid" || rc=$?
+    kill -0 "$pid" 2>/dev/null || break
+  done
+  trap - TERM INT HUP
+  if [ "$rc" -gt 128 ]; then
+    echo "run.sh: a process of mpirun -n $n ended on signal $((rc - 128)) ($(kill -l $((rc - 128)) 2>/dev/null || echo '?')), exit code $rc" >&2
+  fi
+  return "$rc"
+}
+
 cmd="${1:-main}"
 [ $# -gt 0 ] && shift
 if [ "$cmd" = on-debian ]; then on_debian "$@"; exit 0; fi  # (set -e: its failure exits first)
 ensure_env
 case "$cmd" in
-  main)  exec mpirun -n 2 python -m dolfinx_pearl "$@" ;;
+  main)  run_mpi 2 "$@" ;;
   test)
     ensure_paraview
     # ./run.sh test [PYTEST ARGS]: the whole suite, or only the tests/files named in the args
@@ -156,7 +178,7 @@ case "$cmd" in
   bench) exec python results/benchmark/benchmark.py "$@" ;;
   py)    exec python -m dolfinx_pearl "$@" ;;
   sweep) exec python -m dolfinx_pearl.sweep "$@" ;;
-  mpi)   n="$1"; shift; exec mpirun -n "$n" python -m dolfinx_pearl "$@" ;;
+  mpi)   n="$1"; shift; run_mpi "$n" "$@" ;;
   exec)  exec "$@" ;;
   *)     echo "run.sh: unknown command '$cmd' (main | test | bench | py | mpi N | sweep | exec CMD | on-debian R CMD)" >&2; exit 2 ;;
 esac

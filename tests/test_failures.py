@@ -14,7 +14,7 @@ import sys
 
 import pytest
 
-from conftest import cli, summary
+from conftest import ROOT, cli, summary
 
 QUICK = ["--set", "time.t_end=1", "--set", "output.progress=false"]
 
@@ -61,6 +61,17 @@ def test_bad_petsc_option_under_mpirun(sphere_scene, tmp_path):
     out = tmp_path / "out"
     p = cli("run", sphere_scene, "--out", out, *QUICK, "-ksp_type", "foo", ranks=2, check=False)
     assert p.returncode == 2 and "-ksp_type foo" in one_error_line(p.stderr)
+    assert not out.exists()
+
+
+def test_bad_input_under_run_sh_mpi_is_one_line_without_the_mpirun_banner(tmp_path):
+    """`./run.sh mpi 2 ...` (and `./run.sh`, the same path): Open MPI's "Primary job terminated
+    normally, but 1 process returned a non-zero exit code" banner is switched off there."""
+    out = tmp_path / "out"
+    p = subprocess.run([str(ROOT / "run.sh"), "mpi", "2", "run", "tip-pearling", "--out", str(out),
+                        "--set", "mesh.h=-1"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 2
+    assert p.stderr.splitlines() == ["dolfinx_pearl: error: mesh.h must be > 0, got -1.0"], p.stderr
     assert not out.exists()
 
 
