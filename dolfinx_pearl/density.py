@@ -1,5 +1,10 @@
 r"""The dynamic polymer density (model.density = "dynamic"): rho, a site fraction in (0, 1) on
-the diffuse membrane, and its chemical potential nu, two unknowns in the model's Newton system.
+the diffuse membrane, and its chemical potential nu.  The unknowns of the model's Newton system
+are psi = ln(rho / (1 - rho)) and nu: rho = logistic(psi) lies in (0, 1) at every node and in
+every Newton iterate, so the entropy's logarithms and the mobility need no clipping.  (With rho
+itself the unknown, Newton steps left (0, 1) where b is small -- rho = 3.6 at a base node in the
+first step of global-application --, the clipped entropy then exerted no force and the clipped
+mobility no flux: such values stayed and grew until Newton failed.)
 
 Surface formulation (docs/model.md has the equations with their units and why each choice).
 The membrane's surface delta is b[phi] = 3/(4 sqrt2 eps) (1 - phi^2)^2 + b_floor (= a[phi] at a
@@ -7,7 +12,7 @@ tanh profile, so \int b = area; b_floor = FLOOR x its peak keeps the rows of nod
 the membrane regular).  The polymer per unit volume is b rho; the conserved total N = \int b rho.
 
     F_eff += \int kT_rho b g(rho),  g = rho ln(rho/rho0) + (1 - rho) ln((1 - rho)/(1 - rho0))
-    (b nu, q)  = dF_eff/drho [q]     (the C0(rho) coupling and the entropy, by ufl.derivative)
+    (b nu, q)  = dF_eff/drho [q] = dF_eff/dpsi [q / rho'(psi)]   (by ufl.derivative; rho' = rho (1 - rho))
     d(b rho)/dt + div(rho (b - b_floor) u) = div(M(rho) b grad nu) + s chi(x) b (1 - rho)
     M(rho) = D rho (1 - rho) / kT_rho   (coupling off: the flux is D b grad rho, Fick's law)
 
@@ -23,27 +28,61 @@ from dolfinx import fem
 from . import compat
 from .shapes import helfrich_scale
 
-FIELDS = ["rho", "nu"]
+FIELDS = ["psi", "nu"]  # psi = logit(rho), the unknown that carries rho
 FLOOR = 1e-4  # b_floor as a fraction of b's peak 3 / (4 sqrt2 eps)
-CLIP = 1e-12  # rho is clipped to [CLIP, 1 - CLIP] inside the logarithms and the mobility
+NOISE_BAND = 0.01  # rho's thermal noise acts where b >= this x its peak (99.6 % of \int b at a tanh)
+TINY = 1e-300  # an initial rho is kept in [TINY, 1 - 1e-16] before its logit (psi finite)
 
 
-def _clipped(rho):
-    return ufl.min_value(ufl.max_value(rho, CLIP), 1.0 - CLIP)
+def _softplus(x):
+    """ln(1 + e^x): finite for x < 709, i.e. rho > 1e-308 (no conditional: FFCx cannot factor
+    the test and trial functions out of one in the Jacobian)."""
+    return ufl.ln(1 + ufl.exp(x))
 
 
-def mixing(rho, reference):
-    """The mixing entropy relative to the reference fraction (>= 0, zero at rho = reference)."""
-    r = _clipped(rho)
-    return r * ufl.ln(r / reference) + (1 - r) * ufl.ln((1 - r) / (1 - reference))
+def log_fraction(psi):
+    """ln rho = -softplus(-psi) (and ln(1 - rho) = log_fraction(-psi))."""
+    return -_softplus(-psi)
+
+
+def fraction(psi):
+    """rho = logistic(psi), in (0, 1) for every finite psi."""
+    return ufl.exp(log_fraction(psi))
+
+
+def logit(rho):
+    """psi of nodal rho values (numpy): ln(rho / (1 - rho))."""
+    r = np.clip(np.asarray(rho, dtype=float), TINY, 1.0 - 1e-16)
+    return np.log(r) - np.log1p(-r)
+
+
+def logistic(psi):
+    """rho of nodal psi values (numpy), without overflow."""
+    return np.exp(-np.logaddexp(0.0, -np.asarray(psi, dtype=float)))
+
+
+def mixing(psi, reference):
+    """The mixing entropy g(rho(psi)) relative to the reference fraction (>= 0, zero at rho =
+    reference), its logarithms exact for any psi."""
+    rho = fraction(psi)
+    return (rho * (log_fraction(psi) - np.log(reference))
+            + (1 - rho) * (log_fraction(-psi) - np.log(1 - reference)))
+
+
+def _divided(form, slope):
+    """dF/drho [q] from dF/dpsi [q] = \\int (dF/drho) rho' q: each integrand over rho'.  Exact at
+    the nodes, and rho enters F_eff in lumped (vertex-rule) terms only (C0(rho) and the entropy)."""
+    from ufl.algorithms import expand_derivatives
+    return ufl.Form([i.reconstruct(integrand=i.integrand() / slope) for i in expand_derivatives(form).integrals()])
 
 
 class MembraneDensity:
     """The density's energy, residual rows, source and totals, built by model.MembraneModel."""
 
     def __init__(self, model, fields, m):
-        self.model, self.index = model, model.field_names.index("rho")
-        self.rho, self.nu = fields[self.index], fields[self.index + 1]
+        self.model, self.index = model, model.field_names.index(FIELDS[0])
+        self.psi, self.nu = fields[self.index], fields[self.index + 1]
+        self.rho = fraction(self.psi)
         const = model._constant
         # the model's F is the Helfrich energy / helfrich_scale: kT in the same units
         self.kT = const(m.density_entropy / helfrich_scale(m.eps))
@@ -51,7 +90,7 @@ class MembraneDensity:
         self.peak = const(3.0 / (4.0 * 2.0 ** 0.5 * m.eps))  # of the area density at a tanh profile
         self.floor = const(FLOOR * 3.0 / (4.0 * 2.0 ** 0.5 * m.eps))
         self.b = self.surface_delta(fields[0])
-        self.free_energy = model._lumped(self.kT * self.b * mixing(self.rho, const(m.density_value)))
+        self.free_energy = model._lumped(self.kT * self.b * mixing(self.psi, m.density_value))
         self.window = (m.density_source_start, m.density_source_start + m.density_source_duration)
         self.rate = m.density_source_rate if m.density_source != "none" else 0.0
         self.source_rate = const(0.0)  # the rate times the share of this step inside the window
@@ -78,15 +117,28 @@ class MembraneDensity:
         ``phi_step``: dt d phi/dt of the scheme; ``increment(expr_of)``: dt d/dt of expr_of(fields)."""
         model, rho, nu, b = self.model, self.rho, self.nu, self.b
         q_rho, q_nu = tests[self.index], tests[self.index + 1]
-        concentration = lambda f: self.surface_delta(f[0]) * f[self.index]
-        mobility = self.diffusion * _clipped(rho) * (1 - _clipped(rho)) / self.kT
-        nu_row = model._lumped(b * nu * q_nu) - ufl.derivative(E_eff, rho, q_nu)
+        concentration = lambda f: self.surface_delta(f[0]) * fraction(f[self.index])
+        slope = ufl.exp(log_fraction(self.psi) + log_fraction(-self.psi))  # d rho/d psi = rho (1 - rho)
+        mobility = self.diffusion * slope / self.kT
+        nu_row = model._lumped(b * nu * q_nu) - _divided(ufl.derivative(E_eff, self.psi, q_nu), slope)
         transport = (model._lumped(increment(concentration) * q_rho)
                      - model._integral(rho * ufl.inner(self._carried(fields[0], phi_step), ufl.grad(q_rho)))
                      + model._integral(model.dt * mobility * b * ufl.inner(ufl.grad(nu), ufl.grad(q_rho)))
                      - model._lumped(self._source(b, rho) * q_rho))
-        held = model._lumped((rho - ufl.split(model.u_n)[self.index]) * q_rho)
+        if model.noise is not None:  # conserved noise, -div(dt xi_rho), cov 2 T dt K_rho (noise.py)
+            model.noise.add_density(self._conductance(ufl.split(model.u_n)))
+            transport += model._integral(ufl.inner(model.noise.density_flux(), ufl.grad(q_rho)))
+        held = model._lumped((self.psi - ufl.split(model.u_n)[self.index]) * q_rho)
         return nu_row + self.active * transport + (1 - self.active) * held
+
+    def _conductance(self, state):
+        """w M(rho) b of the transport row's stiffness (its dt M b grad nu . grad q term) at
+        ``state``, where b >= NOISE_BAND x its peak; 0 in the tails (docs/model.md: there a node's
+        Gaussian spread of rho exceeds (0, 1), and backward Euler has no solution for the load)."""
+        psi, b = state[self.index], self.surface_delta(state[0])
+        slope = ufl.exp(log_fraction(psi) + log_fraction(-psi))
+        band = ufl.conditional(ufl.ge(b, NOISE_BAND * self.peak), 1.0, 0.0)
+        return self.model._w * self.diffusion * slope / self.kT * b * band
 
     def _carried(self, phi, phi_step):
         """dt b u (the floor not carried), u = -(d phi/dt) grad phi / |grad phi|^2 the level sets'

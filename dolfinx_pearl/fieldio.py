@@ -51,7 +51,7 @@ class FieldWriter:
             if name == "rho" and model.rho is not None:  # frozen data, not an unknown
                 self.functions[name] = model.rho
                 continue
-            V, _ = model.sub_maps[model.field_names.index(name)]
+            V, _ = model.sub_maps[model.field_index(name)]
             self.functions[name] = fem.Function(V, name=name)
         if new_file:
             with published_xdmf(comm, path, "w") as f:

@@ -157,7 +157,7 @@ class MembraneModel:
             self.c0 = self._constant(self.p.derived.c0 + m.c0_polymer * m.density_value)
             return self.c0
         if m.density == "dynamic":
-            rho = fields[self.field_names.index("rho")]
+            rho = density.fraction(fields[self.field_names.index(density.FIELDS[0])])
         else:
             rho = self.rho = fem.Function(compat.scalar_space(self.mesh, m.degree), name="rho")
         self.c0 = self._constant(self.p.derived.c0)
@@ -391,7 +391,7 @@ class MembraneModel:
         if self.density is not None:
             V, dofs = self.sub_maps[self.density.index]
             tmp = fem.Function(V)
-            tmp.interpolate(rho)
+            tmp.interpolate(lambda x: density.logit(rho(x)))  # the unknown is psi = logit(rho)
             self.u.x.array[dofs] = tmp.x.array
         self.u.x.scatter_forward()
         self.u_n.x.array[:] = self.u.x.array
@@ -399,8 +399,17 @@ class MembraneModel:
             f.x.array[:] = self.u.x.array
 
     def field(self, name):
-        """View of one field's dof values in the mixed vector (local, with ghosts)."""
-        return self.u.x.array[self.sub_maps[self.field_names.index(name)][1]]
+        """View of one field's dof values in the mixed vector (local, with ghosts); "rho" of a
+        dynamic density: its nodal values logistic(psi), a copy."""
+        if name == "rho" and self.density is not None:
+            return density.logistic(self.field(density.FIELDS[0]))
+        return self.u.x.array[self.sub_maps[self.field_index(name)][1]]
+
+    def field_index(self, name):
+        """The sub-space holding a field (a dynamic density's rho: psi's)."""
+        if name == "rho" and self.density is not None:
+            name = density.FIELDS[0]
+        return self.field_names.index(name)
 
     def unknowns_per_field(self):
         n = {name: compat.global_size(self.sub_maps[i][0]) for i, name in enumerate(self.field_names)}

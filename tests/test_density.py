@@ -47,18 +47,20 @@ def _in_process(text, tmp_path, comm=None):
 
 
 def _set_rho(model, values_of_x):
-    """rho in every stored state (the held phi's states too) from a function of the dof coordinates."""
+    """rho in every stored state (the held phi's states too) from a function of the dof
+    coordinates (the unknown is psi = logit(rho))."""
+    from dolfinx_pearl.density import logit
     V, dofs = model.sub_maps[model.density.index]
     x = V.tabulate_dof_coordinates().T
     for f in [model.u, model.u_n] + model.u_old:
-        f.x.array[dofs] = values_of_x(x)
+        f.x.array[dofs] = logit(values_of_x(x))
 
 
 def _weighted(model, integrand_of_rho):
     """\\int b g(rho, x) with the model's lumped rule: the membrane integral of g."""
     import ufl
     from dolfinx import fem
-    rho = ufl.split(model.u)[model.density.index]
+    rho = model.density.rho  # logistic(psi) of the current state
     return lambda extra: model.assemble(fem.form(model._lumped(model.density.b * integrand_of_rho(rho, extra))))
 
 
@@ -224,7 +226,7 @@ def moving_runs(tmp_path_factory):
 def test_total_conserved_and_energy_non_increasing_on_a_moving_membrane(moving_runs):
     s, rows = summary(moving_runs[1]), history(moving_runs[1])
     assert s["status"] == "completed" and s["steps"] >= 10
-    assert "rho" in s["unknowns"] and "nu" in s["unknowns"]
+    assert "psi" in s["unknowns"] and "nu" in s["unknowns"]  # psi = logit(rho)
     drift = np.array([float(r["density_drift"]) for r in rows])
     assert np.max(np.abs(drift)) < 1e-8 and abs(s["density_drift"]) < 1e-8
     # the membrane did move: its area changed far beyond round-off
@@ -285,3 +287,28 @@ def test_source_adds_polymer_only_inside_its_window_and_the_balance_holds(tmp_pa
         a = np.array([float(r[col]) for r in rows])
         b = np.array([float(r[col]) for r in history(part)])
         assert len(a) == len(b) and np.allclose(a, b, rtol=1e-10, atol=0), col
+
+
+# results/density/study.py's small tube with the global source at the tip run's rate: rho -> ~0.97
+# on the membrane.  With rho itself the unknown (entropy and mobility clipped to (0, 1)) a base
+# node reached rho = 3.6 in the first step and 5.3 inside the tip pearl, and the run failed at
+# t ~ 684 (dt below dt_min); with psi = logit(rho) it ran to t ~ 6.9e3 (results/density/README.md).
+STRONG_GLOBAL = ["geometry.radius=5.0", "geometry.length=50.0", "geometry.domain_length=60.0",
+                 "geometry.domain_radius=14.0", "geometry.fine_radius=9.0", "mesh.h=1.0", "mesh.h_far=2.0",
+                 "time.t_end=1000", "time.dt_max=2.0e3", "output.every=4", "model.c0_polymer=0.32",
+                 "model.density_source_rate=2.0e-3", "model.density_source_duration=500.0",
+                 "output.fields=['phi', 'rho']"]
+
+
+def test_rho_stays_in_the_unit_interval_under_a_strong_global_source(tmp_path):
+    out = tmp_path / "strong"
+    cli("run", "global-application", "--out", out, *[a for k in STRONG_GLOBAL for a in ("--set", k)])
+    s = summary(out)
+    assert s["status"] == "completed" and s["t"] == pytest.approx(1000.0)
+    assert abs(s["density_drift"]) < 1e-8
+    frames = stored_frames(out, "rho")
+    values = np.concatenate([f.values for f in frames])
+    assert np.all(np.isfinite(values)) and 0.0 < values.min() and values.max() < 1.0
+    # the source did fill the membrane close to the bound (where the old failure was)
+    phi = stored_frames(out, "phi")[-1].values
+    assert frames[-1].values[np.abs(phi) < 0.5].max() > 0.8
