@@ -38,6 +38,7 @@ from . import compat
 from .shapes import helfrich_scale
 
 STREAM = 14  # the third word of the key: keeps these numbers apart from any other use of the seed
+DENSITY_STREAM = 15  # the polymer density's normals (model.density = "dynamic"): their own stream
 
 
 def cell_input_keys(mesh):
@@ -75,15 +76,36 @@ class ThermalNoise:
         self._order, self.n_cells = global_cell_order(mesh.comm, cell_input_keys(mesh)[:n_local],
                                                       cells.size_local)
         # W_c = int_c w dx (w linear on a cell: the default quadrature is exact)
+        self._assemble = assemble_with_ghosts
         self._measure = assemble_with_ghosts(fem.form(weight * ufl.TestFunction(V) * ufl.dx))[self._dof]
+        self.density_components, self._conductance = None, None
 
     def flux(self):
         return ufl.as_vector(self.components)
 
+    def add_density(self, conductance):
+        """Noise in the polymer density's transport row too.  ``conductance``: the UFL integrand
+        w M(rho) b of its stiffness matrix K_rho = \\int w M(rho) b grad v_i . grad v_j, at the
+        state of the step's start (u_n): the per-cell K_c = \\int_c w M(rho_n) b[phi_n]."""
+        V = self.components[0].function_space
+        self.density_components = [fem.Function(V, name=f"density_noise_{i}") for i in range(len(self.components))]
+        self._conductance = fem.form(conductance * ufl.TestFunction(V) * ufl.dx)
+
+    def density_flux(self):
+        return ufl.as_vector(self.density_components)
+
     def draw(self, step, dt):
-        """Fill dt*xi with step ``step``'s normals for a step of length dt."""
-        rng = np.random.Generator(np.random.Philox(np.random.SeedSequence((self.seed, int(step), STREAM))))
-        normals = rng.standard_normal((self.n_cells, len(self.components)))[self._order]
+        """Fill dt*xi (and the density's) with step ``step``'s normals for a step of length dt."""
         scale = np.sqrt(2.0 * self.temperature * self.mobility * dt / self._measure)
-        for i, f in enumerate(self.components):
+        self._fill(self.components, STREAM, step, scale)
+        if self.density_components is not None:
+            # cov(load) = 2 T dt K_rho: per cell, var(dt xi_c) W_c^2 = 2 T dt K_c
+            conductance = np.maximum(self._assemble(self._conductance)[self._dof], 0.0)
+            self._fill(self.density_components, DENSITY_STREAM, step,
+                       np.sqrt(2.0 * self.temperature * dt * conductance) / self._measure)
+
+    def _fill(self, components, stream, step, scale):
+        rng = np.random.Generator(np.random.Philox(np.random.SeedSequence((self.seed, int(step), stream))))
+        normals = rng.standard_normal((self.n_cells, len(components)))[self._order]
+        for i, f in enumerate(components):
             f.x.array[self._dof] = scale * normals[:, i]

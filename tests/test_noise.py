@@ -118,3 +118,44 @@ def test_flat_membrane_modes_match_equipartition(tmp_path):
     predicted = fl.equipartition(kT, 1.0, mode.q, length) * fl.backward_euler_factor(r)
     assert 0.5 < r[0] < 0.9  # the mode relaxes and is resolved in time (lambda dt ~ 0.1..1)
     assert np.mean(a ** 2, axis=0)[0] / predicted[0] == pytest.approx(1.0, abs=0.15)
+
+
+def density_overrides(kT, length, height, dt, t_end, h=1.0):
+    """A flat line at rest (phi held by the test) carrying the dynamic polymer density, coupling off."""
+    return fl.flat_scene_overrides(length, height, kT, h=h, t_end=t_end, dt=dt) + [
+        "model.density=dynamic", "model.density_value=0.5", "model.density_entropy=0.05",
+        "model.density_diffusion=1.0", "model.c0_polymer=0.0", "initial.relax=0.0"]
+
+
+def test_rho_fluctuations_match_the_linearised_entropy(tmp_path):
+    """Noise in rho's equation (cov 2 T dt K_rho, noise.py) on a held flat membrane: the cosine
+    modes a_n = \\int b (rho - rho0) cos(q_n x) fluctuate with the variance of the Gaussian
+    (linearised-entropy) law exp(-F_rho / T) restricted to a fixed total:
+    <a_n^2> = (kT / kT_rho) rho0 (1 - rho0) [\\int b cos^2 - (\\int b cos)^2 / \\int b] (lumped
+    sums over the mesh's nodes), times backward Euler's factor 2 / (2 + lambda dt) from the measured
+    step-to-step correlation (lambda = D q_n^2 for the mode uniform across the membrane)."""
+    import ufl
+    from dolfinx import fem
+    length, kT, dt, steps = 10.0, 2.5e-5, 1.0, 2000
+    sim = build(scenes.load("tip-pearling", density_overrides(kT, length, 10.0, dt, steps * dt)))
+    m = sim.model
+    m.mobility.value, m.noise.mobility = 0.0, 0.0  # phi held: only rho moves
+    sim.compute_initial_state()
+    x, b, rho = ufl.SpatialCoordinate(m.mesh), m.density.b, m.density.rho
+    cosines = [ufl.cos(n * math.pi / length * x[0]) for n in (1, 2, 3, 4)]
+    amplitude = [fem.form(m._lumped(b * (rho - 0.5) * c)) for c in cosines]
+    s0 = m.assemble(fem.form(m._lumped(b)))
+    spread = np.array([m.assemble(fem.form(m._lumped(b * c * c))) - m.assemble(fem.form(m._lumped(b * c))) ** 2 / s0
+                       for c in cosines])
+    stepper = sim.start_stepping(m.assemble(m.area_form))
+    series = []
+    stepper.run(lambda info: series.append([m.assemble(f) for f in amplitude]))
+    a = np.array(series)[100:]
+    r = fl.lag1_correlation(a)
+    predicted = kT / 0.05 * 0.25 * spread * fl.backward_euler_factor(r)
+    ratio = np.mean(a ** 2, axis=0) / predicted
+    error = np.sqrt(2 * (1 + r ** 2) / (len(a) * (1 - r ** 2)))
+    print("ratio", ratio, "stat error", error, "lag1", r)
+    assert np.all(r > 0.2) and np.all(r < 0.95)  # each mode relaxes and is resolved in time
+    assert np.mean(ratio) == pytest.approx(1.0, abs=0.15)
+    assert np.all(np.abs(ratio - 1) < 3 * error + 0.05), (ratio, error)
