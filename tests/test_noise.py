@@ -159,3 +159,27 @@ def test_rho_fluctuations_match_the_linearised_entropy(tmp_path):
     assert np.all(r > 0.2) and np.all(r < 0.95)  # each mode relaxes and is resolved in time
     assert np.mean(ratio) == pytest.approx(1.0, abs=0.15)
     assert np.all(np.abs(ratio - 1) < 3 * error + 0.05), (ratio, error)
+
+
+DENSITY_FLAT = [a for s in density_overrides(2.5e-5, 10.0, 10.0, 1.0, 10.0) + ["output.fields=['phi', 'rho']"]
+                for a in ("--set", s)]
+
+
+def test_rho_noise_same_on_two_ranks_and_after_restart(tmp_path):
+    """The polymer's noise (its own stream, keyed like phi's by seed, step and cell input keys):
+    serial and mpirun -n 2 agree to solver tolerance, a restart continues bit for bit, and rho,
+    uniform at the start with the coupling off, has the thermal spread on the membrane."""
+    from conftest import stored_frames
+    cli("run", "tip-pearling", *DENSITY_FLAT, "--out", tmp_path / "n1")
+    cli("run", "tip-pearling", *DENSITY_FLAT, "--out", tmp_path / "n2", ranks=2)
+    cli("run", "tip-pearling", *DENSITY_FLAT, "--set", "time.max_steps=4", "--out", tmp_path / "r")
+    cli("run", "--restart", tmp_path / "r", "--set", "time.max_steps=0")
+    columns = ("energy_helfrich", "density_total")
+    rows = {k: history(tmp_path / k) for k in ("n1", "n2", "r")}
+    got = {k: np.array([[float(r[c]) for c in columns] for r in v]) for k, v in rows.items()}
+    assert len(got["n1"]) == 11 and summary(tmp_path / "n2")["ranks"] == 2
+    assert np.allclose(got["n2"], got["n1"], rtol=1e-8, atol=0)
+    assert np.array_equal(got["r"], got["n1"])
+    rho, phi = stored_frames(tmp_path / "n1", "rho")[-1].values, stored_frames(tmp_path / "n1", "phi")[-1].values
+    # per node sqrt((kT / kT_rho) rho0 (1 - rho0) / (m b)) ~ 0.015 on the membrane (h = 1)
+    assert 0.003 < np.std(rho[np.abs(phi) < 0.5]) < 0.05
