@@ -24,17 +24,20 @@ is helfrich_scale(eps) F (kappa = 1), so T = kT / helfrich_scale(eps), kT in uni
 This holds for backward Euler in the limit dt -> 0 (weak order 1); a mode with decay rate
 lambda has the stationary variance of the Boltzmann law times 2 / (2 + lambda dt).
 
-The random numbers are counter-based: the normals of step n are drawn from a Philox generator
-keyed by SeedSequence((initial.seed, n, STREAM)), one row per mesh cell in the order of the cells'
-*input* keys (the sorted input indices of their vertices, as checkpoint.py keys vertices), so
-they do not depend on the partition, and the generator's whole state is the step counter (a
-restart continues the same sequence; a rejected step retries with the same normals, rescaled).
+The random numbers are counter-based (counter_normals.py): the normals of a cell at step n are
+a hash of (initial.seed, n, STREAM, the cell's *input* key -- the sorted input indices of its
+vertices, as checkpoint.py keys vertices), so they do not depend on the partition, each rank
+computes its own cells' only (no gather, O(local cells) per step), and the generator's whole
+state is the step counter (a restart continues the same sequence; a rejected step retries with
+the same normals, rescaled).  (Until issue 14's second session: one numpy Philox stream per step,
+drawn in full on every rank in the global order of the keys: the same law, other numbers.)
 """
 import numpy as np
 import ufl
 from dolfinx import fem
 
 from . import compat
+from .counter_normals import cell_normals
 from .shapes import helfrich_scale
 
 STREAM = 14  # the third word of the key: keeps these numbers apart from any other use of the seed
@@ -47,14 +50,6 @@ def cell_input_keys(mesh):
     nodes = compat.cell_nodes(mesh)
     keys = np.asarray(mesh.geometry.input_global_indices, dtype=np.int64)[nodes]
     return np.sort(keys, axis=1)
-
-
-def global_cell_order(comm, keys, n_owned):
-    """For each local cell, its index in the global order of cell keys (rank-independent)."""
-    everyone = np.concatenate(comm.allgather(keys[:n_owned]))
-    ordered = everyone[np.lexsort(everyone.T[::-1])]
-    position = {tuple(row): i for i, row in enumerate(ordered.tolist())}
-    return np.array([position[tuple(row)] for row in keys.tolist()], dtype=np.int64), len(ordered)
 
 
 class ThermalNoise:
@@ -73,8 +68,7 @@ class ThermalNoise:
         n_local = cells.size_local + cells.num_ghosts
         # DG0: one dof per cell; the dof of local cell c (ghost cells included)
         self._dof = compat.cell_dofs(V)[:n_local, 0]
-        self._order, self.n_cells = global_cell_order(mesh.comm, cell_input_keys(mesh)[:n_local],
-                                                      cells.size_local)
+        self._keys = cell_input_keys(mesh)[:n_local]  # the draws' counters: partition-independent
         # W_c = int_c w dx (w linear on a cell: the default quadrature is exact)
         self._assemble = assemble_with_ghosts
         self._measure = assemble_with_ghosts(fem.form(weight * ufl.TestFunction(V) * ufl.dx))[self._dof]
@@ -105,7 +99,7 @@ class ThermalNoise:
                        np.sqrt(2.0 * self.temperature * dt * conductance) / self._measure)
 
     def _fill(self, components, stream, step, scale):
-        rng = np.random.Generator(np.random.Philox(np.random.SeedSequence((self.seed, int(step), stream))))
-        normals = rng.standard_normal((self.n_cells, len(components)))[self._order]
+        """This rank's cells (ghosts included) only: O(local cells) per step, no communication."""
+        normals = cell_normals(self._keys, (self.seed, step, stream), len(components))
         for i, f in enumerate(components):
             f.x.array[self._dof] = scale * normals[:, i]

@@ -183,3 +183,25 @@ def test_rho_noise_same_on_two_ranks_and_after_restart(tmp_path):
     rho, phi = stored_frames(tmp_path / "n1", "rho")[-1].values, stored_frames(tmp_path / "n1", "phi")[-1].values
     # per node sqrt((kT / kT_rho) rho0 (1 - rho0) / (m b)) ~ 0.015 on the membrane (h = 1)
     assert 0.003 < np.std(rho[np.abs(phi) < 0.5]) < 0.05
+
+
+@pytest.mark.mpi
+def test_each_rank_draws_its_own_cells_with_the_serial_numbers():
+    """Under mpirun -n 2 each rank draws only its cells (ghosts included), no communication, and
+    every cell gets the numbers the serial mesh gives the cell with the same input key."""
+    from mpi4py import MPI
+    from dolfinx_pearl import simulation
+    comm = MPI.COMM_WORLD
+    scene = scenes.load("tip-pearling", density_overrides(1e-3, 10.0, 10.0, 1.0, 1.0))
+
+    def drawn(c):
+        noise = simulation.Simulation.from_scene(scene, c).model.noise
+        noise.draw(7, 0.5)
+        values = [f.x.array[noise._dof] for f in noise.components + noise.density_components]
+        return {tuple(k): v for k, v in zip(noise._keys.tolist(), np.array(values).T)}, len(noise._keys)
+
+    split, local = drawn(comm)
+    whole, total = drawn(MPI.COMM_SELF)
+    assert comm.size == 1 or local < total  # a share of the cells, not all of them
+    for key, v in split.items():
+        np.testing.assert_allclose(v, whole[key], rtol=1e-13, atol=0)
