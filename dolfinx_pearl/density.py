@@ -69,11 +69,17 @@ def mixing(psi, reference):
             + (1 - rho) * (log_fraction(-psi) - np.log(1 - reference)))
 
 
-def _divided(form, slope):
+def _divided(form, slope, metadata):
     """dF/drho [q] from dF/dpsi [q] = \\int (dF/drho) rho' q: each integrand over rho'.  Exact at
-    the nodes, and rho enters F_eff in lumped (vertex-rule) terms only (C0(rho) and the entropy)."""
+    the nodes, and rho enters F_eff in lumped (vertex-rule) terms only (C0(rho) and the entropy).
+    The other integrals are structurally zero (UFL keeps d(grad Phi . grad phi)/dpsi as
+    I[3, 1]-style terms) and get ``metadata``: over rho' their degree estimate would be 13."""
     from ufl.algorithms import expand_derivatives
-    return ufl.Form([i.reconstruct(integrand=i.integrand() / slope) for i in expand_derivatives(form).integrals()])
+
+    def divided(i):
+        extra = {} if i.metadata().get("quadrature_rule") == "vertex" else {"metadata": metadata}
+        return i.reconstruct(integrand=i.integrand() / slope, **extra)
+    return ufl.Form([divided(i) for i in expand_derivatives(form).integrals()])
 
 
 class MembraneDensity:
@@ -89,6 +95,9 @@ class MembraneDensity:
         self.diffusion = const(m.density_diffusion)
         self.peak = const(3.0 / (4.0 * 2.0 ** 0.5 * m.eps))  # of the area density at a tanh profile
         self.floor = const(FLOOR * 3.0 / (4.0 * 2.0 ** 0.5 * m.eps))
+        # rho = logistic(psi) makes UFL's degree estimate 13 (residual) and 29 (Jacobian) for
+        # P1; the estimate of these terms with rho a P1 field was 7 (measured: 1.7x the step time)
+        self._dx = ufl.dx(metadata={"quadrature_degree": 8 * m.degree - 1})
         self.b = self.surface_delta(fields[0])
         self.free_energy = model._lumped(self.kT * self.b * mixing(self.psi, m.density_value))
         self.window = (m.density_source_start, m.density_source_start + m.density_source_duration)
@@ -120,16 +129,20 @@ class MembraneDensity:
         concentration = lambda f: self.surface_delta(f[0]) * fraction(f[self.index])
         slope = ufl.exp(log_fraction(self.psi) + log_fraction(-self.psi))  # d rho/d psi = rho (1 - rho)
         mobility = self.diffusion * slope / self.kT
-        nu_row = model._lumped(b * nu * q_nu) - _divided(ufl.derivative(E_eff, self.psi, q_nu), slope)
+        nu_row = model._lumped(b * nu * q_nu) - _divided(ufl.derivative(E_eff, self.psi, q_nu), slope,
+                                                            self._dx.metadata())
         transport = (model._lumped(increment(concentration) * q_rho)
-                     - model._integral(rho * ufl.inner(self._carried(fields[0], phi_step), ufl.grad(q_rho)))
-                     + model._integral(model.dt * mobility * b * ufl.inner(ufl.grad(nu), ufl.grad(q_rho)))
+                     - self._integral(rho * ufl.inner(self._carried(fields[0], phi_step), ufl.grad(q_rho)))
+                     + self._integral(model.dt * mobility * b * ufl.inner(ufl.grad(nu), ufl.grad(q_rho)))
                      - model._lumped(self._source(b, rho) * q_rho))
         if model.noise is not None:  # conserved noise, -div(dt xi_rho), cov 2 T dt K_rho (noise.py)
-            model.noise.add_density(self._conductance(ufl.split(model.u_n)))
-            transport += model._integral(ufl.inner(model.noise.density_flux(), ufl.grad(q_rho)))
+            model.noise.add_density(self._conductance(ufl.split(model.u_n)), self._dx)
+            transport += self._integral(ufl.inner(model.noise.density_flux(), ufl.grad(q_rho)))
         held = model._lumped((self.psi - ufl.split(model.u_n)[self.index]) * q_rho)
         return nu_row + self.active * transport + (1 - self.active) * held
+
+    def _integral(self, integrand):
+        return integrand * self.model._w * self._dx
 
     def _conductance(self, state):
         """w M(rho) b of the transport row's stiffness (its dt M b grad nu . grad q term) at

@@ -77,13 +77,14 @@ class ThermalNoise:
     def flux(self):
         return ufl.as_vector(self.components)
 
-    def add_density(self, conductance):
+    def add_density(self, conductance, measure):
         """Noise in the polymer density's transport row too.  ``conductance``: the UFL integrand
         w M(rho) b of its stiffness matrix K_rho = \\int w M(rho) b grad v_i . grad v_j, at the
-        state of the step's start (u_n): the per-cell K_c = \\int_c w M(rho_n) b[phi_n]."""
+        state of the step's start (u_n): the per-cell K_c = \\int_c w M(rho_n) b[phi_n], integrated
+        with ``measure`` (the density's quadrature)."""
         V = self.components[0].function_space
         self.density_components = [fem.Function(V, name=f"density_noise_{i}") for i in range(len(self.components))]
-        self._conductance = fem.form(conductance * ufl.TestFunction(V) * ufl.dx)
+        self._conductance = fem.form(conductance * ufl.TestFunction(V) * measure)
 
     def density_flux(self):
         return ufl.as_vector(self.density_components)
