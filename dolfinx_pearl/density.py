@@ -136,7 +136,7 @@ class MembraneDensity:
                      + self._integral(model.dt * mobility * b * ufl.inner(ufl.grad(nu), ufl.grad(q_rho)))
                      - model._lumped(self._source(b, rho) * q_rho))
         if model.noise is not None:  # conserved noise, -div(dt xi_rho), cov 2 T dt K_rho (noise.py)
-            model.noise.add_density(self._conductance(ufl.split(model.u_n)), self._dx)
+            model.noise.add_density(self._conductance(ufl.split(model.u_n)), self._dx, self.noise_band)
             transport += self._integral(ufl.inner(model.noise.density_flux(), ufl.grad(q_rho)))
         held = model._lumped((self.psi - ufl.split(model.u_n)[self.index]) * q_rho)
         return nu_row + self.active * transport + (1 - self.active) * held
@@ -145,13 +145,21 @@ class MembraneDensity:
         return integrand * self.model._w * self._dx
 
     def _conductance(self, state):
-        """w M(rho) b of the transport row's stiffness (its dt M b grad nu . grad q term) at
-        ``state``, where b >= NOISE_BAND x its peak; 0 in the tails (docs/model.md: there a node's
-        Gaussian spread of rho exceeds (0, 1), and backward Euler has no solution for the load)."""
+        """w M(rho) b of the transport row's stiffness (its dt M b grad nu . grad q term) at ``state``."""
         psi, b = state[self.index], self.surface_delta(state[0])
         slope = ufl.exp(log_fraction(psi) + log_fraction(-psi))
-        band = ufl.conditional(ufl.ge(b, NOISE_BAND * self.peak), 1.0, 0.0)
-        return self.model._w * self.diffusion * slope / self.kT * b * band
+        return self.model._w * self.diffusion * slope / self.kT * b
+
+    def noise_band(self):
+        """Local cells (ghosts included) whose every vertex has b[phi_n] >= NOISE_BAND x its peak:
+        where rho's noise acts (docs/model.md: in the tails a node's Gaussian spread of rho
+        exceeds (0, 1), and backward Euler has no solution for the load)."""
+        model = self.model
+        V, dofs = model.sub_maps[0]
+        phi = model.u_n.x.array[dofs]
+        vertex_b = (1 - phi ** 2) ** 2 + FLOOR  # over the peak
+        n_cells = len(model.noise._keys)
+        return np.min(vertex_b[compat.cell_dofs(V)[:n_cells]], axis=1) >= NOISE_BAND
 
     def _carried(self, phi, phi_step):
         """dt b u (the floor not carried), u = -(d phi/dt) grad phi / |grad phi|^2 the level sets'
