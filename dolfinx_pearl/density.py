@@ -30,7 +30,7 @@ from .shapes import helfrich_scale
 
 FIELDS = ["psi", "nu"]  # psi = logit(rho), the unknown that carries rho
 FLOOR = 1e-4  # b_floor as a fraction of b's peak 3 / (4 sqrt2 eps)
-NOISE_BAND = 0.01  # rho's thermal noise acts where b >= this x its peak (99.6 % of \int b at a tanh)
+NOISE_BAND = 0.01  # rho's noise acts on cells with b >= this x its peak at every vertex (99.6 % of \int b)
 TINY = 1e-300  # an initial rho is kept in [TINY, 1 - 1e-16] before its logit (psi finite)
 
 
@@ -150,15 +150,14 @@ class MembraneDensity:
         slope = ufl.exp(log_fraction(psi) + log_fraction(-psi))
         return self.model._w * self.diffusion * slope / self.kT * b
 
-    def noise_band(self):
-        """Local cells (ghosts included) whose every vertex has b[phi_n] >= NOISE_BAND x its peak:
-        where rho's noise acts (docs/model.md: in the tails a node's Gaussian spread of rho
-        exceeds (0, 1), and backward Euler has no solution for the load)."""
+    def noise_band(self, n_cells):
+        """Which of the first n_cells local cells (ghosts included) have b[phi_n] >= NOISE_BAND x
+        its peak at every vertex: where rho's noise acts (docs/model.md: in the tails a node's
+        Gaussian spread of rho exceeds (0, 1), and backward Euler has no solution for the load)."""
         model = self.model
         V, dofs = model.sub_maps[0]
         phi = model.u_n.x.array[dofs]
         vertex_b = (1 - phi ** 2) ** 2 + FLOOR  # over the peak
-        n_cells = len(model.noise._keys)
         return np.min(vertex_b[compat.cell_dofs(V)[:n_cells]], axis=1) >= NOISE_BAND
 
     def _carried(self, phi, phi_step):

@@ -81,9 +81,10 @@ class ThermalNoise:
         """Noise in the polymer density's transport row too.  ``conductance``: the UFL integrand
         w M(rho) b of its stiffness matrix K_rho = \\int w M(rho) b grad v_i . grad v_j, at the
         state of the step's start (u_n): the per-cell K_c = \\int_c w M(rho_n) b[phi_n], integrated
-        with ``measure`` (the density's quadrature); ``band()``: the local cells where it acts."""
+        with ``measure`` (the density's quadrature); ``band(n)``: which of the n local cells it acts on."""
         V = self.components[0].function_space
-        self.density_components = [fem.Function(V, name=f"density_noise_{i}") for i in range(len(self.components))]
+        self.density_components = [fem.Function(V, name=f"density_noise_{i}")
+                                   for i in range(len(self.components))]
         self._conductance = fem.form(conductance * ufl.TestFunction(V) * measure)
         self._band = band
 
@@ -96,7 +97,8 @@ class ThermalNoise:
         self._fill(self.components, STREAM, step, scale)
         if self.density_components is not None:
             # cov(load) = 2 T dt K_rho: per cell, var(dt xi_c) W_c^2 = 2 T dt K_c
-            conductance = np.maximum(self._assemble(self._conductance)[self._dof], 0.0) * self._band()
+            conductance = np.maximum(self._assemble(self._conductance)[self._dof], 0.0)
+            conductance *= self._band(len(self._keys))
             self._fill(self.density_components, DENSITY_STREAM, step,
                        np.sqrt(2.0 * self.temperature * dt * conductance) / self._measure)
 

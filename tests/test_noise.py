@@ -144,9 +144,9 @@ def test_rho_fluctuations_match_the_linearised_entropy(tmp_path):
     x, b, rho = ufl.SpatialCoordinate(m.mesh), m.density.b, m.density.rho
     cosines = [ufl.cos(n * math.pi / length * x[0]) for n in (1, 2, 3, 4)]
     amplitude = [fem.form(m._lumped(b * (rho - 0.5) * c)) for c in cosines]
-    s0 = m.assemble(fem.form(m._lumped(b)))
-    spread = np.array([m.assemble(fem.form(m._lumped(b * c * c))) - m.assemble(fem.form(m._lumped(b * c))) ** 2 / s0
-                       for c in cosines])
+    lumped = lambda e: m.assemble(fem.form(m._lumped(e)))
+    s0 = lumped(b)
+    spread = np.array([lumped(b * c * c) - lumped(b * c) ** 2 / s0 for c in cosines])
     stepper = sim.start_stepping(m.assemble(m.area_form))
     series = []
     stepper.run(lambda info: series.append([m.assemble(f) for f in amplitude]))
@@ -180,7 +180,7 @@ def test_rho_noise_same_on_two_ranks_and_after_restart(tmp_path):
     assert len(got["n1"]) == 11 and summary(tmp_path / "n2")["ranks"] == 2
     assert np.allclose(got["n2"], got["n1"], rtol=1e-8, atol=0)
     assert np.array_equal(got["r"], got["n1"])
-    rho, phi = stored_frames(tmp_path / "n1", "rho")[-1].values, stored_frames(tmp_path / "n1", "phi")[-1].values
+    rho, phi = (stored_frames(tmp_path / "n1", f)[-1].values for f in ("rho", "phi"))
     # per node sqrt((kT / kT_rho) rho0 (1 - rho0) / (m b)) ~ 0.015 on the membrane (h = 1)
     assert 0.003 < np.std(rho[np.abs(phi) < 0.5]) < 0.05
 
