@@ -106,6 +106,66 @@ class PearlOrder:
 
 
 # --------------------------------------------------------------------------- profile
+@dataclass
+class MembranePart:
+    """What the profile needs from the cells of one part of a mesh (a rank's own cells, or all
+    of them): the membrane's (z, r) segments (2D: the P1 contour; 3D: the chords of the crossed
+    tetrahedra, with each chord's azimuth in ``theta``), the edge lengths of the crossed cells
+    (their median is the station spacing h), the edge lengths of a sample of every cell (h
+    when no cell is crossed) and the part's z and r ranges.  O(membrane), not O(mesh): the
+    parts of all ranks, concatenated by ``merge_parts``, give the profile of the whole field
+    (with ``axis_vertices`` of each part), exactly as the whole field would."""
+    segments: np.ndarray
+    edges: np.ndarray
+    sample: np.ndarray
+    z_range: Tuple[float, float]
+    r_range: Tuple[float, float]
+    theta: Optional[np.ndarray] = None
+
+    @property
+    def h(self) -> float:
+        lengths = self.edges if len(self.edges) else self.sample
+        return float(np.median(lengths)) if len(lengths) else 0.0
+
+
+def membrane_part(points, phi, cells, level: float = 0.0, coords=AXISYMMETRIC,
+                  stride: Optional[int] = None) -> MembranePart:
+    """The MembranePart of P1 values ``phi`` on the simplices ``cells`` (triangles, or
+    tetrahedra in 3D) over ``points`` (n, gdim).  ``stride``: every stride-th cell goes into
+    the sample (default: about 10 000 cells)."""
+    pts = np.asarray(points, dtype=float)
+    phi = np.asarray(phi, dtype=float).ravel()
+    cells = np.asarray(cells, dtype=np.intp).reshape(-1, coords.gdim + 1)
+    zr = coords.profile_points(pts) if len(pts) else np.zeros((0, 2))
+    stride = stride or max(1, len(cells) // 10000)
+    sample = cells[::stride]
+    if coords.gdim == 3:
+        segments, theta, crossed = _chords_3d(pts, phi, cells, level, coords)
+        edges, sample_edges = _edges_3d(pts, crossed), _edges_3d(pts, sample)
+    else:
+        segments, crossed = _contour(zr, phi, cells, level)
+        edges, sample_edges, theta = _edges_2d(zr, crossed), _edges_2d(zr, sample), None
+    ranges = [(float(c.min()), float(c.max())) if len(c) else (math.inf, -math.inf) for c in zr.T]
+    return MembranePart(segments, edges, sample_edges, ranges[0], ranges[1], theta)
+
+
+def merge_parts(parts: Sequence[MembranePart]) -> MembranePart:
+    """One MembranePart of several (the ranks' parts of one field)."""
+    def cat(name):
+        return np.concatenate([getattr(p, name) for p in parts])
+    theta = cat("theta") if parts[0].theta is not None else None
+    return MembranePart(cat("segments"), cat("edges"), cat("sample"),
+                        (min(p.z_range[0] for p in parts), max(p.z_range[1] for p in parts)),
+                        (min(p.r_range[0] for p in parts), max(p.r_range[1] for p in parts)), theta)
+
+
+def axis_vertices(zr, phi, r_min: float, h: float):
+    """(z, phi) of the vertices on the axis: within h/2 of the smallest r of the whole mesh
+    (``r_min``).  ``zr``: (z, r) of the vertices (each vertex once over all parts)."""
+    on_axis = zr[:, 1] <= r_min + 0.5 * h
+    return zr[on_axis, 0], np.asarray(phi, dtype=float).ravel()[on_axis]
+
+
 def membrane_profile(points, phi, z_bins=None, cells=None, level: float = 0.0,
                      coords=AXISYMMETRIC) -> Profile:
     """Membrane profile r(z) from P1 nodal values.
@@ -120,30 +180,20 @@ def membrane_profile(points, phi, z_bins=None, cells=None, level: float = 0.0,
     z_bins: None (stations spaced by the median edge length of the triangles the contour
     crosses, i.e. the resolution at the membrane, over the z-range of the data), an int
     (number of stations over that range), or an array of station positions.
+    From a 3D field (tetrahedra): ``membrane_profile_3d``.
     """
     pts = np.asarray(points, dtype=float)
     if pts.ndim != 2 or pts.shape[1] < 2:
         raise ValueError("points must be (n, 2) or (n, 3)")
     if coords.gdim == 3:
         return membrane_profile_3d(pts, phi, cells, z_bins=z_bins, level=level, coords=coords)
-    pts = coords.profile_points(pts)
     phi = np.asarray(phi, dtype=float).ravel()
     if phi.shape[0] != pts.shape[0]:
         raise ValueError(f"{phi.shape[0]} phi values for {pts.shape[0]} points")
     if cells is None:
-        pts, phi, cells = _to_grid(pts, phi)
-    else:
-        cells = np.asarray(cells, dtype=np.intp).reshape(-1, 3)
-    segments, h = _contour(pts, phi, cells, level)
-    zs = _stations(z_bins, pts[:, 0].min(), pts[:, 0].max(), h)
-    if z_bins is None:  # a pinch narrower than the station spacing must still be seen
-        zs = np.union1d(zs, _axis_pinch_stations(pts, phi, h, level))
-    r = _outermost(segments, zs)
-    missing = r < 0
-    if missing.any():  # no contour in the column: all inside or all outside, ask the axis
-        inside = _axis_phi(pts, phi, zs[missing], h) < level
-        r[missing] = np.where(inside, pts[:, 1].max(), 0.0)
-    return Profile(z=zs, r=r, segments=segments)
+        grid, phi, cells = _to_grid(coords.profile_points(pts), phi)
+        pts, coords = grid, AXISYMMETRIC  # the grid is in (z, r) already
+    return _whole_field_profile(pts, phi, cells, z_bins, level, coords)
 
 
 def membrane_profile_3d(points, phi, cells, z_bins=None, level: float = 0.0, coords=None,
@@ -159,26 +209,52 @@ def membrane_profile_3d(points, phi, cells, z_bins=None, level: float = 0.0, coo
     rule), so r(z, sector) is that sector's meridional profile.  z_bins as for membrane_profile."""
     if cells is None:
         raise ValueError("a 3D profile needs the tetrahedra (cells)")
-    phi = np.asarray(phi, dtype=float).ravel()
-    cells = np.asarray(cells, dtype=np.intp).reshape(-1, 4)
+    return _whole_field_profile(points, phi, cells, z_bins, level, coords, sectors)
+
+
+def _whole_field_profile(points, phi, cells, z_bins, level, coords, sectors=None):
+    part = membrane_part(points, phi, cells, level, coords)
     zr = coords.profile_points(points)
+    axis = axis_vertices(zr, phi, part.r_range[0], part.h)
+    return profile_of_parts(part, axis, z_bins=z_bins, level=level, coords=coords, sectors=sectors)
+
+
+def profile_of_parts(part: MembranePart, axis, z_bins=None, level: float = 0.0,
+                     coords=AXISYMMETRIC, sectors=None) -> Profile:
+    """The profile of a whole field from its MembranePart (all parts merged) and its axis
+    vertices ``axis = (z, phi)`` (axis_vertices of each part, concatenated)."""
+    h = part.h
+    za, pa = (np.asarray(a, dtype=float) for a in axis)
+    order = np.lexsort((pa, za))  # by z (ties by phi): the same whatever order the parts came in
+    za, pa = za[order], pa[order]
+    zs = _stations(z_bins, part.z_range[0], part.z_range[1], h)
+    if z_bins is None:  # a pinch narrower than the station spacing must still be seen
+        zs = np.union1d(zs, _axis_pinch_stations(za, pa, level))
+    if coords.gdim == 3:
+        return _profile_3d(part, za, pa, zs, level, coords, sectors)
+    r = _outermost(part.segments, zs)
+    missing = r < 0
+    if missing.any():  # no contour in the column: all inside or all outside, ask the axis
+        inside = np.interp(zs[missing], za, pa) < level
+        r[missing] = np.where(inside, part.r_range[1], 0.0)
+    return Profile(z=zs, r=r, segments=part.segments)
+
+
+def _profile_3d(part, za, pa, zs, level, coords, sectors):
+    """r(z, sector) from the chords (membrane_profile_3d), averaged over the sectors."""
     quarter = getattr(coords, "symmetry", "full") == "quarter"
     sectors = sectors or (8 if quarter else 32)
     lo, width = (0.0, 0.5 * math.pi) if quarter else (-math.pi, 2.0 * math.pi)
-    chords, theta, h = _chords_3d(points, phi, cells, level, coords)
-    zs = _stations(z_bins, zr[:, 0].min(), zr[:, 0].max(), h)
-    if z_bins is None:
-        zs = np.union1d(zs, _axis_pinch_stations(zr, phi, h, level))
-    sector = np.clip(((theta - lo) / width * sectors).astype(np.intp), 0, sectors - 1)
+    sector = np.clip(((part.theta - lo) / width * sectors).astype(np.intp), 0, sectors - 1)
     r = np.empty((sectors, len(zs)))
     for k in range(sectors):
-        r[k] = _outermost(chords[sector == k], zs)
+        r[k] = _outermost(part.segments[sector == k], zs)
     missing = r < 0
     found = (~missing).sum(axis=0)
     if missing.any():  # a sector the chords miss (a station on the domain's end): the others' mean
         others = np.where(missing, 0.0, r).sum(axis=0) / np.maximum(found, 1)
-        inside = _axis_phi(zr, phi, zs, h) < level  # no crossing in any sector: ask the axis
-        column = np.where(found > 0, others, np.where(inside, zr[:, 1].max(), 0.0))
+        inside = np.interp(zs, za, pa) < level  # no crossing in any sector: ask the axis
+        column = np.where(found > 0, others, np.where(inside, part.r_range[1], 0.0))
         r = np.where(missing, column, r)
     mean = r.mean(axis=0)
     return Profile(z=zs, r=mean, segments=_polyline(zs, mean), spread=r.max(axis=0) - r.min(axis=0))
@@ -186,12 +262,12 @@ def membrane_profile_3d(points, phi, cells, z_bins=None, level: float = 0.0, coo
 
 def _chords_3d(points, phi, cells, level, coords):
     """The (z, r) chords between the level crossings of each crossed tetrahedron's edges, each
-    chord's azimuth (at its midpoint) and the median edge length of the crossed cells."""
+    chord's azimuth (at its midpoint) and the crossed cells."""
     pc = phi[cells]
     n_in = (pc < level).sum(axis=1)
     c = cells[(n_in > 0) & (n_in < 4)]
     if not len(c):
-        return np.zeros((0, 2, 2)), np.zeros(0), _median_edge(points, cells[:: max(1, len(cells) // 10000)])
+        return np.zeros((0, 2, 2)), np.zeros(0), c
     edges = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
     xs, ok = [], []
     for a, b in edges:
@@ -210,14 +286,19 @@ def _chords_3d(points, phi, cells, level, coords):
     mid = ends.mean(axis=1).T
     flat = ends.reshape(-1, 3).T
     chords = np.column_stack([coords.axial(flat), coords.radial(flat)]).reshape(-1, 2, 2)
-    return chords, coords.azimuth(mid), _median_edge(points, c)
+    return chords, coords.azimuth(mid), c
 
 
-def _median_edge(points, cells):
-    if not len(cells):
-        return 0.0
+def _edges_3d(points, cells):
+    """Lengths of the edges (0-1, 1-2, 2-3, 3-0) of each tetrahedron."""
     e = points[cells] - points[np.roll(cells, -1, axis=1)]
-    return float(np.median(np.linalg.norm(e, axis=-1)))
+    return np.linalg.norm(e, axis=-1).ravel()
+
+
+def _edges_2d(pts, cells):
+    """Lengths of the three edges of each triangle."""
+    e = pts[cells] - pts[np.roll(cells, -1, axis=1)]
+    return np.hypot(e[..., 0], e[..., 1]).ravel()
 
 
 def _polyline(z, r):
@@ -229,7 +310,7 @@ def _polyline(z, r):
 
 
 def _contour(pts, phi, cells, level):
-    """Marching triangles: (s, 2, 2) segments and the median edge length of crossed cells."""
+    """Marching triangles: (s, 2, 2) segments and the crossed cells."""
     pc = phi[cells]
     inside = pc < level
     n_in = inside.sum(axis=1)
@@ -242,11 +323,7 @@ def _contour(pts, phi, cells, level):
     xa, xb = pts[c], pts[c[:, nxt]]                  # (k, 3, 2) edge ends
     x = xa + t[..., None] * (xb - xa)
     rows, cols = np.nonzero(cross)
-    segments = x[rows, cols].reshape(-1, 2, 2)
-    sample = c if len(c) else cells[:: max(1, len(cells) // 10000)]
-    e = pts[sample] - pts[sample[:, nxt]]
-    h = float(np.median(np.hypot(e[..., 0], e[..., 1]))) if len(sample) else 0.0
-    return segments, h
+    return x[rows, cols].reshape(-1, 2, 2), c
 
 
 def _stations(z_bins, zmin, zmax, h):
@@ -282,22 +359,10 @@ def _outermost(segments, zs):
     return out
 
 
-def _axis_phi(pts, phi, zq, h):
-    """phi on the axis (vertices within h/2 of the smallest r) interpolated at zq."""
-    r = pts[:, 1]
-    on_axis = r <= r.min() + 0.5 * h
-    za, pa = pts[on_axis, 0], phi[on_axis]
-    order = np.argsort(za)
-    return np.interp(zq, za[order], pa[order])
-
-
-def _axis_pinch_stations(pts, phi, h, level):
+def _axis_pinch_stations(za, pa, level):
     """Middle of every interval where phi on the axis is outside between two inside parts
-    (a pinched neck), from the linear crossings of the axis vertices."""
-    r = pts[:, 1]
-    on_axis = r <= r.min() + 0.5 * h
-    order = np.argsort(pts[on_axis, 0])
-    za, pa = pts[on_axis, 0][order], phi[on_axis][order] - level
+    (a pinched neck), from the linear crossings of the axis vertices (za sorted)."""
+    pa = pa - level
     out = np.flatnonzero((pa[:-1] < 0) & (pa[1:] >= 0))       # inside -> outside, going +z
     back = np.flatnonzero((pa[:-1] >= 0) & (pa[1:] < 0))      # outside -> inside
     mids = []
