@@ -137,14 +137,16 @@ def membrane_part(points, phi, cells, level: float = 0.0, coords=AXISYMMETRIC,
     phi = np.asarray(phi, dtype=float).ravel()
     cells = np.asarray(cells, dtype=np.intp).reshape(-1, coords.gdim + 1)
     zr = coords.profile_points(pts) if len(pts) else np.zeros((0, 2))
-    stride = stride or max(1, len(cells) // 10000)
-    sample = cells[::stride]
     if coords.gdim == 3:
         segments, theta, crossed = _chords_3d(pts, phi, cells, level, coords)
-        edges, sample_edges = _edges_3d(pts, crossed), _edges_3d(pts, sample)
+        lengths, at = _edges_3d, pts
     else:
         segments, crossed = _contour(zr, phi, cells, level)
-        edges, sample_edges, theta = _edges_2d(zr, crossed), _edges_2d(zr, sample), None
+        theta, lengths, at = None, _edges_2d, zr
+    # the sample only where nothing is crossed (h of a field without a membrane): a part with
+    # the membrane sends none, so a rank sends O(membrane)
+    sample = cells[::stride or max(1, len(cells) // 10000)] if not len(crossed) else cells[:0]
+    edges, sample_edges = lengths(at, crossed), lengths(at, sample)
     ranges = [(float(c.min()), float(c.max())) if len(c) else (math.inf, -math.inf) for c in zr.T]
     return MembranePart(segments, edges, sample_edges, ranges[0], ranges[1], theta)
 

@@ -68,9 +68,35 @@ class FieldWriter:
                 f.write_function(fn, t, self.mesh_xpath)
 
 
+def local_phi(model):
+    """This rank's part of the P1 phi, no communication: (points (n, gdim) of its dofs, owned
+    then ghosts; phi there; its owned cells in that local numbering; how many dofs it owns)."""
+    V, dofs = model.sub_maps[0]
+    ncells = model.mesh.topology.index_map(model.mesh.topology.dim).size_local
+    return (dof_coordinates(model), model.u.x.array[dofs], compat.cell_dofs(V)[:ncells],
+            V.dofmap.index_map.size_local)
+
+
+def dof_coordinates(model):
+    """(n, gdim) coordinates of phi's local dofs, a ghost's exactly its owner's (dolfinx
+    tabulates a ghost from another cell, off by round-off): computed once per model."""
+    if getattr(model, "_dof_coordinates", None) is None:
+        V, _ = model.sub_maps[0]
+        x = V.tabulate_dof_coordinates()[:, :model.coords.gdim].copy()
+        owned = V.dofmap.index_map.size_local
+        column = fem.Function(V)
+        for k in range(x.shape[1]):  # the owner's value over the ghosts' (a forward scatter)
+            column.x.array[:owned] = x[:owned, k]
+            column.x.scatter_forward()
+            x[owned:, k] = column.x.array[owned:]
+        model._dof_coordinates = x
+    return model._dof_coordinates
+
+
 def gather_phi(model):
     """(points (n, gdim), phi (n,), cells) of the whole P1 phi on rank 0, in global dof
-    numbering (None elsewhere): what the shape analysis and the plots need."""
+    numbering (None elsewhere): what the end-of-run figure needs (O(N) on rank 0: the time
+    loop's pearl analysis gathers only the membrane, pearls.membrane_profile)."""
     gdim = model.coords.gdim
     V, dofs = model.sub_maps[0]
     im = V.dofmap.index_map

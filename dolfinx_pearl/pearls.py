@@ -1,11 +1,15 @@
 """Pearl analysis of a running simulation: every accepted step, on rank 0.
 
-The numerics live in analysis.py (numpy, serial); this module feeds it the gathered P1 field,
-keeps what the run reports (per-step pearl count and smallest neck for history.csv, the pearl
+The numerics live in analysis.py (numpy, serial); this module feeds it the membrane: each rank
+reduces its own cells to their piece of the phi = 0 contour (analysis.MembranePart) and its axis
+vertices, and only those -- O(membrane), not O(N) -- go to rank 0, which takes the profile of
+the whole field from them exactly as from the whole field (membrane_profile).  It keeps what the
+run reports (per-step pearl count and smallest neck for history.csv, the pearl
 list and the order of appearance for summary.json) and a few snapshots of the membrane contour
 for the strip figure.  A restart replays the stored frames up to its checkpoint first.
 """
 import numpy as np
+from mpi4py import MPI
 
 from . import analysis, fieldio, output
 
@@ -17,6 +21,25 @@ def membrane_spread(profile):
     return float(profile.spread[on].max()) if on.any() else 0.0
 
 
+def membrane_profile(model, level=0.0):
+    """The profile (analysis.Profile) of the model's phi on rank 0 (None elsewhere), from each
+    rank's own cells: what rank 0 receives is the membrane and the axis, never the field.
+    Collective."""
+    comm, coords = model.mesh.comm, model.coords
+    points, phi, cells, owned = fieldio.local_phi(model)
+    n_cells = comm.allreduce(len(cells), op=MPI.SUM)
+    part = analysis.membrane_part(points, phi, cells, level, coords, stride=max(1, n_cells // 10000))
+    parts = comm.gather(part, root=0)
+    whole = analysis.merge_parts(parts) if comm.rank == 0 else None
+    h, r_min = comm.bcast((whole.h, whole.r_range[0]) if whole else None, root=0)
+    zr = coords.profile_points(points[:owned])  # each vertex once: its owner's
+    axes = comm.gather(analysis.axis_vertices(zr, phi[:owned], r_min, h), root=0)
+    if comm.rank != 0:
+        return None
+    axis = tuple(np.concatenate([a[i] for a in axes]) for i in (0, 1))
+    return analysis.profile_of_parts(whole, axis, level=level, coords=coords)
+
+
 class PearlTracker:
     def __init__(self, model, t_end, snapshots=8):
         self.model = model
@@ -26,11 +49,11 @@ class PearlTracker:
         self.last_profile = None
 
     def __call__(self, t):
-        """Analyse the current state; the history columns (blank on ranks > 0)."""
-        points, phi, cells = fieldio.gather_phi(self.model)
-        if points is None:
+        """Analyse the current state; the history columns (blank on ranks > 0).  Collective."""
+        profile = membrane_profile(self.model)
+        if profile is None:
             return {}
-        return self._record(points, phi, cells, t)
+        return self._add(profile, analysis.find_pearls(profile, t=t), t)
 
     def replay(self, frames):
         """Record stored states (runio Frames, increasing t) as if analysed while running: a
@@ -41,6 +64,9 @@ class PearlTracker:
 
     def _record(self, points, phi, cells, t):
         profile, pa = analysis.analyse(points, phi, cells=cells, t=t, coords=self.model.coords)
+        return self._add(profile, pa, t)
+
+    def _add(self, profile, pa, t):
         self.history.append(pa)
         self.last_profile = profile
         due = False
