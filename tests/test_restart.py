@@ -169,6 +169,47 @@ def test_restart_on_other_rank_counts_and_sigterm_under_mpirun(reference, tmp_pa
     assert (out / "fields.xdmf").read_text().count("Grid[@Name='mesh_1']") == 2 * on_two_ranks
 
 
+def as_format_1(run):
+    """Rewrite a run's checkpoint in format 1 (one file, sorted by key, no parts folder): what
+    runs before issue 15 wrote."""
+    path = run / "checkpoint.h5"
+    with h5py.File(path, "r") as f:
+        order = np.argsort(f["vertex/key"][()])
+        arrays = {"vertex/key": f["vertex/key"][()][order], "vertex/xy": f["vertex/xy"][()][order]}
+        arrays.update({f"functions/{n}/{i}": f[f"functions/{n}/{i}"][()][order]
+                       for n in f["functions"] for i in f[f"functions/{n}"]})
+        groups = {g: (dict(f[g].attrs), {k: f[g][k][()] for k in f[g]}) for g in ("stepper", "run", "files")}
+        ranks = int(f.attrs["ranks"])
+    shutil.rmtree(run / "checkpoint.parts")
+    with h5py.File(path, "w") as f:
+        f.attrs["format_version"], f.attrs["ranks"] = 1, ranks
+        for name, values in arrays.items():
+            f[name] = values
+        for g, (attrs, datasets) in groups.items():
+            group = f.create_group(g)
+            group.attrs.update(attrs)
+            for k, v in datasets.items():
+                group[k] = v
+
+
+def test_restart_from_a_format_1_checkpoint_and_refusal_of_a_newer_one(reference, tmp_path):
+    """A checkpoint of the one-file format (before the ranks wrote their own parts) continues
+    exactly as today's; a format this version does not know is refused in one line."""
+    scene, ref = reference
+    out = tmp_path / "old"
+    cli("run", scene, "--out", out, *LONG, "--set", "time.max_steps=15")
+    newer = shutil.copytree(out, tmp_path / "newer")
+    as_format_1(out)
+    cli("run", "--restart", out, "--set", "time.max_steps=0")
+    assert summary(out)["status"] == "completed"
+    assert_same_history(out, ref)
+    with h5py.File(newer / "checkpoint.h5", "r+") as f:
+        f.attrs["format_version"] = 99
+    p = cli("run", "--restart", newer, check=False)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert "checkpoint format 99" in p.stderr
+
+
 def test_folder_in_use_is_refused(reference, tmp_path):
     scene, _ = reference
     out = tmp_path / "busy"
