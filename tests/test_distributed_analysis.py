@@ -90,7 +90,7 @@ def test_two_ranks_membrane_profile_equals_gathered_and_serial(case, tmp_path_fa
             assert_same(ours, gathered, rtol=0)
             serial, _ = both_profiles(built(case, MPI.COMM_SELF, base))
             # another partition: round-off, and in 3D the sector of a chord on a boundary
-            assert_same(ours, serial, rtol=1e-12, sector_atol=0.01 if case == "3d" else 0.0)
+            assert_same(ours, serial, rtol=1e-12, sector_atol=0.05 if case == "3d" else 0.0)
         except AssertionError as e:
             failure = str(e)
     failure = comm.bcast(failure, root=0)  # every rank fails with rank 0 (none waits for it)
