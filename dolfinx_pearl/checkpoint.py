@@ -30,9 +30,9 @@ was at the checkpoint whatever state a kill left the file in.
 
 Atomicity.  Each file is built in memory and written with plain file I/O; checkpoint.h5 goes
 to ``checkpoint.h5.tmp`` and is renamed, after every part is on disk: the file under the real
-name always names a complete generation of parts (a SIGKILL or a full disk mid-write leaves a
-.tmp and a generation it does not name, which are removed).  The older generations are removed
-once the new checkpoint.h5 is in place.
+name always names a complete generation of parts (a full disk mid-write leaves the last one:
+the failure removes the .tmp and the new generation; what a SIGKILL leaves, the next checkpoint
+removes).  The older generations are removed once the new checkpoint.h5 is in place.
 """
 import io
 import os
