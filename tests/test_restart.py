@@ -305,6 +305,12 @@ def test_analyze_after_a_restart_on_another_rank_count_reads_each_frame_on_its_m
     with h5py.File(run / "checkpoint.h5", "r") as f:
         xy, phi = f["vertex/xy"][()], f["functions/u/0"][()]
         assert f["stepper"].attrs["t"] == frame.t == float(TUBE_T2)
+        # written by both ranks, each its own vertices; the earlier generations removed
+        parts = f["parts/vertices"][()]
+        assert f.attrs["ranks"] == len(parts) == 2 and parts.min() > 0 and parts.sum() == len(xy)
+        assert len(np.unique(f["vertex/key"][()])) == len(xy)
+        generation = pathlib.PurePath(f.attrs["parts"]).name
+    assert [g.name for g in (run / "checkpoint.parts").iterdir()] == [generation]
     ours = {tuple(p): v for p, v in zip(np.round(frame.points, 9), frame.values)}
     np.testing.assert_allclose([ours[tuple(p)] for p in np.round(xy, 9)], phi, rtol=0, atol=1e-12)
 
