@@ -13,8 +13,9 @@ Pipeline, cheap enough to run every step (~10 ms for 1e5 vertices)::
 
 With dolfinx pass *matching* orderings: ``points = V.tabulate_dof_coordinates()``,
 ``cells = V.dofmap.list`` and ``phi = u.x.array`` for a P1 space ``V`` (the geometry dofmap
-is ordered differently from the function's dofs).  The analysis is serial: in parallel gather
-points/cells/phi to one rank, or run it on a rank's part only if that part holds the membrane.
+is ordered differently from the function's dofs).  The analysis is serial; in parallel each rank
+reduces its own cells to a ``MembranePart`` (and its owned ``axis_vertices``), and one rank
+takes the profile of them all (``merge_parts``, ``profile_of_parts``): pearls.membrane_profile.
 """
 from __future__ import annotations
 
