@@ -1,0 +1,118 @@
+"""The main job side by side: named solver / stepping configurations run alternately.
+
+    ./run.sh exec python results/speed/compare.py shipped telescope --rounds 2   # A B A B
+    ./run.sh exec python results/speed/compare.py --report                        # tables only
+
+Each run is the full default scene (`tip-pearling`, t_end = 3e6) under `mpirun -n 2`, one at a
+time, into results/speed/runs/<config>-<round>/ (not committed).  Every finished run appends
+one row to runs.csv (wall time, load average, steps, rejections, Newton iterations, Jacobian
+builds = LU factorisations, the time split, final energy, pearls, necks); --report writes
+compare.md: each configuration against the shipped defaults of the same round.  Acceptance:
+the same number of pearls and the final energy within 1e-3 relative of the shipped run.
+"""
+import argparse
+import csv
+import json
+import os
+import pathlib
+import time
+
+from dolfinx_pearl import study
+
+HERE = pathlib.Path(__file__).resolve().parent
+RUNS = HERE / "runs"
+CSV = HERE / "runs.csv"
+
+# LU of the whole system gathered on one rank (PCTELESCOPE): bit-for-bit parallel runs
+TELESCOPE = ["-pc_type", "telescope", "-pc_telescope_reduction_factor", "2",
+             "-telescope_ksp_type", "preonly", "-telescope_pc_type", "lu",
+             "-telescope_pc_factor_mat_solver_type", "mumps", "-telescope_mat_mumps_icntl_14", "200"]
+METIS_TELESCOPE = ["-telescope_mat_mumps_icntl_7", "5"]
+
+# name -> (scene --set items, further CLI options)
+CONFIGS = {
+    "shipped": ([], []),
+    "telescope": ([], TELESCOPE),
+    "telescope-metis": ([], TELESCOPE + METIS_TELESCOPE),
+}
+
+COLUMNS = ["config", "round", "status", "wall_process_s", "wall_s", "load_before", "load_after",
+           "steps", "rejected", "newton_its", "factorisations", "lu_numeric_s", "solve_s",
+           "residual_s", "jacobian_s", "energy_final", "n_pearls", "pearl_radii", "neck_radii",
+           "keys", "options"]
+
+
+def row_of(name, rnd, done, load_before):
+    s = done.summary or {}
+    timing = (s.get("timing") or {}).get("seconds", {})
+    return dict(config=name, round=rnd, status=s.get("status", f"exit {done.returncode}"),
+                wall_process_s=round(done.wall_process_s, 1), wall_s=round(s.get("wall_s", 0.0), 1),
+                load_before=load_before, load_after=round(os.getloadavg()[0], 2),
+                steps=s.get("steps"), rejected=s.get("rejected_steps"), newton_its=s.get("newton_its_total"),
+                factorisations=s.get("jacobian_assemblies"),
+                lu_numeric_s=round(timing.get("lu_numeric", 0.0), 1),
+                solve_s=round(timing.get("triangular_solves", 0.0), 1),
+                residual_s=round(timing.get("residual_assembly", 0.0), 1),
+                jacobian_s=round(timing.get("jacobian_assembly", 0.0), 1),
+                energy_final=s.get("energy_helfrich"), n_pearls=s.get("n_pearls"),
+                pearl_radii=" ".join(f"{r:.3f}" for _, r in s.get("pearls", [])),
+                neck_radii=" ".join(f"{r:.3f}" for _, r in s.get("necks", [])),
+                keys=" ".join(CONFIGS[name][0]), options=" ".join(CONFIGS[name][1]))
+
+
+def append(row):
+    new = not CSV.exists()
+    with open(CSV, "a", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        if new:
+            w.writeheader()
+        w.writerow(row)
+
+
+def run_rounds(names, rounds, first_round):
+    for rnd in range(first_round, first_round + rounds):
+        for name in names:  # alternately: A B, A B, ...
+            sets, options = CONFIGS[name]
+            run = study.Run(f"{name}-{rnd}", "tip-pearling", ["output.progress=false"] + list(sets),
+                            RUNS / f"{name}-{rnd}", ranks=2, options=tuple(options))
+            load = round(os.getloadavg()[0], 2)
+            done = study.execute(run, capture=True, ok=None)
+            append(row_of(name, rnd, done, load))
+            print(json.dumps(row_of(name, rnd, done, load)), flush=True)
+
+
+def report():
+    rows = list(csv.DictReader(open(CSV)))
+    shipped = {r["round"]: r for r in rows if r["config"] == "shipped"}
+    head = ["config", "round", "wall (s)", "× vs shipped", "load", "steps", "rejected", "Newton its",
+            "LU", "LU numeric (s)", "final E", "ΔE/E", "pearls", "radii", "necks"]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        ref = shipped.get(r["round"])
+        ok = r["status"] == "completed" and ref is not None and ref["status"] == "completed"
+        ratio = f"{float(ref['wall_s']) / float(r['wall_s']):.2f}" if ok else "—"
+        de = (f"{(float(r['energy_final']) - float(ref['energy_final'])) / float(ref['energy_final']):+.1e}"
+              if ok else "—")
+        out.append("| " + " | ".join([r["config"], r["round"], r["wall_s"], ratio,
+                                       f"{r['load_before']}→{r['load_after']}", r["steps"], r["rejected"],
+                                       r["newton_its"], r["factorisations"], r["lu_numeric_s"],
+                                       f"{float(r['energy_final']):.6g}" if r["energy_final"] else "—", de,
+                                       r["n_pearls"], r["pearl_radii"], r["neck_radii"]]) + " |")
+    (HERE / "compare.md").write_text("\n".join(out) + "\n")
+    print("\n".join(out))
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("configs", nargs="*", choices=sorted(CONFIGS), help="in the order run in each round")
+    ap.add_argument("--rounds", type=int, default=1)
+    ap.add_argument("--first-round", type=int, default=1, help="label of the first round (continuing)")
+    ap.add_argument("--report", action="store_true")
+    a = ap.parse_args()
+    if a.configs:
+        run_rounds(a.configs, a.rounds, a.first_round)
+    report()
+
+
+if __name__ == "__main__":
+    main()
