@@ -13,6 +13,7 @@ Two problem types share one SNES driver:
 Each NewtonSolver has its own PETSc options prefix (petsc_check.SolverOptions); its inner
 solvers (the bordered problem's KSP on J, the block preconditioner's AMG) live under it too.
 """
+import math
 import time
 
 import numpy as np
@@ -422,6 +423,9 @@ class TimeStepper:
             return self.dt
         # (Newton iteration counts do not enter: with a reused Jacobian they measure its age,
         # not the difficulty of the step; a failing Newton shows as a rejection.)
+        if tp.dt_levels:  # one level up when the error allows a whole level, else stay
+            up = not clipped and timeint.level_up(error, tp.tol, self.order, tp.dt_levels)
+            return self.level_below(dt * tp.dt_levels) if up else self.dt
         factor = timeint.step_factor(error, tp.tol, self.order)
         # Hysteresis: an accepted step is within tol, so dt stays unless it may grow by at least
         # time.grow.  dt (and with it the Jacobian, see reuse.py) then stays fixed for stretches.
@@ -429,6 +433,13 @@ class TimeStepper:
             return self.dt
         new = factor * dt if not clipped else min(self.dt, factor * dt)
         return min(max(new, tp.dt_min), tp.dt_max)
+
+    def level_below(self, dt):
+        """The largest level time.dt x dt_levels^k <= dt (and <= dt_max): with few distinct dt,
+        a Jacobian kept while dt is unchanged (solver.jacobian_reuse = "dt") serves many steps."""
+        tp = self.tp
+        k = math.floor(math.log(min(dt, tp.dt_max) / tp.dt) / math.log(tp.dt_levels) + 1e-9)
+        return tp.dt * tp.dt_levels ** k
 
     def predict(self, dt):
         """Newton's initial guess: the state extrapolated from the accepted past states (linear for
@@ -459,7 +470,7 @@ class TimeStepper:
         self.model.u.x.array[:] = self.model.u_n.x.array
         self.restore_multiplier()
         self.solver.reuse.invalidate()
-        self.dt = dt * factor
+        self.dt = self.level_below(dt * factor) if self.tp.dt_levels else dt * factor
         if on_progress:
             on_progress(f"step {self.step + 1} rejected at dt={dt:.3g} ({why}); retry with "
                         f"dt={self.dt:.3g}")

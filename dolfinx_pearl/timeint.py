@@ -77,3 +77,8 @@ def step_factor(error, tol, order):
     if error <= 0.0 or not math.isfinite(error):
         return FACTOR_MAX if error == 0.0 else FACTOR_MIN
     return min(FACTOR_MAX, max(FACTOR_MIN, SAFETY * (tol / error) ** (1.0 / (order + 1))))
+
+
+def level_up(error, tol, order, level):
+    """True if dt x level would still meet tol: the controller's factor (unclipped) >= level."""
+    return error * level ** (order + 1) <= tol * SAFETY ** (order + 1)

@@ -13,7 +13,7 @@ from dolfinx_pearl.simulation import Simulation
 T_END = 50.0  # the perturbed tube relaxes: phi changes by ~0.4 over [0, T_END]
 
 
-def tiny_tube(scheme, adaptive="fixed", **time):
+def tiny_tube(scheme, adaptive="fixed", solver=None, **time):
     """An open tube segment with a two-mode radius perturbation on a structured mesh (~900 dofs)."""
     data = {"geometry": dict(shape="tube", radius=3.0, length=12.0, cap=False, domain_length=12.0,
                              domain_radius=7.0),
@@ -21,7 +21,7 @@ def tiny_tube(scheme, adaptive="fixed", **time):
             "initial": dict(perturbation=0.15, modes=2, seed=3),
             "time": dict(dict(t_end=T_END, dt=1.0, dt_min=1e-9, dt_max=1e6), scheme=scheme,
                          adaptive=adaptive, **time),
-            "output": dict(progress=False)}
+            "solver": solver or {}, "output": dict(progress=False)}
     sim = Simulation.from_scene(scenes.resolve(data), MPI.COMM_SELF)
     sim.compute_initial_state()
     return sim
@@ -89,6 +89,27 @@ def test_error_control_meets_tolerance_and_saves_steps(scheme):
     err = np.max(np.abs(phi - model.u.x.array[dofs]))
     assert err < 3 * stepper.error_total, (err, stepper.error_total)
     assert stepper.step < 50  # fewer steps than fixed dt = 1 would need
+
+
+def test_dt_levels_keep_few_distinct_steps_and_reuse_the_factor():
+    # time.dt_levels = 2: every dt is 0.25 x 2^k (the last one may be clipped to t_end), so
+    # with jacobian_reuse = dt one factor serves the steps of a level
+    sim = tiny_tube("be", adaptive="error", tol=1e-3, dt=0.25, dt_levels=2.0, energy_guard=False,
+                    solver=dict(jacobian_reuse="dt"))
+    model = sim.model
+    u0 = model.u.x.array.copy()
+    steps = []
+    stepper = sim.start_stepping(None)
+    for f in [model.u, model.u_n] + model.u_old:
+        f.x.array[:] = u0
+    stepper.run(steps.append)
+    dts = [s["dt"] for s in steps[:-1]]
+    levels = np.log2(np.array(dts) / 0.25)
+    assert np.allclose(levels, np.round(levels), atol=1e-9), dts
+    assert max(dts) >= 4.0 and stepper.t == pytest.approx(T_END)
+    assert len(steps) < 60  # as few as the continuous controller's 47, within a level's slack
+    assert max(s["error_estimate"] for s in steps if s["error_estimate"] != "") <= 1e-3
+    assert stepper.solver.reuse.assemblies < len(steps) / 2  # factors kept across steps
 
 
 def test_bdf2_coefficients_and_milne_constants():
