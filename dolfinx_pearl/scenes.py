@@ -443,6 +443,8 @@ def _check_pde(p):
         raise SceneError(f"time.dt={t.dt:g} must lie in [dt_min={t.dt_min:g}, dt_max={t.dt_max:g}]")
     if t.grow_below_its >= t.shrink_above_its:
         raise SceneError("time.grow_below_its must be < time.shrink_above_its")
+    if t.dt_levels and t.adaptive != "error":
+        raise SceneError("time.dt_levels needs time.adaptive=error")
     outside = [v for v in t.output_times if not 0.0 <= v <= t.t_end]
     if outside:
         raise SceneError(f"time.output_times must lie in [0, time.t_end={t.t_end:g}], got "

@@ -102,6 +102,8 @@ CASES = [
     ("dt-above-dt-max", ["run", S, "--set", "time.dt=10", "--set", "time.dt_max=5"]),
     ("grow-below-1", ["run", S, "--set", "time.grow=0.5"]),
     ("shrink-1", ["run", S, "--set", "time.shrink=1"]),
+    ("dt-levels-1", ["run", S, "--set", "time.dt_levels=1"]),
+    ("dt-levels-without-error-control", ["run", S, "--set", "time.dt_levels=2"]),
     ("grow-its-above-shrink-its", ["run", S, "--set", "time.grow_below_its=9"]),
     ("reuse-contraction-1", ["run", S, "--set", "solver.reuse_contraction=1"]),
     ("reuse-dt-ratio-below-1", ["run", S, "--set", "solver.reuse_dt_ratio=0.5"]),
