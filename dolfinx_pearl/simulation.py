@@ -96,9 +96,12 @@ def relax_profile(model, solver, p, log, stop=None):
     duration = p.initial.relax * tau
     if duration <= 0:
         return
-    # backward Euler with Newton-count steps: only the end state matters, not its time accuracy
+    # backward Euler with Newton-count steps: only the end state matters, not its time accuracy.
+    # A run on dt levels relaxes on levels too: Newton counts of a reused J measure its age
+    levels = p.time.adaptive == "error" and p.time.dt_levels
     tp = dataclasses.replace(p.time, t_end=duration, dt=0.01 * tau, dt_min=1e-4 * tau, dt_max=tau,
-                             output_times=(), max_steps=0, scheme="be", adaptive="newton")
+                             output_times=(), max_steps=0, scheme="be",
+                             adaptive="error" if levels else "newton")
     relaxer = S.TimeStepper(model, solver, tp, area_target=model.assemble(model.area_form))
     if stop is not None:  # a guard.StopFlag: a signal ends the relaxation at a step boundary
         stop.watch(relaxer)

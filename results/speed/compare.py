@@ -29,11 +29,16 @@ TELESCOPE = ["-pc_type", "telescope", "-pc_telescope_reduction_factor", "2",
              "-telescope_pc_factor_mat_solver_type", "mumps", "-telescope_mat_mumps_icntl_14", "200"]
 METIS_TELESCOPE = ["-telescope_mat_mumps_icntl_7", "5"]
 
+LEVELS = ['time.adaptive="error"', "time.dt_levels=2", 'solver.jacobian_reuse="dt"']
+
 # name -> (scene --set items, further CLI options)
 CONFIGS = {
     "shipped": ([], []),
     "telescope": ([], TELESCOPE),
     "telescope-metis": ([], TELESCOPE + METIS_TELESCOPE),
+    # BE, dt on levels 2^k by the local error estimate, the factor kept while dt is unchanged
+    "levels": (LEVELS, []),
+    "levels-telescope": (LEVELS, TELESCOPE),
 }
 
 COLUMNS = ["config", "round", "status", "wall_process_s", "wall_s", "load_before", "load_after",
