@@ -39,6 +39,9 @@ CONFIGS = {
     # BE, dt on levels 2^k by the local error estimate, the factor kept while dt is unchanged
     "levels": (LEVELS, []),
     "levels-telescope": (LEVELS, TELESCOPE),
+    # as levels, a reused factor kept until the residual falls by less than 2x per iteration
+    "levels-c05": (LEVELS + ["solver.reuse_contraction=0.5"], []),
+    "levels-c05-telescope": (LEVELS + ["solver.reuse_contraction=0.5"], TELESCOPE),
 }
 
 COLUMNS = ["config", "round", "status", "wall_process_s", "wall_s", "load_before", "load_after",
@@ -86,11 +89,25 @@ def run_rounds(names, rounds, first_round):
             print(json.dumps(row_of(name, rnd, done, load)), flush=True)
 
 
+def floor_s(run_dir):
+    """steps x (one residual + one triangular solve) at this run's measured cost per call."""
+    s = study.read_summary(run_dir) or {}
+    t = s.get("timing") or {}
+    sec, calls = t.get("seconds", {}), t.get("calls", {})
+    if not calls.get("residual_assembly") or not calls.get("triangular_solves"):
+        return None
+    per = sec["residual_assembly"] / calls["residual_assembly"] + sec["triangular_solves"] / calls["triangular_solves"]
+    return s["steps"] * per
+
+
 def report():
     rows = list(csv.DictReader(open(CSV)))
+    for r in rows:
+        f = floor_s(RUNS / f"{r['config']}-{r['round']}")
+        r["floor_s"] = "" if f is None else f"{f:.1f}"
     shipped = {r["round"]: r for r in rows if r["config"] == "shipped"}
     head = ["config", "round", "wall (s)", "× vs shipped", "load", "steps", "rejected", "Newton its",
-            "LU", "LU numeric (s)", "final E", "ΔE/E", "pearls", "radii", "necks"]
+            "LU", "LU numeric (s)", "floor (s)", "final E", "ΔE/E", "pearls", "radii", "necks"]
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         ref = shipped.get(r["round"])
@@ -100,10 +117,11 @@ def report():
               if ok else "—")
         out.append("| " + " | ".join([r["config"], r["round"], r["wall_s"], ratio,
                                        f"{r['load_before']}→{r['load_after']}", r["steps"], r["rejected"],
-                                       r["newton_its"], r["factorisations"], r["lu_numeric_s"],
+                                       r["newton_its"], r["factorisations"], r["lu_numeric_s"], r["floor_s"],
                                        f"{float(r['energy_final']):.6g}" if r["energy_final"] else "—", de,
                                        r["n_pearls"], r["pearl_radii"], r["neck_radii"]]) + " |")
     (HERE / "compare.md").write_text("\n".join(out) + "\n")
+    study.write_csv(HERE / "compare.csv", rows)
     print("\n".join(out))
 
 
