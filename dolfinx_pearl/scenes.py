@@ -155,7 +155,7 @@ PDE_SCHEMA = {
         "energy_guard": Key(True, bool, doc="reject (and halve) a step whose energy rises (not with area_constraint=local)"),
         "tol": Key(3e-2, float, pos, "adaptive=error: local error tolerance (max norm of phi per step)"),
         "dt_levels": Key(0.0, float, (lambda v: v == 0 or v > 1, "must be 0 or > 1"),
-                         "adaptive=error: dt moves on the levels dt x L^k, one level up at a time "
+                         "adaptive=error: dt moves on the levels dt_max / L^k, one level up at a time "
                          "(0: continuously); with jacobian_reuse = dt a factor serves many steps"),
         "max_steps": Key(0, int, nonneg, "stop after this many steps (0: no limit)"),
     },

@@ -435,11 +435,12 @@ class TimeStepper:
         return min(max(new, tp.dt_min), tp.dt_max)
 
     def level_below(self, dt):
-        """The largest level time.dt x dt_levels^k <= dt (and <= dt_max): with few distinct dt,
-        a Jacobian kept while dt is unchanged (solver.jacobian_reuse = "dt") serves many steps."""
+        """The largest level dt_max / dt_levels^k <= dt: with few distinct dt, a Jacobian kept
+        while dt is unchanged (solver.jacobian_reuse = "dt") serves many steps.  dt_max is a
+        level: a run's late steps, where the shape settles, go at dt_max."""
         tp = self.tp
-        k = math.floor(math.log(min(dt, tp.dt_max) / tp.dt) / math.log(tp.dt_levels) + 1e-9)
-        return tp.dt * tp.dt_levels ** k
+        k = math.ceil(math.log(tp.dt_max / min(dt, tp.dt_max)) / math.log(tp.dt_levels) - 1e-9)
+        return tp.dt_max / tp.dt_levels ** k
 
     def predict(self, dt):
         """Newton's initial guess: the state extrapolated from the accepted past states (linear for

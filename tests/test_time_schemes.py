@@ -92,10 +92,10 @@ def test_error_control_meets_tolerance_and_saves_steps(scheme):
 
 
 def test_dt_levels_keep_few_distinct_steps_and_reuse_the_factor():
-    # time.dt_levels = 2: every dt is 0.25 x 2^k (the last one may be clipped to t_end), so
-    # with jacobian_reuse = dt one factor serves the steps of a level
-    sim = tiny_tube("be", adaptive="error", tol=1e-3, dt=0.25, dt_levels=2.0, energy_guard=False,
-                    solver=dict(jacobian_reuse="dt"))
+    # time.dt_levels = 2: every dt after the first is dt_max / 2^k (the last one may be clipped
+    # to t_end), so with jacobian_reuse = dt one factor serves the steps of a level
+    sim = tiny_tube("be", adaptive="error", tol=1e-3, dt=0.25, dt_max=64.0, dt_levels=2.0,
+                    energy_guard=False, solver=dict(jacobian_reuse="dt"))
     model = sim.model
     u0 = model.u.x.array.copy()
     steps = []
@@ -103,8 +103,8 @@ def test_dt_levels_keep_few_distinct_steps_and_reuse_the_factor():
     for f in [model.u, model.u_n] + model.u_old:
         f.x.array[:] = u0
     stepper.run(steps.append)
-    dts = [s["dt"] for s in steps[:-1]]
-    levels = np.log2(np.array(dts) / 0.25)
+    dts = [s["dt"] for s in steps[1:-1]]
+    levels = np.log2(np.array(dts) / 64.0)
     assert np.allclose(levels, np.round(levels), atol=1e-9), dts
     assert max(dts) >= 4.0 and stepper.t == pytest.approx(T_END)
     assert len(steps) < 60  # as few as the continuous controller's 47, within a level's slack
