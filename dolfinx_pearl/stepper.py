@@ -423,9 +423,8 @@ class TimeStepper:
             return self.dt
         # (Newton iteration counts do not enter: with a reused Jacobian they measure its age,
         # not the difficulty of the step; a failing Newton shows as a rejection.)
-        if tp.dt_levels:  # one level up when the error allows a whole level, else stay
-            up = not clipped and timeint.level_up(error, tp.tol, self.order, tp.dt_levels)
-            return self.level_below(dt * tp.dt_levels) if up else self.dt
+        if tp.dt_levels:
+            return self.next_level(dt, clipped, error)
         factor = timeint.step_factor(error, tp.tol, self.order)
         # Hysteresis: an accepted step is within tol, so dt stays unless it may grow by at least
         # time.grow.  dt (and with it the Jacobian, see reuse.py) then stays fixed for stretches.
@@ -433,6 +432,19 @@ class TimeStepper:
             return self.dt
         new = factor * dt if not clipped else min(self.dt, factor * dt)
         return min(max(new, tp.dt_min), tp.dt_max)
+
+    def next_level(self, dt, clipped, error):
+        """One level up when the error allows a whole level; one down when it is above what the
+        controller aims at (the next step would likely be rejected, and a rejection costs a
+        solve and several factorisations, a level change one); else stay."""
+        tp = self.tp
+        if clipped:
+            return self.dt
+        if timeint.level_up(error, tp.tol, self.order, tp.dt_levels):
+            return self.level_below(dt * tp.dt_levels)
+        if timeint.step_factor(error, tp.tol, self.order) < 1.0:
+            return max(self.level_below(dt / tp.dt_levels), self.level_below(tp.dt_min * tp.dt_levels))
+        return self.dt
 
     def level_below(self, dt):
         """The largest level dt_max / dt_levels^k <= dt: with few distinct dt, a Jacobian kept
