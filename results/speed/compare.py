@@ -100,6 +100,38 @@ def floor_s(run_dir):
     return s["steps"] * per
 
 
+TIMES = (1e4, 1e5, 5e5, 1e6, 2e6, 3e6)
+
+
+def energy_at(run_dir, times=TIMES):
+    """The run's Helfrich energy interpolated (linearly in t) at ``times``, from history.csv."""
+    try:
+        rows = list(csv.DictReader(open(run_dir / "history.csv")))
+    except OSError:
+        return None
+    t = [float(r["t"]) for r in rows]
+    e = [float(r["energy_helfrich"]) for r in rows]
+    out = []
+    for x in times:
+        k = next((i for i, ti in enumerate(t) if ti >= x * (1 - 1e-12)), None)
+        out.append(None if k is None or k == 0 else e[k - 1] + (e[k] - e[k - 1]) * (x - t[k - 1]) / (t[k] - t[k - 1]))
+    return out
+
+
+def energy_table(rows):
+    """E(t) of every run relative to the shipped run of its round, at TIMES."""
+    head = ["config", "round"] + [f"t = {x:.0e}" for x in TIMES]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        ref = energy_at(RUNS / f"shipped-{r['round']}")
+        e = energy_at(RUNS / f"{r['config']}-{r['round']}")
+        if ref is None or e is None:
+            continue
+        cells = [f"{(a - b) / b:+.1e}" if a is not None and b is not None else "—" for a, b in zip(e, ref)]
+        out.append("| " + " | ".join([r["config"], r["round"]] + cells) + " |")
+    return out
+
+
 def report():
     rows = list(csv.DictReader(open(CSV)))
     for r in rows:
@@ -120,6 +152,8 @@ def report():
                                        r["newton_its"], r["factorisations"], r["lu_numeric_s"], r["floor_s"],
                                        f"{float(r['energy_final']):.6g}" if r["energy_final"] else "—", de,
                                        r["n_pearls"], r["pearl_radii"], r["neck_radii"]]) + " |")
+    out += ["", "Energy relative to the shipped run of the same round, (E - E_shipped) / E_shipped:", ""]
+    out += energy_table(rows)
     (HERE / "compare.md").write_text("\n".join(out) + "\n")
     study.write_csv(HERE / "compare.csv", rows)
     print("\n".join(out))
@@ -127,11 +161,14 @@ def report():
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("configs", nargs="*", choices=sorted(CONFIGS), help="in the order run in each round")
+    ap.add_argument("configs", nargs="*", help=f"in the order run in each round: {', '.join(CONFIGS)}")
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--first-round", type=int, default=1, help="label of the first round (continuing)")
     ap.add_argument("--report", action="store_true")
     a = ap.parse_args()
+    unknown = [c for c in a.configs if c not in CONFIGS]
+    if unknown:
+        ap.error(f"unknown configuration(s): {' '.join(unknown)}")
     if a.configs:
         run_rounds(a.configs, a.rounds, a.first_round)
     report()
