@@ -39,6 +39,9 @@ CONFIGS = {
     # BE, dt on levels 2^k by the local error estimate, the factor kept while dt is unchanged
     "levels": (LEVELS, []),
     "levels-telescope": (LEVELS, TELESCOPE),
+    # as levels at the error level of the shipped run's pearling phase (its estimate afterwards,
+    # implied_error.py: median 1.2e-2, 90th percentile 4.9e-2)
+    "levels-tol6e-2": (LEVELS + ["time.tol=6e-2"], []),
     # as levels, a reused factor kept until the residual falls by less than 2x per iteration
     "levels-c05": (LEVELS + ["solver.reuse_contraction=0.5"], []),
     "levels-c05-telescope": (LEVELS + ["solver.reuse_contraction=0.5"], TELESCOPE),
