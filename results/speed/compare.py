@@ -38,6 +38,8 @@ CONFIGS = {
     "telescope-metis": ([], TELESCOPE + METIS_TELESCOPE),
     # BE, dt on levels 2^k by the local error estimate, the factor kept while dt is unchanged
     "levels": (LEVELS, []),
+    # round 1's levels: the code before a step accepted above the aim moved a level down (before 579982f)
+    "levels-v1": (LEVELS, []),
     "levels-telescope": (LEVELS, TELESCOPE),
     # as levels at the error level of the shipped run's pearling phase (its estimate afterwards,
     # implied_error.py: median 1.2e-2, 90th percentile 4.9e-2)
