@@ -137,14 +137,32 @@ def energy_table(rows):
     return out
 
 
+PRICED = ("lu_numeric", "triangular_solves", "residual_assembly", "jacobian_assembly")
+
+
+def priced_s(run_dir, ref_dir):
+    """The run's solver work at the reference run's cost per call (factorisation, triangular
+    solve, residual, Jacobian): the wall time it would have taken under the reference's load."""
+    s, ref = study.read_summary(run_dir) or {}, study.read_summary(ref_dir) or {}
+    t, tr = s.get("timing") or {}, ref.get("timing") or {}
+    if not t or not tr:
+        return None
+    unit = {k: tr["seconds"][k] / max(tr["calls"][k], 1) for k in PRICED}
+    return sum(t["calls"][k] * unit[k] for k in PRICED)
+
+
 def report():
     rows = list(csv.DictReader(open(CSV)))
     for r in rows:
         f = floor_s(RUNS / f"{r['config']}-{r['round']}")
         r["floor_s"] = "" if f is None else f"{f:.1f}"
+        ref = RUNS / f"shipped-{r['round']}"
+        p, p0 = priced_s(RUNS / f"{r['config']}-{r['round']}", ref), priced_s(ref, ref)
+        r["priced_s"] = "" if p is None else f"{p:.1f}"
+        r["priced_ratio"] = "" if p is None else f"{p0 / p:.2f}"
     shipped = {r["round"]: r for r in rows if r["config"] == "shipped"}
     head = ["config", "round", "wall (s)", "× vs shipped", "load", "steps", "rejected", "Newton its",
-            "LU", "LU numeric (s)", "floor (s)", "final E", "ΔE/E", "pearls", "radii", "necks"]
+            "LU", "LU numeric (s)", "floor (s)", "at shipped's prices (s)", "× at equal prices", "final E", "ΔE/E", "pearls", "radii", "necks"]
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         ref = shipped.get(r["round"])
@@ -154,7 +172,7 @@ def report():
               if ok else "—")
         out.append("| " + " | ".join([r["config"], r["round"], r["wall_s"], ratio,
                                        f"{r['load_before']}→{r['load_after']}", r["steps"], r["rejected"],
-                                       r["newton_its"], r["factorisations"], r["lu_numeric_s"], r["floor_s"],
+                                       r["newton_its"], r["factorisations"], r["lu_numeric_s"], r["floor_s"], r["priced_s"], r["priced_ratio"],
                                        f"{float(r['energy_final']):.6g}" if r["energy_final"] else "—", de,
                                        r["n_pearls"], r["pearl_radii"], r["neck_radii"]]) + " |")
     out += ["", "Energy relative to the shipped run of the same round, (E - E_shipped) / E_shipped:", ""]
