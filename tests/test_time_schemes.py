@@ -96,12 +96,8 @@ def test_dt_levels_keep_few_distinct_steps_and_reuse_the_factor():
     # to t_end), so with jacobian_reuse = dt one factor serves the steps of a level
     sim = tiny_tube("be", adaptive="error", tol=1e-3, dt=0.25, dt_max=64.0, dt_levels=2.0,
                     energy_guard=False, solver=dict(jacobian_reuse="dt"))
-    model = sim.model
-    u0 = model.u.x.array.copy()
     steps = []
     stepper = sim.start_stepping(None)
-    for f in [model.u, model.u_n] + model.u_old:
-        f.x.array[:] = u0
     stepper.run(steps.append)
     dts = [s["dt"] for s in steps[1:-1]]
     levels = np.log2(np.array(dts) / 64.0)
