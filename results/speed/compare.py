@@ -128,7 +128,7 @@ def energy_table(rows):
     head = ["config", "round"] + [f"t = {x:.0e}" for x in TIMES]
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        ref = energy_at(RUNS / f"shipped-{r['round']}")
+        ref = energy_at(RUNS / f"shipped-{r['ref_round']}")
         e = energy_at(RUNS / f"{r['config']}-{r['round']}")
         if ref is None or e is None:
             continue
@@ -156,18 +156,27 @@ def report():
     for r in rows:
         f = floor_s(RUNS / f"{r['config']}-{r['round']}")
         r["floor_s"] = "" if f is None else f"{f:.1f}"
-        ref = RUNS / f"shipped-{r['round']}"
-        p, p0 = priced_s(RUNS / f"{r['config']}-{r['round']}", ref), priced_s(ref, ref)
-        r["priced_s"] = "" if p is None else f"{p:.1f}"
-        r["priced_ratio"] = "" if p is None else f"{p0 / p:.2f}"
-    shipped = {r["round"]: r for r in rows if r["config"] == "shipped"}
+        # prices: the shipped run of the same round (complete or not: its cost per call);
+        # counts of the reference: a completed shipped run (they are the same every run)
+        prices = RUNS / f"shipped-{r['round']}"
+        done = [x for x in rows if x["config"] == "shipped" and x["status"] == "completed"]
+        p = priced_s(RUNS / f"{r['config']}-{r['round']}", prices)
+        p0 = priced_s(RUNS / f"shipped-{done[0]['round']}", prices) if done else None
+        ok = p is not None and p0 is not None and r["status"] == "completed"
+        r["priced_s"] = f"{p:.1f}" if ok else ""
+        r["priced_ratio"] = f"{p0 / p:.2f}" if ok else ""
+    # each run against the completed shipped run of its round, else against the first completed one
+    complete = [r for r in rows if r["config"] == "shipped" and r["status"] == "completed"]
+    shipped = {r["round"]: r for r in complete}
+    for r in rows:
+        r["ref_round"] = r["round"] if r["round"] in shipped else (complete[0]["round"] if complete else None)
     head = ["config", "round", "wall (s)", "× vs shipped", "load", "steps", "rejected", "Newton its",
             "LU", "LU numeric (s)", "floor (s)", "at shipped's prices (s)", "× at equal prices", "final E", "ΔE/E", "pearls", "radii", "necks"]
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        ref = shipped.get(r["round"])
-        ok = r["status"] == "completed" and ref is not None and ref["status"] == "completed"
-        ratio = f"{float(ref['wall_s']) / float(r['wall_s']):.2f}" if ok else "—"
+        ref = shipped.get(r["ref_round"])
+        ok = r["status"] == "completed" and ref is not None
+        ratio = f"{float(ref['wall_s']) / float(r['wall_s']):.2f}" if ok and ref["round"] == r["round"] else "—"
         de = (f"{(float(r['energy_final']) - float(ref['energy_final'])) / float(ref['energy_final']):+.1e}"
               if ok else "—")
         out.append("| " + " | ".join([r["config"], r["round"], r["wall_s"], ratio,
@@ -175,7 +184,8 @@ def report():
                                        r["newton_its"], r["factorisations"], r["lu_numeric_s"], r["floor_s"], r["priced_s"], r["priced_ratio"],
                                        f"{float(r['energy_final']):.6g}" if r["energy_final"] else "—", de,
                                        r["n_pearls"], r["pearl_radii"], r["neck_radii"]]) + " |")
-    out += ["", "Energy relative to the shipped run of the same round, (E - E_shipped) / E_shipped:", ""]
+    out += ["", "Energy relative to the completed shipped run (of the same round if it has one), "
+            "(E - E_shipped) / E_shipped:", ""]
     out += energy_table(rows)
     (HERE / "compare.md").write_text("\n".join(out) + "\n")
     study.write_csv(HERE / "compare.csv", rows)
