@@ -7,15 +7,17 @@ Each run is the full default scene (`tip-pearling`, t_end = 3e6) under `mpirun -
 time, into results/speed/runs/<config>-<round>/ (not committed).  Every finished run appends
 one row to runs.csv (wall time, load average, steps, rejections, Newton iterations, Jacobian
 builds = LU factorisations, the time split, final energy, pearls, necks); --report writes
-compare.md: each configuration against the shipped defaults of the same round.  Acceptance:
-the same number of pearls and the final energy within 1e-3 relative of the shipped run.
+compare.md / compare.csv: each run against the shipped run of its round -- the wall ratio, and
+its counts of factorisations, solves and assemblies priced at that shipped run's cost per call
+(a ratio the machine's load does not enter) -- and the step floor.  Acceptance: the same number
+of pearls and the final energy within 1e-3 relative of the shipped run.  The run folders (and
+so --report) need the summaries of runs/; runs.csv is what is committed of them.
 """
 import argparse
 import csv
 import json
 import os
 import pathlib
-import time
 
 from dolfinx_pearl import study
 
