@@ -154,6 +154,9 @@ PDE_SCHEMA = {
         "predictor": Key(True, bool, doc="start Newton from the state extrapolated from past steps (needs adaptive=error or scheme=bdf2)"),
         "energy_guard": Key(True, bool, doc="reject (and halve) a step whose energy rises (not with area_constraint=local)"),
         "tol": Key(3e-2, float, pos, "adaptive=error: local error tolerance (max norm of phi per step)"),
+        "dt_levels": Key(0.0, float, (lambda v: v == 0 or v > 1, "must be 0 or > 1"),
+                         "adaptive=error: dt moves on the levels dt_max / L^k, one level up at a time "
+                         "(0: continuously); with jacobian_reuse = dt a factor serves many steps"),
         "max_steps": Key(0, int, nonneg, "stop after this many steps (0: no limit)"),
     },
     "solver": {
@@ -440,6 +443,8 @@ def _check_pde(p):
         raise SceneError(f"time.dt={t.dt:g} must lie in [dt_min={t.dt_min:g}, dt_max={t.dt_max:g}]")
     if t.grow_below_its >= t.shrink_above_its:
         raise SceneError("time.grow_below_its must be < time.shrink_above_its")
+    if t.dt_levels and t.adaptive != "error":
+        raise SceneError("time.dt_levels needs time.adaptive=error")
     outside = [v for v in t.output_times if not 0.0 <= v <= t.t_end]
     if outside:
         raise SceneError(f"time.output_times must lie in [0, time.t_end={t.t_end:g}], got "

@@ -13,6 +13,7 @@ Two problem types share one SNES driver:
 Each NewtonSolver has its own PETSc options prefix (petsc_check.SolverOptions); its inner
 solvers (the bordered problem's KSP on J, the block preconditioner's AMG) live under it too.
 """
+import math
 import time
 
 import numpy as np
@@ -422,6 +423,8 @@ class TimeStepper:
             return self.dt
         # (Newton iteration counts do not enter: with a reused Jacobian they measure its age,
         # not the difficulty of the step; a failing Newton shows as a rejection.)
+        if tp.dt_levels:
+            return self.next_level(dt, clipped, error)
         factor = timeint.step_factor(error, tp.tol, self.order)
         # Hysteresis: an accepted step is within tol, so dt stays unless it may grow by at least
         # time.grow.  dt (and with it the Jacobian, see reuse.py) then stays fixed for stretches.
@@ -429,6 +432,27 @@ class TimeStepper:
             return self.dt
         new = factor * dt if not clipped else min(self.dt, factor * dt)
         return min(max(new, tp.dt_min), tp.dt_max)
+
+    def next_level(self, dt, clipped, error):
+        """One level up when the error allows a whole level; one down when it is above what the
+        controller aims at (the next step would likely be rejected, and a rejection costs a
+        solve and several factorisations, a level change one); else stay."""
+        tp = self.tp
+        if clipped:
+            return self.dt
+        if timeint.level_up(error, tp.tol, self.order, tp.dt_levels):
+            return self.level_below(dt * tp.dt_levels)
+        if timeint.step_factor(error, tp.tol, self.order) < 1.0:
+            return max(self.level_below(dt / tp.dt_levels), self.level_below(tp.dt_min * tp.dt_levels))
+        return self.dt
+
+    def level_below(self, dt):
+        """The largest level dt_max / dt_levels^k <= dt: with few distinct dt, a Jacobian kept
+        while dt is unchanged (solver.jacobian_reuse = "dt") serves many steps.  dt_max is a
+        level: a run's late steps, where the shape settles, go at dt_max."""
+        tp = self.tp
+        k = math.ceil(math.log(tp.dt_max / min(dt, tp.dt_max)) / math.log(tp.dt_levels) - 1e-9)
+        return tp.dt_max / tp.dt_levels ** k
 
     def predict(self, dt):
         """Newton's initial guess: the state extrapolated from the accepted past states (linear for
@@ -459,7 +483,7 @@ class TimeStepper:
         self.model.u.x.array[:] = self.model.u_n.x.array
         self.restore_multiplier()
         self.solver.reuse.invalidate()
-        self.dt = dt * factor
+        self.dt = self.level_below(dt * factor) if self.tp.dt_levels else dt * factor
         if on_progress:
             on_progress(f"step {self.step + 1} rejected at dt={dt:.3g} ({why}); retry with "
                         f"dt={self.dt:.3g}")
