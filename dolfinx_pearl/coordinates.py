@@ -38,6 +38,11 @@ class Coordinates:
         """The measure weight w(x): the physical integral of f is int f w dx over the mesh."""
         raise NotImplementedError
 
+    def hoop_rate(self, u, x):
+        """The strain rate the meridional gradient of a velocity ``u`` misses (axisymmetric: the
+        azimuthal u_r / r), or None when there is none: the viscous operator's hook (flow.py)."""
+        return None
+
     def build_gmsh(self, gmsh_model, domains, scene):
         """Add the scene's domain to ``gmsh_model`` with the builders of ``domains``
         (geometry/domains.py, loaded by domain.py) and mesh it."""
@@ -96,6 +101,9 @@ class Axisymmetric(_HalfPlane):
 
     def weight(self, x):
         return 2.0 * math.pi * x[1]
+
+    def hoop_rate(self, u, x):
+        return u[1] / x[1]  # u_r / r: quadrature points are off the axis, where u_r = 0
 
 
 class Cartesian2D(_HalfPlane):
