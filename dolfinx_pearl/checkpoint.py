@@ -60,7 +60,8 @@ def _layout(model):
     if getattr(model, "_checkpoint_layout", None) is None:
         model._checkpoint_layout = [
             (name, i, V_sub) + _vertex_keys(V_sub, model.mesh, model.coords.gdim)
-            for name, fn in model.state_functions().items() for i, V_sub in enumerate(_subspaces(fn))]
+            for name, fn in model.state_functions().items()
+            for i, V_sub in enumerate(_subspaces(fn)[:model.checkpointed_fields])]
     return model._checkpoint_layout
 
 

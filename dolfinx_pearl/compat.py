@@ -25,17 +25,17 @@ LEGACY = DOLFINX_VERSION < (0, 7)  # 0.5/0.6: ufl elements; 0.7+: basix.ufl elem
 def mixed_space(mesh, degree, n_fields, flow=False):
     """Function space of ``n_fields`` scalar Lagrange fields of one degree (a mixed space),
     or a plain scalar space when ``n_fields == 1``.  ``flow``: a Taylor-Hood pair after them,
-    the velocity (a gdim-vector of degree + 1) and the pressure (degree)."""
+    the pressure (degree) and the velocity (a gdim-vector of degree + 1)."""
     gdim = mesh.geometry.dim
     if LEGACY:
         cell = mesh.ufl_cell()
         P = ufl.FiniteElement("Lagrange", cell, degree)
-        extra = [ufl.VectorElement("Lagrange", cell, degree + 1, dim=gdim), P] if flow else []
+        extra = [P, ufl.VectorElement("Lagrange", cell, degree + 1, dim=gdim)] if flow else []
     else:
         import basix.ufl  # only in 0.7+
         cell = mesh.basix_cell()
         P = basix.ufl.element("Lagrange", cell, degree)
-        extra = [basix.ufl.element("Lagrange", cell, degree + 1, shape=(gdim,)), P] if flow else []
+        extra = [P, basix.ufl.element("Lagrange", cell, degree + 1, shape=(gdim,))] if flow else []
     elements = [P] * n_fields + extra
     if LEGACY:
         element = elements[0] if len(elements) == 1 else ufl.MixedElement(elements)

@@ -57,12 +57,14 @@ from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from . import compat, density, timeint
+from . import compat, density, flow, timeint
 from .domain import domains
 from .shapes import AREA_DENSITY, SQRT2, helfrich_scale
 
 
 LOCAL_FIELDS = ["sigma", "a_ref"]  # the local multiplier and the reference density it holds
+# the Taylor-Hood pair of model.flow = "stokes", last in the mixed space (the velocity is P_k+1)
+FLOW_FIELDS = ["pressure", "velocity"]
 
 
 class MembraneModel:
@@ -79,8 +81,10 @@ class MembraneModel:
         self.eps = m.eps
         self.constraint = m.area_constraint
         self.scheme = p.time.scheme
+        self.flow = m.flow == "stokes"
         self.field_names = (["phi", "Phi", "mu"] + (LOCAL_FIELDS if self.constraint == "local" else [])
-                            + (density.FIELDS if m.density == "dynamic" else []))
+                            + (density.FIELDS if m.density == "dynamic" else [])
+                            + (FLOW_FIELDS if self.flow else []))
         self._make_states(m.degree, p.time)
         fields = ufl.split(self.u)
         phi, Phi = fields[0], fields[1]
@@ -112,7 +116,10 @@ class MembraneModel:
     def _make_states(self, degree, tp):
         """The mixed space and the states on it: u (t_{n+1}), u_n and the older ones the scheme
         needs (BDF2: phi_{n-1}; the error estimate extrapolates from order + 1 past states)."""
-        self.W = compat.mixed_space(self.mesh, degree, len(self.field_names))
+        n_scalar = len(self.field_names) - (len(FLOW_FIELDS) if self.flow else 0)
+        self.W = compat.mixed_space(self.mesh, degree, n_scalar, flow=self.flow)
+        # what a checkpoint stores: the P1 fields (the velocity, P2, is only Newton's guess)
+        self.checkpointed_fields = len(self.field_names) - (1 if self.flow else 0)
         self.u = fem.Function(self.W)      # current iterate / state at t_{n+1}
         self.u_n = fem.Function(self.W)    # state at t_n
         n_old = max(1 if self.scheme == "bdf2" else 0,
@@ -197,6 +204,8 @@ class MembraneModel:
                     # the initial Phi and mu are computed from an initial phi.
                     + self._lumped(self._phi_increment(phi, phi_n) * q_mu)
                     + self._integral(self.dt * self.mobility * ufl.inner(ufl.grad(mu), ufl.grad(q_mu))))
+        if self.flow:
+            residual += self._flow_rows(fields, tests, m)
         if self.noise is not None:  # conserved noise, -div(dt xi) (noise.py: its covariance)
             residual += self._integral(ufl.inner(self.noise.flux(), ufl.grad(q_mu)))
         if self.constraint == "local":
@@ -207,6 +216,19 @@ class MembraneModel:
             self._reference_forms = (fem.form(self._lumped(b_phi * tests[4])),
                                      fem.form(self._lumped(tests[4])))
         return residual
+
+    def _flow_rows(self, fields, tests, m):
+        """Model H, backward Euler (docs/model.md): the advection dt u.grad(phi) in the dynamics
+        row, and Stokes driven by the membrane force mu grad(phi), all in F's units (eta over
+        helfrich_scale: the time unit is eta r0^3 / kappa).  Tested with q_mu = mu and v = u
+        the two coupling terms cancel: F's decrease is dt (viscous + diffusive dissipation)."""
+        i = self.field_names.index("pressure")
+        (phi, mu, p, u), (q_mu, q, v) = (fields[0], fields[2], fields[i], fields[i + 1]), (tests[2], tests[i], tests[i + 1])
+        self.viscosity = self._constant(m.viscosity / helfrich_scale(m.eps))
+        x = ufl.SpatialCoordinate(self.mesh)
+        stokes = flow.stokes_integrand(self.coords, x, self.viscosity, u, p, v, q)
+        return self._integral(stokes - mu * ufl.inner(ufl.grad(phi), v)
+                              + self.dt * ufl.inner(u, ufl.grad(phi)) * q_mu)
 
     def _compile(self, residual, Phi, phi, area):
         """The forms: residual, its Jacobian, the functionals reported every step."""
@@ -359,11 +381,15 @@ class MembraneModel:
         """No flux everywhere is natural.  A reservoir end holds the tube profile and mu = 0; an
         open end holds mu = 0 only (phi and Phi keep their natural no-flux conditions there)."""
         self.reservoir_profile = None
+        bcs = []
+        if self.flow:
+            i = self.field_names.index("pressure")
+            bcs += flow.velocity_conditions(self.W.sub(i + 1), facet_tags, b.walls)
+            bcs.append(flow.pressure_pin(self.W.sub(i)))
         if b.base == "closed":
-            return []
+            return bcs
         fdim = self.mesh.topology.dim - 1
         facets = facet_tags.indices[facet_tags.values == domains.BASE]
-        bcs = []
         held = ((0, "phi"), (2, "mu")) if b.base == "reservoir" else ((2, "mu"),)
         for i, name in held:
             Vi, _ = self.W.sub(i).collapse()

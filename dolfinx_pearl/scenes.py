@@ -115,6 +115,10 @@ PDE_SCHEMA = {
         "local_rate": Key(1e-3, float, pos, "local multiplier: ascent rate beta (results/local-constraint/)"),
         "local_penalty": Key(0.0, float, nonneg, "local constraint: augmented-Lagrangian penalty c"),
         "degree": Key(1, int, positive_int, "Lagrange degree of every field"),
+        "flow": Key("none", str, choices=["none", "stokes"],
+                    doc="none: purely diffusive dynamics; stokes: phi advected by a Stokes flow driven "
+                        "by the membrane force (velocity and pressure unknowns, docs/model.md)"),
+        "viscosity": Key(1.0, float, pos, "flow: the fluid's viscosity eta (time in units of eta r0^3 / kappa)"),
         "kT": Key(0.0, float, nonneg, "thermal noise: temperature in units of kappa (0: deterministic; "
                                       "needs time.scheme=be, time.adaptive fixed or newton; seeded by initial.seed)"),
     },
@@ -123,6 +127,9 @@ PDE_SCHEMA = {
                     doc="tube base z=0: closed (no flux), a lipid reservoir holding the tube "
                         "profile (phi fixed, mu=0), or open (mu=0 only: lipid and volume flow "
                         "through it, the membrane meets it at a right angle, radius free)"),
+        "walls": Key("free-slip", str, choices=["free-slip", "no-slip"],
+                     doc="flow: every side but the axis holds u.n = 0 and no tangential stress "
+                         "(free-slip, a mirror plane) or u = 0 (no-slip); the axis holds u_r = 0"),
     },
     "initial": {
         "perturbation": Key(0.0, float, nonneg, "relative amplitude of a radius perturbation"),
@@ -462,7 +469,17 @@ def _check_pde(p):
     if "rho" in fields and m.density == "uniform":
         raise SceneError("output.fields: 'rho' is a field only with model.density=tip or dynamic")
     _check_density(p)
+    _check_flow(p)
     check_mesh(p)
+
+
+def _check_flow(p):
+    m = p.model
+    if m.flow == "none":
+        return
+    if p.geometry.coordinates == "3d" or p.solver.linear != "lu" or m.kT > 0:
+        raise SceneError("model.flow=stokes needs 2D coordinates (axisymmetric or cartesian2d), "
+                         "solver.linear=lu and model.kT=0")
 
 
 def _check_density(p):
@@ -558,9 +575,11 @@ def _estimate_nodes_3d(p, z_lo, z_hi, r_max, box):
 
 
 def estimate_unknowns(p, nodes):
-    """Unknowns of the mixed system: phi, Phi, mu (+ sigma, a_ref; + rho, nu) with P_k: ~k^2 dofs per vertex."""
+    """Unknowns of the mixed system: phi, Phi, mu (+ sigma, a_ref; + rho, nu) with P_k: ~k^2 dofs per
+    vertex (+ the flow's velocity, gdim = 2 components of P_k+1, and pressure P_k)."""
     fields = 3 + 2 * (p.model.area_constraint == "local") + 2 * (p.model.density == "dynamic")
-    return fields * nodes * p.model.degree ** 2
+    flow = (2 * (p.model.degree + 1) ** 2 + p.model.degree ** 2) if p.model.flow == "stokes" else 0
+    return fields * nodes * p.model.degree ** 2 + flow * nodes
 
 
 def machine_memory_mb():

@@ -67,17 +67,17 @@ def stokes_errors(coords, n):
     W = compat.mixed_space(mesh, 1, 0, flow=True)
     x = ufl.SpatialCoordinate(mesh)
     u_ex, p_ex, f = manufactured(coords, x)
-    (u, p), (v, q) = ufl.TrialFunctions(W), ufl.TestFunctions(W)
+    (p, u), (q, v) = ufl.TrialFunctions(W), ufl.TestFunctions(W)
     w = coords.weight(x)
     dx = ufl.dx(domain=mesh, metadata={"quadrature_degree": 8})
     a = flow.stokes_integrand(coords, x, 1.0, u, p, v, q) * w * dx
     L = ufl.inner(f, v) * w * dx
-    bcs = flow.velocity_conditions(W.sub(0), tags, "no-slip",
+    bcs = flow.velocity_conditions(W.sub(1), tags, "no-slip",
                                    value=lambda y: exact_velocity(coords, y, np.sin, np.cos, np.array))
-    bcs.append(flow.pressure_pin(W.sub(1)))
+    bcs.append(flow.pressure_pin(W.sub(0)))
     solution = LinearProblem(a, L, bcs=bcs, petsc_options={
         "ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}).solve()
-    u_h, p_h = ufl.split(solution)
+    p_h, u_h = ufl.split(solution)
 
     def total(expr):
         return mesh.comm.allreduce(fem.assemble_scalar(fem.form(expr * w * dx)), op=MPI.SUM)
