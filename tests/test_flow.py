@@ -98,3 +98,83 @@ def test_stokes_converges_at_second_order(coords):
     for (h0, u0, p0), (h1, u1, p1) in zip(rows, rows[1:]):
         assert math.log(u0 / u1) / math.log(h0 / h1) == pytest.approx(2.0, abs=0.2)
         assert math.log(p0 / p1) / math.log(h0 / h1) > 1.8
+
+
+# -- the coupled model (model.flow = "stokes") on a tiny case ---------------------------------
+def tiny_tube(flow, **model):
+    """The open perturbed tube segment of tests/test_time_schemes.py (structured, ~100 nodes),
+    its profile relaxed, with or without flow."""
+    from mpi4py import MPI
+
+    from dolfinx_pearl import scenes
+    from dolfinx_pearl.simulation import Simulation
+    data = {"geometry": dict(shape="tube", radius=3.0, length=12.0, cap=False, domain_length=12.0,
+                             domain_radius=7.0),
+            "mesh": dict(h=1.0, h_far=1.0, structured=True),
+            "model": dict(dict(eps=1.0, c0=0.0, flow=flow), **model),
+            "initial": dict(perturbation=0.15, modes=2, seed=3),
+            "time": dict(t_end=1.0, dt=1.0, dt_min=1e-9, dt_max=1e6, scheme="be", adaptive="fixed"),
+            "output": dict(progress=False)}
+    sim = Simulation.from_scene(scenes.resolve(data), MPI.COMM_SELF)
+    sim.compute_initial_state()
+    sim.relax(log=lambda line: None)
+    return sim
+
+
+def test_a_scene_without_flow_builds_no_velocity_or_pressure():
+    plain, stokes = tiny_tube("none"), tiny_tube("stokes")
+    assert plain.model.field_names == ["phi", "Phi", "mu"] and plain.model.W.num_sub_spaces == 3
+    n_plain, n_flow = plain.model.unknowns_per_field(), stokes.model.unknowns_per_field()
+    assert set(n_plain) == {"phi", "Phi", "mu"}
+    nodes = n_plain["phi"]  # 13 x 8 vertices; the P2 velocity has 25 x 15 nodes, 2 components
+    assert n_flow == dict(n_plain, pressure=nodes, velocity=2 * 25 * 15)
+
+
+def one_step_balance(sim, u0, dt):
+    """From the state u0, one backward-Euler step of dt: (H drop, dt x dissipation, dt x the
+    power mu dphi/dt, viscous share), H the Helfrich energy, the dissipation
+    2 eta int |D(u)|^2 (+ hoop) + s M int |grad mu|^2 at the new state (s = helfrich_scale)."""
+    import dataclasses
+
+    import ufl
+    from dolfinx import fem
+
+    from dolfinx_pearl import flow
+    from dolfinx_pearl.shapes import helfrich_scale
+    model, m = sim.model, sim.scene.model
+    for f in [model.u, model.u_n]:
+        f.x.array[:] = u0
+    fields = ufl.split(model.u)
+    phi, mu, u = fields[0], fields[2], fields[model.field_names.index("velocity")]
+    phi_before = fem.Function(model.sub_maps[0][0])
+    phi_before.x.array[:] = u0[model.sub_maps[0][1]]
+    x = ufl.SpatialCoordinate(model.mesh)
+    w, s = model.coords.weight(x), helfrich_scale(m.eps)
+    viscous = fem.form(m.viscosity * flow.dissipation(model.coords, x, u, u) * w * ufl.dx)
+    diffusive = fem.form(s * m.mobility * ufl.inner(ufl.grad(mu), ufl.grad(mu)) * w * ufl.dx)
+    power = fem.form(s * model._lumped((phi - phi_before) * mu))  # the dynamics row's mass rule
+    h0 = model.helfrich_energy()
+    stepper = sim.start_stepping(None, dataclasses.replace(sim.scene.time, t_end=dt, dt=dt))
+    stepper.run(lambda info: None)
+    assert stepper.step == 1
+    d_visc, d_diff = model.assemble(viscous), model.assemble(diffusive)
+    return (h0 - model.helfrich_energy(), dt * (d_visc + d_diff), model.assemble(power),
+            d_visc / (d_visc + d_diff))
+
+
+def test_energy_law_with_flow():
+    """Backward Euler with flow: the coupling terms cancel exactly (the discrete power
+    int mu (phi - phi_n) is -dt x (viscous + diffusive dissipation) to the solver's tolerance),
+    the energy falls, and its drop is dt x the dissipation to first order in dt."""
+    sim = tiny_tube("stokes")
+    u0 = sim.model.u.x.array.copy()
+    rows = {dt: one_step_balance(sim, u0, dt) for dt in (0.4, 0.2, 0.1)}
+    print(rows)
+    for dt, (drop, dissipated, power, viscous_share) in rows.items():
+        assert drop > 0
+        assert power == pytest.approx(-dissipated, rel=1e-7)
+        assert viscous_share > 0.1  # the flow takes a real part of the dissipation
+    mismatch = [abs(drop / dissipated - 1) for drop, dissipated, _, _ in rows.values()]
+    assert mismatch[-1] < 0.05
+    for coarse, fine in zip(mismatch, mismatch[1:]):
+        assert coarse / fine == pytest.approx(2.0, rel=0.25)  # first order in dt
