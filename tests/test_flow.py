@@ -1,10 +1,13 @@
 """Stokes flow (flow.py) against independent truth: manufactured solutions of the axisymmetric
 and the plane Stokes equations, whose errors must fall at the Taylor-Hood P2/P1 rates (u in H1
-and p in L2, both second order in h)."""
+and p in L2, both second order in h).  The coupled model (model.flow = "stokes") on tiny cases:
+nothing of it without flow, its discrete energy law, serial against two ranks."""
 import math
 
 import numpy as np
 import pytest
+
+from conftest import cli, history, summary
 
 from dolfinx_pearl import coordinates
 
@@ -178,3 +181,23 @@ def test_energy_law_with_flow():
     assert mismatch[-1] < 0.05
     for coarse, fine in zip(mismatch, mismatch[1:]):
         assert coarse / fine == pytest.approx(2.0, rel=0.25)  # first order in dt
+
+
+def test_serial_and_two_ranks_agree_with_flow(sphere_scene, tmp_path):
+    """The small sphere (c0 = 0.1, relaxing) with Stokes flow under no-slip walls, on 1 and 2
+    ranks: every history column to 1e-8, the volume held to round-off."""
+    outs = {}
+    for ranks in (1, 2):
+        outs[ranks] = tmp_path / f"n{ranks}"
+        cli("run", sphere_scene, "--out", outs[ranks], "--set", "model.flow=stokes",
+            "--set", "boundary.walls=no-slip", "--set", "time.t_end=4", ranks=ranks)
+    s1, s2 = summary(outs[1]), summary(outs[2])
+    assert s2["ranks"] == 2 and s1["status"] == s2["status"] == "completed"
+    assert set(s1["unknowns"]) == {"phi", "Phi", "mu", "pressure", "velocity"}
+    h1, h2 = history(outs[1]), history(outs[2])
+    assert len(h1) == len(h2) >= 4
+    for col in ["t", "dt", "newton_its", "energy_helfrich", "area", "volume"]:
+        a, b = (np.array([float(r[col]) for r in h]) for h in (h1, h2))
+        assert np.max(np.abs(a - b) / np.abs(a).clip(1e-300)) < 1e-8, col
+    volume = np.array([float(r["volume"]) for r in h1])
+    assert np.max(np.abs(volume / volume[0] - 1)) < 1e-12
