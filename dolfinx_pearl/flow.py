@@ -21,7 +21,6 @@ from mpi4py import MPI
 
 from .domain import domains
 
-WALLS = ("no-slip", "free-slip")
 # which velocity component is normal to each side of the half-plane rectangles
 NORMAL_COMPONENT = {domains.AXIS: 1, domains.WALL: 1, domains.BASE: 0, domains.END: 0}
 
@@ -88,4 +87,3 @@ def pressure_pin(W_p):
     dofs = fem.locate_dofs_geometrical(
         (W_p, V_p), lambda y: (np.abs(y[0] - corner[0]) < tol) & (np.abs(y[1] - corner[1]) < tol))
     return fem.dirichletbc(fem.Function(V_p), dofs, W_p)
-

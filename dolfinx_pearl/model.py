@@ -71,7 +71,8 @@ class MembraneModel:
     """Unknowns, energy, residual and Jacobian of one scene, built once per run.
 
     Only what the scene asks for exists: the multiplier field only for ``local``, the scalar
-    multiplier only for ``global``, the density field only when C0 varies in space.
+    multiplier only for ``global``, the density field only when C0 varies in space, the
+    pressure and velocity only for ``flow = "stokes"`` (flow.py, _flow_rows).
     """
 
     def __init__(self, mesh, facet_tags, p, coords):
@@ -223,7 +224,8 @@ class MembraneModel:
         helfrich_scale: the time unit is eta r0^3 / kappa).  Tested with q_mu = mu and v = u
         the two coupling terms cancel: F's decrease is dt (viscous + diffusive dissipation)."""
         i = self.field_names.index("pressure")
-        (phi, mu, p, u), (q_mu, q, v) = (fields[0], fields[2], fields[i], fields[i + 1]), (tests[2], tests[i], tests[i + 1])
+        phi, mu, p, u = fields[0], fields[2], fields[i], fields[i + 1]
+        q_mu, q, v = tests[2], tests[i], tests[i + 1]
         self.viscosity = self._constant(m.viscosity / helfrich_scale(m.eps))
         x = ufl.SpatialCoordinate(self.mesh)
         stokes = flow.stokes_integrand(self.coords, x, self.viscosity, u, p, v, q)
