@@ -119,7 +119,8 @@ def main():
         print(f"{flow} eta={eta:g}: rate {rates[flow, eta]:.5g}, energy non-increasing: "
               f"{bool(np.all(np.diff(energies) <= 1e-12 * energies[0]))}, {time.time() - start:.0f} s")
     suffix = ("_quick" if args.quick else "") + (f"_M{args.mobility:g}" if args.mobility != 1.0 else "") \
-        + (f"_box{args.box:g}" if args.box != 60.0 else "")
+        + (f"_box{args.box:g}" if args.box != 60.0 else "") \
+        + ("_eta" + "-".join(f"{e:g}" for e in args.eta) if args.eta != [0.5, 1.0, 2.0] else "")
     with open(HERE / f"ell2_relaxation{suffix}.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["flow", "eta", "rate", "rate_minus_diffusive", "flow_rate_x_eta_R3", "sharp_x_eta_R3",
