@@ -201,3 +201,19 @@ def test_serial_and_two_ranks_agree_with_flow(sphere_scene, tmp_path):
         assert np.max(np.abs(a - b) / np.abs(a).clip(1e-300)) < 1e-8, col
     volume = np.array([float(r["volume"]) for r in h1])
     assert np.max(np.abs(volume / volume[0] - 1)) < 1e-12
+
+
+def test_restart_with_flow_continues_the_run(sphere_scene, tmp_path):
+    """Checkpoints keep the P1 fields only (the P2 velocity is Newton's first guess): a restart
+    continues the run to the Newton tolerance (measured: 6e-16 in the energy), not by design bit
+    for bit."""
+    flow_args = ["--set", "model.flow=stokes", "--set", "time.adaptive=fixed", "--set", "time.dt=1"]
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    cli("run", sphere_scene, "--out", whole, *flow_args, "--set", "time.t_end=4")
+    cli("run", sphere_scene, "--out", cut, *flow_args, "--set", "time.t_end=2")
+    cli("run", "--restart", cut, "--set", "time.t_end=4")
+    a, b = history(whole), history(cut)
+    assert summary(cut)["status"] == "completed" and len(a) == len(b) == 5
+    for col in ["t", "energy_helfrich", "area", "volume"]:
+        x, y = (np.array([float(r[col]) for r in h]) for h in (a, b))
+        assert np.max(np.abs(x - y) / np.abs(x).clip(1e-300)) < 1e-9, col
