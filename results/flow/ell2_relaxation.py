@@ -13,7 +13,7 @@ is the slope of ln(Q - Q_sphere)(t), fitted over the run.  Backward Euler, fixed
 flow none, and stokes at the viscosities asked (default 0.5, 1, 2), each with its sphere.
 Writes ell2_relaxation[...].csv (one row per run: the rate, the rate less the diffusive one,
 that times eta R^3, the sharp-interface value, the model's stiffness over the sharp one) and
-ell2_history[...].csv (Q - Q_sphere and E - E_sphere against t per run).
+ell2_history[...].csv (Q, Q_sphere, E, E_sphere against t per run).
 
 Sharp-interface reference: a fluid interface with bending rigidity kappa and no tension (area
 free, as here without a constraint), equal viscosities inside and out.  Its l-mode restoring
@@ -71,7 +71,7 @@ def quadrupole_form(model):
 
 
 def run(flow, eta, t_end, args, amplitude=AMPLITUDE):
-    """[(t, Q, Helfrich energy)] of one run (amplitude 0: the relaxed sphere only)."""
+    """[(t, Q, Helfrich energy)] of one run (amplitude 0: the unperturbed sphere)."""
     from mpi4py import MPI
 
     from dolfinx_pearl.simulation import Simulation
