@@ -16,7 +16,7 @@ The phase diagram: one closed tube (tip-pearling's r0 = 13, 190 long) at C0 lamb
 it at 0.68.
 
     ./run.sh py list >/dev/null && .venv/bin/python results/constraints/constraints.py \
-        [variants|local|phase|dynamic|report ...] [--ranks N] [--dry-run]
+        [variants|local|phase|dynamic|hconv|report ...] [--ranks N] [--dry-run]
 
 Runs go to results/runs/constraints/ (not committed); finished runs are reused.  ``report``
 (always done last) writes constraints.csv, phase.csv and the figures here from every finished run.
@@ -44,6 +44,12 @@ RUN = True   # False: plan from finished calibrations only (the report runs noth
 # the machine was shared 3-4 ways (load 8-11 on 2 cores)
 VARIANT_SETS = {"local": {"mesh.h": 1.0}, ("closed", "inhomogeneous"): {"mesh.h": 1.0}}
 DYNAMIC_C0L = (0.8,)   # section 4's equal-pearl case, same tube
+# section 4's pearl_size_ratio across h: the closed inhomogeneous tube (r0 = 10) at h = eps, eps/2
+# and the same tube at half size (every length halved) at h = eps, eps/2, eps/4, each run to the
+# time the r0 = 10, h = eps run was stopped at (its tip neck pinched at 1.1e5), scaled as r0^5
+# (the clock of these tubes: results/eps-convergence)
+HCONV, HCONV_T = ((10.0, 1.0), (10.0, 0.5), (5.0, 1.0), (5.0, 0.5), (5.0, 0.25)), 1.7e5
+ENERGETICS_PDE = HERE.parent / "energetics-pde"
 
 
 def calibrated_c0(name, scene, sets, target, ranks):
@@ -57,7 +63,7 @@ def calibrated_c0(name, scene, sets, target, ranks):
 
 def variant_run(name, scene, variant, target, ranks, tuned=True, extra=None):
     sets = {**VARIANTS[variant], **(extra or {}), **QUIET}
-    if variant in T_END:
+    if variant in T_END and "time.t_end" not in sets:
         sets["time.t_end"] = T_END[variant]
     if tuned and variant == "closed":
         sets["model.c0"] = calibrated_c0(name, scene, sets, target, ranks)
@@ -82,6 +88,28 @@ def plan_phase(ranks, c0ls=PHASE_C0L):
             runs.append(variant_run(name, PHASE_SCENE, "closed", c0l, ranks, tuned,
                                     {"mesh.h": PHASE_H}))
     return runs
+
+
+def plan_h_convergence(ranks):
+    runs = []
+    for r0, h in HCONV:
+        s = r0 / 10.0
+        geometry = {} if s == 1 else {"geometry.radius": r0, "geometry.length": 170 * s,
+                                      "geometry.domain_length": 200 * s, "geometry.domain_radius": 40 * s}
+        runs.append(variant_run(f"inhomogeneous-closed-r{r0:g}-h{h:g}", "inhomogeneous", "closed", 1.1, ranks,
+                                extra={**geometry, "mesh.h": h, "time.t_end": HCONV_T * s ** 5}))
+    return runs
+
+
+def report_h_convergence(ranks):
+    rows = [done_row(run, "closed", 1.1) for run in plan_h_convergence(ranks) if run]
+    rows = [dict(r, energy_homogeneous_chain=homogeneous_chain_energy(RUNS / r["run"], r["c0"]))
+            for r in rows if r]
+    if rows:
+        study.write_csv(ENERGETICS_PDE / "h_convergence.csv", rows)
+        (ENERGETICS_PDE / "h_convergence.md").write_text(
+            markdown(rows, [("E sharp homogeneous chain", "energy_homogeneous_chain", "{:.3f}")]))
+    return rows
 
 
 def history(out):
@@ -197,6 +225,7 @@ def report(ranks):
                                  "n_pearls", "pearl_radii", "neck_radii", "energy_ratio", "appeared")})
     dirs = {r["run"]: (RUNS / r["run"]) if r["variant"] != "present"
             else HERE.parent / "runs" / "paper" / r["run"].removesuffix("-present") for r in table + phase}
+    report_h_convergence(ranks)
     figures("constraints.png", table, dirs)
     figures("phase.png", phase, dirs)
 
@@ -239,17 +268,17 @@ def figures(name, rows, dirs):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("parts", nargs="*", metavar="PART",
-                    help="variants, local, phase, dynamic, report (default: the first three)")
+                    help="variants, local, phase, dynamic, hconv, report (default: the first three)")
     ap.add_argument("--ranks", type=int, default=1)
     ap.add_argument("--only", nargs="+", default=None, metavar="RUN",
                     help="run only these (e.g. inhomogeneous-closed phase-1.1); the report covers all")
     a = study.arguments(ap)
     a.parts = a.parts or ["variants", "local", "phase"]
-    if set(a.parts) - {"variants", "local", "phase", "dynamic", "report"}:
+    if set(a.parts) - {"variants", "local", "phase", "dynamic", "hconv", "report"}:
         ap.error(f"unknown part in {a.parts}")
     plans = {"variants": lambda: plan_variants("closed", a.ranks),
              "local": lambda: plan_variants("local", a.ranks), "phase": lambda: plan_phase(a.ranks),
-             "dynamic": lambda: plan_phase(a.ranks, DYNAMIC_C0L)}
+             "dynamic": lambda: plan_phase(a.ranks, DYNAMIC_C0L), "hconv": lambda: plan_h_convergence(a.ranks)}
     if a.dry_run:  # tuned runs are planned from finished calibrations only (no run starts)
         global RUN
         RUN = False
@@ -260,7 +289,10 @@ def main():
             for run in plans[part]():
                 if a.only is None or run.name in a.only:
                     study.run_all([run], ok=None)
-    report(a.ranks)
+    if a.parts == ["hconv"]:   # its own table only (the full report reads every other run too)
+        report_h_convergence(a.ranks)
+    else:
+        report(a.ranks)
 
 
 if __name__ == "__main__":
