@@ -66,10 +66,14 @@ def test_bad_petsc_option_under_mpirun(sphere_scene, tmp_path):
 
 def test_bad_input_under_run_sh_mpi_is_one_line_without_the_mpirun_banner(tmp_path):
     """`./run.sh mpi 2 ...` (and `./run.sh`, the same path): Open MPI's "Primary job terminated
-    normally, but 1 process returned a non-zero exit code" banner is switched off there."""
+    normally, but 1 process returned a non-zero exit code" banner is switched off there.
+    env: Python's copy of the environment, as conftest.cli passes: once an earlier test has
+    started MPI in this process, the C environment holds the singleton's variables, and an
+    mpirun that inherits them fails (exit 1, silently)."""
     out = tmp_path / "out"
     p = subprocess.run([str(ROOT / "run.sh"), "mpi", "2", "run", "tip-pearling", "--out", str(out),
-                        "--set", "mesh.h=-1"], capture_output=True, text=True, timeout=300)
+                        "--set", "mesh.h=-1"], capture_output=True, text=True, timeout=300,
+                       env=dict(os.environ))
     assert p.returncode == 2
     assert p.stderr.splitlines() == ["dolfinx_pearl: error: mesh.h must be > 0, got -1.0"], p.stderr
     assert not out.exists()
