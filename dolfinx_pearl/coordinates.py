@@ -87,7 +87,7 @@ class _HalfPlane(Coordinates):
         elif g.shape == "spheres":
             domains.spheres(gmsh_model, chain_centres(g.radii, g.gap), g.radii, g.domain_length / 2,
                             g.domain_radius, h.h, h.h_far, fine_margin=g.fine_margin,
-                            structured=h.structured)
+                            structured=h.structured, fine_band=g.fine_band)
         else:
             domains.sphere(gmsh_model, g.radius, g.domain_length / 2, g.domain_radius, h.h,
                            h.h_far, fine_margin=g.fine_margin, structured=h.structured)

@@ -79,6 +79,9 @@ PDE_SCHEMA = {
         "fine_radius": Key(0.0, float, nonneg, "r extent of the fine mesh (0: 1.8 x radius)"),
         "fine_margin": Key(0.0, float, nonneg, "fine mesh beyond the tip / sphere (0: 0.5 x radius; "
                                                "spheres: 0.5 x the smallest)"),
+        "fine_band": Key(0.0, float, nonneg, "spheres: fine mesh only within this distance of the "
+                                             "spheres' surfaces, a band following the membrane "
+                                             "(0: a box per sphere, fine_margin beyond it)"),
     },
     "mesh": {
         "h": Key(0.5, float, pos, "mesh size at the membrane"),
@@ -410,6 +413,8 @@ def _check_chain(g):
     if g.shape != "spheres":
         if g.radii:
             raise SceneError(f"geometry.radii is for geometry.shape=spheres (shape is {g.shape})")
+        if g.fine_band:
+            raise SceneError(f"geometry.fine_band is for geometry.shape=spheres (shape is {g.shape})")
         return
     if not g.radii:
         raise SceneError("geometry.shape=spheres needs geometry.radii (e.g. [10, 10])")
@@ -546,6 +551,8 @@ def estimate_nodes(p):
             boxes = [(-w, w, w)]
     if m.structured:
         return (round((z_hi - z_lo) / h) + 1) * (round(r_max / h) + 1)
+    if g.shape == "spheres" and g.fine_band:
+        return _estimate_nodes_band(g, h, h_far, (z_hi - z_lo) * r_max)
     if g.coordinates == "3d":
         return _estimate_nodes_3d(p, z_lo, z_hi, r_max, boxes[0])
 
@@ -557,6 +564,19 @@ def estimate_nodes(p):
     far = (z_hi - z_lo) * r_max - with_ramp
     # across the ramp s grows linearly from h to h_far: the mean of 1/s^2 is 1/(h h_far)
     return NODES_PER_H2 * (fine / h**2 + (with_ramp - fine) / (h * h_far) + far / h_far**2)
+
+
+def _estimate_nodes_band(g, h, h_far, total):
+    """domains.spheres with fine_band = w: in the half-plane each sphere's band |d| <= w is the
+    half annulus of area 2 pi R w (clipped at the centre), the ramp beyond it 4 h_far wide either
+    side (mean 1/s^2 = 1/(h h_far))."""
+    w, ramp = g.fine_band, 4.0 * h_far
+
+    def half_annulus(inner, outer):
+        return 0.5 * math.pi * (outer ** 2 - max(0.0, inner) ** 2)
+    fine = sum(half_annulus(R - w, R + w) for R in g.radii)
+    with_ramp = min(total, sum(half_annulus(R - w - ramp, R + w + ramp) for R in g.radii))
+    return NODES_PER_H2 * (fine / h ** 2 + (with_ramp - fine) / (h * h_far) + (total - with_ramp) / h_far ** 2)
 
 
 def _estimate_nodes_3d(p, z_lo, z_hi, r_max, box):
@@ -602,11 +622,11 @@ def check_mesh(p):
         covered = g.fine_radius >= g.radius + eps and (
             not g.cap or g.length + g.fine_margin >= min(g.length + eps, g.domain_length))
     else:
-        covered = g.fine_margin >= eps
+        covered = (g.fine_band or g.fine_margin) >= eps
     h_membrane = m.h if covered or m.structured else max(m.h, m.h_far)
     if h_membrane > h_max:
         where = "" if h_membrane == m.h else (
-            " at the membrane (geometry.fine_radius / fine_margin leave it outside the fine mesh)")
+            " at the membrane (geometry.fine_radius / fine_margin / fine_band leave it outside the fine mesh)")
         raise SceneError(f"{'mesh.h' if not where else 'mesh.h_far'}={h_membrane:g}{where} cannot "
                          f"resolve the membrane: the interface needs h <= {MAX_H_OVER_EPS:g} eps = "
                          f"{h_max:g} (model.eps={eps:g})")

@@ -40,7 +40,7 @@ BOUNDARY_NAMES = {AXIS: "axis", WALL: "wall", BASE: "base", END: "end",
 
 def _rectangle(model, z0, z1, r_max, h_fine, h_far, fine_box, ramp, structured=False):
     """Rectangle with named sides and a Box size field ``fine_box = (zmin, zmax, rmax)`` (or a
-    list of such boxes: fine in their union).
+    list of such boxes: fine in their union; or a function size(z, r)).
 
     ``structured``: a uniform right-triangle mesh of size ``h_fine`` everywhere instead (its
     P1 Laplacian is the 5-point stencil, consistent to O(h^2), which the graded unstructured
@@ -66,6 +66,10 @@ def _rectangle(model, z0, z1, r_max, h_fine, h_far, fine_box, ramp, structured=F
         model.addPhysicalGroup(1, [curve], tag)
         model.setPhysicalName(1, tag, BOUNDARY_NAMES[tag])
 
+    if callable(fine_box):  # the mesh size as a function of the point (a membrane-following band)
+        model.mesh.setSizeCallback(lambda dim, tag, x, y, z, *lc: fine_box(x, y))
+        _generate_2d(model)
+        return
     if structured:
         for tag, curve in sides.items():
             length = (z1 - z0) if tag in (AXIS, WALL) else r_max
@@ -81,6 +85,10 @@ def _rectangle(model, z0, z1, r_max, h_fine, h_far, fine_box, ramp, structured=F
         union = model.mesh.field.add("Min")
         model.mesh.field.setNumbers(union, "FieldsList", boxes)
         model.mesh.field.setAsBackgroundMesh(union)
+    _generate_2d(model)
+
+
+def _generate_2d(model):
     gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
     gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
     gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
@@ -126,14 +134,24 @@ def sphere(model, radius, domain_half_length, domain_radius, h_fine, h_far, fine
 
 
 def spheres(model, centres, radii, domain_half_length, domain_radius, h_fine, h_far, fine_margin,
-            structured=False):
+            structured=False, fine_band=0.0):
     """A prepared chain: closed spheres of ``radii`` centred on the axis at z = ``centres``, in
     a box; the mesh is fine in a box around each sphere (not over the whole chain: a small
-    sphere beside a large one does not pay for the large one's height)."""
-    boxes = [(z - R - fine_margin, z + R + fine_margin, R + fine_margin)
-             for z, R in zip(centres, radii)]
+    sphere beside a large one does not pay for the large one's height), or, with ``fine_band``
+    > 0, only within ``fine_band`` of the spheres' surfaces (the membrane and its tanh profile:
+    the cells scale as 1/h, not 1/h^2), ramping linearly to ``h_far`` over 4 h_far either side."""
+    if fine_band > 0.0 and not structured:
+        ramp = 4.0 * h_far
+
+        def size(z, r):
+            d = min(abs(math.hypot(z - zc, r) - R) for zc, R in zip(centres, radii))
+            return h_fine + (h_far - h_fine) * min(1.0, max(0.0, d - fine_band) / ramp)
+        fine = size
+    else:
+        fine = [(z - R - fine_margin, z + R + fine_margin, R + fine_margin)
+                for z, R in zip(centres, radii)]
     _rectangle(model, -domain_half_length, domain_half_length, domain_radius, h_fine, h_far,
-               boxes, ramp=4.0 * h_far, structured=structured)
+               fine, ramp=4.0 * h_far, structured=structured)
 
 
 def _cylinder_3d(model, z0, z1, r_max, h_fine, h_far, outside, quarter):

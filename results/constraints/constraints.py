@@ -44,6 +44,9 @@ RUN = True   # False: plan from finished calibrations only (the report runs noth
 # the machine was shared 3-4 ways (load 8-11 on 2 cores)
 VARIANT_SETS = {"local": {"mesh.h": 1.0}, ("closed", "inhomogeneous"): {"mesh.h": 1.0}}
 DYNAMIC_C0L = (0.8,)   # section 4's equal-pearl case, same tube
+# section 3's 0.60 continued: phase-0.6 was still relaxing at 3e6 (E/E(0) = 0.112); the same run
+# (same calibration, same tube) to LONG_T_END, restarted with a later t_end if still falling
+LONG_C0L, LONG_T_END = 0.60, 1.0e7
 # section 4's pearl_size_ratio across h: the closed inhomogeneous tube (r0 = 10) at h = eps, eps/2
 # and the same tube at half size (every length halved) at h = eps, eps/2, eps/4, each run to the
 # time the r0 = 10, h = eps run was stopped at (its tip neck pinched at 1.1e5), scaled as r0^5
@@ -88,6 +91,11 @@ def plan_phase(ranks, c0ls=PHASE_C0L):
             runs.append(variant_run(name, PHASE_SCENE, "closed", c0l, ranks, tuned,
                                     {"mesh.h": PHASE_H}))
     return runs
+
+
+def plan_long(ranks):
+    return [variant_run(f"phase-{LONG_C0L:g}-long", PHASE_SCENE, "closed", LONG_C0L, ranks, True,
+                        {"mesh.h": PHASE_H, "time.t_end": LONG_T_END})]
 
 
 def plan_h_convergence(ranks):
@@ -230,6 +238,21 @@ def report(ranks):
     figures("phase.png", phase, dirs)
 
 
+def report_long(ranks):
+    """phase.csv's row of the continued 0.60 run (added or replaced; the other rows kept)."""
+    global RUN
+    RUN = False
+    run = plan_long(ranks)[0]
+    r = done_row(run, "closed", LONG_C0L) if run else None
+    if r is None:
+        return None
+    r["energy_homogeneous_chain"] = homogeneous_chain_energy(run.out, r["c0"])
+    with open(HERE / "phase.csv") as f:
+        rows = [x for x in csv.DictReader(f) if x["run"] != r["run"]]
+    study.write_csv(HERE / "phase.csv", rows + [r], columns=list(rows[0]) if rows else None)
+    return r
+
+
 def final_segments(run_dir):
     """The phi = 0 contour (mirrored) of the last stored step of a run."""
     from dolfinx_pearl import analysis, runio
@@ -274,11 +297,12 @@ def main():
                     help="run only these (e.g. inhomogeneous-closed phase-1.1); the report covers all")
     a = study.arguments(ap)
     a.parts = a.parts or ["variants", "local", "phase"]
-    if set(a.parts) - {"variants", "local", "phase", "dynamic", "hconv", "report"}:
+    if set(a.parts) - {"variants", "local", "phase", "dynamic", "hconv", "long", "report"}:
         ap.error(f"unknown part in {a.parts}")
     plans = {"variants": lambda: plan_variants("closed", a.ranks),
              "local": lambda: plan_variants("local", a.ranks), "phase": lambda: plan_phase(a.ranks),
-             "dynamic": lambda: plan_phase(a.ranks, DYNAMIC_C0L), "hconv": lambda: plan_h_convergence(a.ranks)}
+             "dynamic": lambda: plan_phase(a.ranks, DYNAMIC_C0L), "hconv": lambda: plan_h_convergence(a.ranks),
+             "long": lambda: plan_long(a.ranks)}
     if a.dry_run:  # tuned runs are planned from finished calibrations only (no run starts)
         global RUN
         RUN = False
@@ -291,6 +315,8 @@ def main():
                     study.run_all([run], ok=None)
     if a.parts == ["hconv"]:   # its own table only (the full report reads every other run too)
         report_h_convergence(a.ranks)
+    elif a.parts == ["long"]:
+        report_long(a.ranks)
     else:
         report(a.ranks)
 

@@ -52,7 +52,111 @@ def plan():
     return runs
 
 
+# Finer resolutions by the spheres one at a time: with gap = 8 (>= 32 eps at eps = 1/4) the
+# spheres of a chain do not interact, so a chain's energy is the sum of its spheres' (checked at
+# (1, 1/4) against the chains above, and by one whole chain at (1/2, 1/8)); each sphere alone in
+# the chain's own surroundings (4 of the gap either side, the same domain radius), meshed with a
+# fine band of FINE_BAND_EPS eps about the membrane (geometry.fine_band)
+SINGLE_RESOLUTIONS = ((1.0, 0.25), (0.5, 0.125), (0.25, 0.0625))
+FINE_BAND_EPS = 4.0
+
+
+def chains():
+    small_large, _ = inhomogeneous_radii()
+    return {"homogeneous": [energetics.R_HOM * LAMBDA] * N,
+            "inhomogeneous": [R * LAMBDA for R in small_large]}
+
+
+def band_sets(eps, h, c0_lambda):
+    return {"model.c0": c0_lambda / LAMBDA, "mesh.h": h, "model.eps": eps,
+            "geometry.fine_band": FINE_BAND_EPS * eps}
+
+
+def plan_single():
+    """One run per distinct radius, resolution and C0: (radius, eps, h, c0_lambda, Run)."""
+    radii = sorted({round(R, 12) for rs in chains().values() for R in rs})
+    runs = []
+    for eps, h in SINGLE_RESOLUTIONS:
+        for c0_lambda in C0_LAMBDA:
+            for R in radii:
+                sets = {**band_sets(eps, h, c0_lambda), "geometry.radii": [R],
+                        "geometry.domain_length": 2 * R + 8.0}
+                name = f"sphere-R{R:.3f}-h{h:g}-c{c0_lambda:g}-eps{eps:g}"
+                runs.append((R, eps, h, c0_lambda, study.Run(name, "chain-static", sets, RUNS / name)))
+    return runs
+
+
+def plan_band_chain():
+    """The whole homogeneous chain with the band at (1/2, 1/8), C0 lambda = 0.95: the sum's check."""
+    sets = {**band_sets(0.5, 0.125, 0.95), "geometry.radii": chains()["homogeneous"]}
+    return study.Run("homogeneous-band-h0.125-c0.95-eps0.5", "chain-static", sets,
+                     RUNS / "homogeneous-band-h0.125-c0.95-eps0.5")
+
+
+def main_single():
+    planned = plan_single()
+    done = study.run_all(run for *_, run in planned)
+    energy = {}
+    for (R, eps, h, c0_lambda, _), d in zip(planned, done):
+        energy[R, eps, h, c0_lambda] = d.summary
+    rows = []
+    for eps, h in SINGLE_RESOLUTIONS:
+        for c0_lambda in C0_LAMBDA:
+            c0 = c0_lambda / LAMBDA
+            for chain, radii in chains().items():
+                parts = [energy[round(R, 12), eps, h, c0_lambda] for R in radii]
+                e = sum(p["energy_helfrich"] for p in parts)
+                e_sharp = sharp_energy(radii, c0)
+                rows.append(dict(chain=chain, spheres=len(radii), eps=eps, h_over_eps=h / eps,
+                                 c0_lambda=c0_lambda, eps_over_r_min=eps / min(radii),
+                                 energy=e, energy_sharp=e_sharp, rel_error=e / e_sharp - 1,
+                                 area_rel=sum(p["area"] for p in parts) / sum(4 * math.pi * R ** 2 for R in radii) - 1,
+                                 unknowns_per_sphere=max(p["unknowns_total"] for p in parts),
+                                 wall_s=sum(p["wall_s"] for p in parts)))
+                print(rows[-1], flush=True)
+    band = study.run_all([plan_band_chain()])[0].summary
+    study.write_csv(HERE / "sums.csv", rows)
+    study.write_csv(HERE / "crossing_sums.csv", crossings_of(rows, SINGLE_RESOLUTIONS))
+    study.write_csv(HERE / "eps2_fit.csv", eps2_fit(rows))
+    print("whole chain (1/2, 1/8), 0.95:", band["energy_helfrich"], band["unknowns_total"], flush=True)
+    return rows, band
+
+
+def crossings_of(rows, resolutions):
+    _, c0c = inhomogeneous_radii()
+    out = []
+    for eps, h in resolutions:
+        e = {(r["chain"], r["c0_lambda"]): r for r in rows if r["eps"] == eps and r["h_over_eps"] == h / eps}
+        x = np.array(C0_LAMBDA)
+        de = np.array([e["homogeneous", c]["energy"] - e["inhomogeneous", c]["energy"] for c in C0_LAMBDA])
+        slope, intercept = np.polyfit(x, de, 1)
+        out.append(dict(eps=eps, h_over_eps=h / eps, c0c_phase_field=-intercept / slope, c0c_sharp=c0c,
+                        difference=-intercept / slope - c0c, slope=slope))
+    return out
+
+
+def eps2_fit(rows):
+    """E/E_sharp - 1 = c (eps/R)^2 per chain and C0 at h = eps/4 (R: the chain's smallest radius;
+    least squares through the origin over eps = 1, 1/2, 1/4) and the eps/R that 1 % needs."""
+    out = []
+    for chain in chains():
+        for c0_lambda in C0_LAMBDA:
+            sel = [r for r in rows if r["chain"] == chain and r["c0_lambda"] == c0_lambda and r["h_over_eps"] == 0.25]
+            x = np.array([r["eps_over_r_min"] ** 2 for r in sel])
+            y = np.array([r["rel_error"] for r in sel])
+            c = float(x @ y / (x @ x))
+            c_fine = float(y[np.argmin(x)] / x.min())    # from the finest eps alone
+            out.append(dict(chain=chain, c0_lambda=c0_lambda, c=c, c_finest=c_fine,
+                            max_fit_residual=float(np.max(np.abs(y - c * x))),
+                            eps_over_r_for_1pc=math.sqrt(0.01 / c_fine) if c_fine > 0 else math.inf))
+    return out
+
+
 def main():
+    import sys
+    if sys.argv[1:2] == ["sums"]:
+        study.arguments(argv=sys.argv[2:])
+        return main_single()
     study.arguments()
     planned = plan()
     done = study.run_all(run for *_, run in planned)
