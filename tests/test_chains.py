@@ -14,14 +14,16 @@ RADII = (5.0, 7.0)
 C0 = 0.1              # 1/length: C0 R/2 = 0.25, 0.35 (energies far from 0, as in results/oracles/)
 
 
-def _run(tmp_path, name, radii):
-    out = tmp_path / name
+def _sets(radii):
     length = 2 * sum(radii) + 4.0 * (len(radii) - 1) + 2 * ROOM
-    cli("run", "chain-static", "--out", out, "--set", f"geometry.radii={list(radii)}",
-        "--set", "geometry.gap=4", "--set", f"geometry.domain_length={length}",
-        "--set", f"geometry.domain_radius={max(radii) + ROOM}", "--set", f"geometry.fine_margin={4 * EPS}",
-        "--set", f"model.eps={EPS}", "--set", f"model.c0={C0}", "--set", f"mesh.h={H}",
-        "--set", "mesh.h_far=0.5")
+    return [f"geometry.radii={list(radii)}", "geometry.gap=4", f"geometry.domain_length={length}",
+            f"geometry.domain_radius={max(radii) + ROOM}", f"geometry.fine_margin={4 * EPS}",
+            f"model.eps={EPS}", f"model.c0={C0}", f"mesh.h={H}", "mesh.h_far=0.5"]
+
+
+def _run(tmp_path, name, radii, extra=()):
+    out = tmp_path / name
+    cli("run", "chain-static", "--out", out, *[a for s in [*_sets(radii), *extra] for a in ("--set", s)])
     return summary(out)
 
 
@@ -51,3 +53,36 @@ def test_chain_against_the_sharp_interface(chain_and_spheres):
     assert abs(chain["volume"] / volume - 1) < 5e-3
     assert chain["parameters"]["derived"]["lambda"] == pytest.approx(
         sum(R ** 3 for R in RADII) / (3 * sum(R ** 2 for R in RADII)))
+
+
+def test_fine_band_agrees_with_the_boxes(chain_and_spheres, tmp_path):
+    """geometry.fine_band (the mesh fine only within 4 eps of the membrane) gives the box mesh's
+    energy, area and volume (another mesh: the same 2e-3 as the sum of spheres) with fewer
+    unknowns."""
+    chain, _ = chain_and_spheres
+    band = _run(tmp_path, "band", RADII, [f"geometry.fine_band={4 * EPS}"])
+    print("band", band["energy_helfrich"], chain["energy_helfrich"], band["unknowns_total"], chain["unknowns_total"])
+    for key in ("energy_helfrich", "area", "volume"):
+        assert abs(band[key] / chain[key] - 1) < 2e-3, (key, band[key], chain[key])
+    assert band["unknowns_total"] < chain["unknowns_total"]
+
+
+def test_fine_band_node_estimate_matches_gmsh():
+    """The memory guard's node count for a band mesh (scenes.estimate_nodes) is within 15 % of
+    gmsh's."""
+    gmsh = pytest.importorskip("gmsh")
+    from dolfinx_pearl import domain, scenes
+    from dolfinx_pearl.shapes import chain_centres
+    p = scenes.load("chain-static", ["geometry.radii=[12.0, 10.0]", "geometry.domain_length=64",
+                                     "geometry.fine_band=2", "model.eps=0.5", "mesh.h=0.25"])
+    g, m = p.geometry, p.mesh
+    gmsh.initialize()
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("band")
+        domain.domains.spheres(gmsh.model, chain_centres(g.radii, g.gap), g.radii, g.domain_length / 2,
+                               g.domain_radius, m.h, m.h_far, g.fine_margin, fine_band=g.fine_band)
+        nodes = len(gmsh.model.mesh.getNodes()[0])
+    finally:
+        gmsh.finalize()
+    assert 1 / 1.15 < scenes.estimate_nodes(p) / nodes < 1.15, (scenes.estimate_nodes(p), nodes)

@@ -10,6 +10,7 @@ phase field's Delta E is fitted by a line and its zero compared with the sharp c
 Writes chains.csv, crossing.csv, chains.png here; the runs go to results/runs/fig4-static/.
 Run: ./run.sh py list >/dev/null && .venv/bin/python results/fig4-static/chains.py [--dry-run]
 """
+import csv
 import math
 import pathlib
 
@@ -114,12 +115,24 @@ def main_single():
                                  unknowns_per_sphere=max(p["unknowns_total"] for p in parts),
                                  wall_s=sum(p["wall_s"] for p in parts)))
                 print(rows[-1], flush=True)
-    band = study.run_all([plan_band_chain()])[0].summary
     study.write_csv(HERE / "sums.csv", rows)
     study.write_csv(HERE / "crossing_sums.csv", crossings_of(rows, SINGLE_RESOLUTIONS))
     study.write_csv(HERE / "eps2_fit.csv", eps2_fit(rows))
-    print("whole chain (1/2, 1/8), 0.95:", band["energy_helfrich"], band["unknowns_total"], flush=True)
-    return rows, band
+    return rows
+
+
+def main_whole_chain():
+    """The sum's check: the whole chain with the band against the sum of its spheres."""
+    run = plan_band_chain()
+    s = study.run_all([run])[0].summary
+    with open(HERE / "sums.csv") as f:
+        row = next(r for r in csv.DictReader(f) if r["chain"] == "homogeneous" and float(r["eps"]) == 0.5
+                   and float(r["h_over_eps"]) == 0.25 and float(r["c0_lambda"]) == 0.95)
+    out = dict(run=run.name, energy_whole_chain=s["energy_helfrich"], energy_sum_of_spheres=float(row["energy"]),
+               rel_difference=s["energy_helfrich"] / float(row["energy"]) - 1,
+               energy_sharp=float(row["energy_sharp"]), unknowns=s["unknowns_total"], wall_s=s["wall_s"])
+    print(out, flush=True)
+    study.write_csv(HERE / "whole_chain.csv", [out])
 
 
 def crossings_of(rows, resolutions):
@@ -157,6 +170,9 @@ def main():
     if sys.argv[1:2] == ["sums"]:
         study.arguments(argv=sys.argv[2:])
         return main_single()
+    if sys.argv[1:2] == ["whole"]:
+        study.arguments(argv=sys.argv[2:])
+        return main_whole_chain()
     study.arguments()
     planned = plan()
     done = study.run_all(run for *_, run in planned)

@@ -1,0 +1,194 @@
+"""Why the closed tube at C0 lambda = 1.1 does not reach the sharp-interface ratio 2.3-2.8
+(issue 13, section 4, dynamic check): the r0 = 10 closed tube of h_convergence.csv, rerun with
+its recorded calibrated C0 (same scene, same sets, so the same run), every stored step analysed:
+
+* necks.csv: per step, the radius of each final neck (r(z) at the final necks' z, the minimum
+  within 3 eps of it) and the volume of each segment between them (sharp volume of the phi = 0
+  profile, pi r^2 dz; the base segment ends at the mirror plane z = 0): how much volume crosses
+  a neck while its radius is above / below 2 eps.
+* why.csv: per run, the end state's energy against (a) the sharp equal-sphere chain of the run's
+  area and volume, (b) the sharp energy of spheres holding the end state's segment volumes (the
+  "prepared chain of the same radii"), the energy's rate of descent at the end, and the sharp
+  optimum's count of spheres.
+
+    ./run.sh py list >/dev/null && .venv/bin/python results/energetics-pde/why.py [--dry-run]
+
+Runs go to results/runs/energetics-pde/ (not committed).
+"""
+import csv
+import math
+import pathlib
+
+import numpy as np
+
+from dolfinx_pearl import analysis, energetics, runio, study
+
+HERE = pathlib.Path(__file__).resolve().parent
+RUNS = HERE.parents[1] / "results" / "runs" / "energetics-pde"
+T_END = 1.7e5          # the time h_convergence.csv's runs stopped at
+C0_LAMBDA = 1.1
+TRAPZ = getattr(np, "trapezoid", None) or np.trapz
+SETS = {"boundary.base": "closed", "model.area_constraint": "global", "time.t_end": T_END,
+        "output.progress": False}
+
+
+def plan():
+    with open(HERE / "h_convergence.csv") as f:
+        c0 = {r["run"]: float(r["c0"]) for r in csv.DictReader(f)}
+    runs = []
+    for h in (1.0, 0.5):
+        name = f"inhomogeneous-closed-r10-h{h:g}"
+        runs.append(study.Run(name, "inhomogeneous", {**SETS, "mesh.h": h, "model.c0": c0[name]},
+                              RUNS / name))
+    return runs
+
+
+def profiles(run_dir):
+    out = runio.RunOutput(run_dir)
+    for frame in out.frames("phi"):
+        prof = analysis.membrane_profile(frame.points, frame.values, cells=frame.cells)
+        yield frame.t, np.asarray(prof.z), np.asarray(prof.r)
+
+
+def segment_volumes(z, r, cuts):
+    """Sharp volume pi r^2 dz of the profile between consecutive cuts (z ascending, 0 first)."""
+    vol = []
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        m = (z >= a) & (z < b)
+        vol.append(float(TRAPZ(math.pi * r[m] ** 2, z[m])) if m.sum() > 1 else 0.0)
+    return vol
+
+
+def neck_history(run):
+    """Rows (t, neck radii at the final necks, segment volumes) for every stored step."""
+    frames = list(profiles(run.out))
+    t_end, z_end, r_end = frames[-1]
+    pa = analysis.find_pearls(analysis.Profile(z_end, r_end, np.zeros((0, 2, 2))))
+    # the final necks, base first; a pinched neck is a gap: its middle
+    necks = sorted([zn for zn, _ in pa.necks] + [0.5 * (a + b) for a, b in pa.gaps])
+    necks = sorted(set(round(x, 6) for x in necks))
+    z_tip = float(z_end[r_end > 0].max())
+    cuts = [0.0] + necks + [z_tip + 5.0]
+    rows = []
+    for t, z, r in frames:
+        radii = []
+        for zn in necks:
+            m = np.abs(z - zn) <= 3.0
+            radii.append(float(r[m].min()) if m.any() else float("nan"))
+        rows.append(dict(t=t, necks=radii, volumes=segment_volumes(z, r, cuts)))
+    return necks, rows, pa
+
+
+def exchanged(rows, k, below):
+    """Volume through neck k (cumulative |change| of the volume on its tip side), split by
+    whether the neck radius was above ``below``: (above, below)."""
+    up = dn = 0.0
+    for r0, r1 in zip(rows[:-1], rows[1:]):
+        dv = abs(sum(r1["volumes"][k + 1:]) - sum(r0["volumes"][k + 1:]))
+        if min(r0["necks"][k], r1["necks"][k]) > below:
+            up += dv
+        else:
+            dn += dv
+    return up, dn
+
+
+def sharp_sphere_energy(volumes, c0, base_half=True):
+    """Sharp Helfrich energy of spheres holding these volumes (the base segment is half a sphere
+    across the mirror plane: a sphere of twice its volume, half its energy)."""
+    e = 0.0
+    for i, v in enumerate(volumes):
+        full = 2 * v if (i == 0 and base_half) else v
+        R = (3 * full / (4 * math.pi)) ** (1 / 3)
+        e += (0.5 if (i == 0 and base_half) else 1.0) * energetics.helfrich_sphere_energy(R, c0)
+    return e
+
+
+def history(run):
+    with open(run.out / "history.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def main():
+    study.arguments()
+    runs = plan()
+    done = study.run_all(runs)
+    why, necks_csv = [], []
+    for run, d in zip(runs, done):
+        s = d.summary
+        c0 = s["parameters"]["model"]["c0"]
+        necks, rows, pa = neck_history(run)
+        for row in rows:
+            necks_csv.append(dict(run=run.name, t=row["t"],
+                                  **{f"neck{k}_z{z:.0f}": v for k, (z, v) in enumerate(zip(necks, row["necks"]))},
+                                  **{f"volume{k}": v for k, v in enumerate(row["volumes"])}))
+        h = history(run)
+        e = [float(x["energy_helfrich"]) for x in h]
+        t = [float(x["t"]) for x in h]
+        i_half = min(range(len(t)), key=lambda i: abs(t[i] - 0.5 * t[-1]))
+        lam = s["volume_initial"] / s["area_initial"]
+        R = 3 * lam
+        e_hom = s["area_initial"] / (4 * math.pi * R ** 2) * energetics.helfrich_sphere_energy(R, c0)
+        vol = rows[-1]["volumes"]
+        v0 = rows[0]["volumes"]
+        ex = [exchanged(rows, k, 2.0) for k in range(len(necks))]
+        pinch_t = []
+        for k in range(len(necks)):
+            below = [row["t"] for row in rows if row["necks"][k] <= 2.0]
+            pinch_t.append(below[0] if below else None)
+        # radii of spheres with the segment volumes (the base one mirrored), tip first
+        radii = [(3 * (2 * v if i == 0 else v) / (4 * math.pi)) ** (1 / 3) for i, v in enumerate(vol)][::-1]
+        why.append(dict(
+            run=run.name, h=s["parameters"]["mesh"]["h"], c0=c0, t=s["t"], n_pearls=s["n_pearls"],
+            pearl_radii=" ".join(f"{r:.1f}" for _, r in s["pearls"]),
+            neck_z=" ".join(f"{z:.1f}" for z in necks),
+            neck_t_below_2eps=" ".join("-" if x is None else f"{x:.3g}" for x in pinch_t),
+            segment_volume_initial=" ".join(f"{v:.0f}" for v in v0[::-1]),
+            segment_volume_final=" ".join(f"{v:.0f}" for v in vol[::-1]),
+            volume_through_necks_above_2eps=" ".join(f"{a:.0f}" for a, _ in ex[::-1]),
+            volume_through_necks_below_2eps=" ".join(f"{b:.0f}" for _, b in ex[::-1]),
+            equal_volume_sphere_radii=" ".join(f"{r:.2f}" for r in radii),
+            equal_volume_ratio=max(radii) / min(radii),
+            energy_final=e[-1], energy_initial=e[0],
+            energy_drop_last_half=(e[i_half] - e[-1]) / e[-1],
+            energy_hom_sharp=e_hom, energy_segments_sharp=sharp_sphere_energy(vol, c0),
+            spheres_hom=s["area_initial"] / (4 * math.pi * R ** 2)))
+        print(why[-1], flush=True)
+    study.write_csv(HERE / "why.csv", why)
+    cols = sorted({k for r in necks_csv for k in r}, key=lambda k: (k != "run", k != "t", k))
+    study.write_csv(HERE / "necks.csv", necks_csv, columns=cols)
+    sharp = [energetics.delta_energy(C0_LAMBDA, 8, v) for v in ("optimised", "paper")]
+    for d in sharp:
+        print(d["variant"], "spheres", d["n_small"] + 1, "R_L/r_s", d["R_L"] / d["r_s"],
+              "dE/E_hom", d["dE"] / d["E_hom"])
+    plot(necks_csv, why)
+
+
+def plot(necks_csv, why):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, w in zip(axes, why):
+        rows = [r for r in necks_csv if r["run"] == w["run"]]
+        t = [r["t"] for r in rows]
+        neck_keys = sorted(k for k in rows[0] if k.startswith("neck"))
+        vol_keys = sorted(k for k in rows[0] if k.startswith("volume"))
+        for k in neck_keys:
+            ax.plot(t, [r[k] for r in rows], label=f"neck r at z = {k.split('_z')[1]}")
+        ax.axhline(2.0, color="0.5", ls=":", lw=0.8)
+        ax.set_xscale("log")
+        ax.set_xlabel("t")
+        ax.set_ylabel("neck radius (eps)")
+        ax2 = ax.twinx()
+        for k in vol_keys:
+            v = [r[k] for r in rows]
+            ax2.plot(t, [x / v[0] if v[0] else 0 for x in v], "--", lw=0.8)
+        ax2.set_ylabel("segment volume / initial (dashed)")
+        ax.set_title(f"{w['run']}", fontsize=9)
+        ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(HERE / "why.png", dpi=110)
+
+
+if __name__ == "__main__":
+    main()
