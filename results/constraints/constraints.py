@@ -239,18 +239,58 @@ def report(ranks):
 
 
 def report_long(ranks):
-    """phase.csv's row of the continued 0.60 run (added or replaced; the other rows kept)."""
-    global RUN
-    RUN = False
-    run = plan_long(ranks)[0]
-    r = done_row(run, "closed", LONG_C0L) if run else None
+    """phase.csv's row of the continued 0.60 run (added or replaced; the other rows kept), read
+    from its folder (whatever scene keys were added since it ran)."""
+    name = f"phase-{LONG_C0L:g}-long"
+    run = study.Run(name, PHASE_SCENE, {}, RUNS / name)
+    r = done_row(run, "closed", LONG_C0L)
     if r is None:
         return None
     r["energy_homogeneous_chain"] = homogeneous_chain_energy(run.out, r["c0"])
     with open(HERE / "phase.csv") as f:
         rows = [x for x in csv.DictReader(f) if x["run"] != r["run"]]
     study.write_csv(HERE / "phase.csv", rows + [r], columns=list(rows[0]) if rows else None)
+    figure_long(run.out, r)
     return r
+
+
+def unduloid_period(neck, bulge):
+    """Period of the Delaunay unduloid with these neck and bulge radii: the perimeter of the
+    rolling ellipse with semi-axes (a + b)/2 and sqrt(a b) (its focus traces the meridian)."""
+    from scipy.special import ellipe
+    A, B = 0.5 * (neck + bulge), math.sqrt(neck * bulge)
+    return 4.0 * A * ellipe(1.0 - (B / A) ** 2)
+
+
+def figure_long(run_dir, r):
+    """The continued 0.60 run: its final membrane, and E/E(0) against t."""
+    import shutil
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+    h = history(run_dir)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 5.5))
+    ax1.add_collection(LineCollection(final_segments(run_dir), colors="k", linewidths=0.8))
+    ax1.set_aspect("equal")
+    ax1.set_xlim(0, 200)
+    ax1.set_ylim(-26, 26)
+    ax1.set_xlabel("z")
+    ax1.set_title(f"{r['run']}: t = {r['t']:.3g}, C0 V/A {r['c0_lambda_final']:.3f}, E/E0 {r['energy_ratio']:.3f}; "
+                  f"bulges {r['pearl_radii']}, necks {r['neck_radii']}", fontsize=8, loc="left")
+    e0 = float(h[0]["energy_helfrich"])
+    ax2.loglog([float(x["t"]) for x in h[1:]], [float(x["energy_helfrich"]) / e0 for x in h[1:]], "k-")
+    ax2.axhline(0.05, color="r", ls=":", lw=0.8, label="5 % of E(0)")
+    ax2.axvline(3e6, color="0.5", ls="--", lw=0.8, label="t = 3e6 (phase-0.6)")
+    ax2.set_xlabel("t")
+    ax2.set_ylabel("E / E(0)")
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(HERE / f"{r['run']}.png", dpi=110)
+    plt.close(fig)
+    if (run_dir / "strip.png").exists():
+        shutil.copy(run_dir / "strip.png", HERE / f"{r['run']}-strip.png")
 
 
 def final_segments(run_dir):
