@@ -66,7 +66,7 @@ def neck_history(run):
     pa = analysis.find_pearls(analysis.Profile(z_end, r_end, np.zeros((0, 2, 2))))
     # the final necks, base first; a pinched neck is a gap: its middle
     necks = sorted([zn for zn, _ in pa.necks] + [0.5 * (a + b) for a, b in pa.gaps])
-    necks = sorted(set(round(x, 6) for x in necks))
+    necks = [zn for i, zn in enumerate(necks) if i == 0 or zn - necks[i - 1] > 3.0]  # a pinched neck is both
     z_tip = float(z_end[r_end > 0].max())
     cuts = [0.0] + necks + [z_tip + 5.0]
     rows = []
@@ -101,6 +101,31 @@ def sharp_sphere_energy(volumes, c0, base_half=True):
         R = (3 * full / (4 * math.pi)) ** (1 / 3)
         e += (0.5 if (i == 0 and base_half) else 1.0) * energetics.helfrich_sphere_energy(R, c0)
     return e
+
+
+def sharp_optimum(large, n_spheres=8, c0=C0_LAMBDA):
+    """The sharp chain of least energy with the area and volume of ``n_spheres`` spheres of 3
+    lambda (lambda = 1), made of ``large`` equal large spheres and n equal small ones (n free,
+    integer): large = 1 is energetics.py's optimised chain; large = 2 the mirror-symmetric one
+    that the closed capsule (a tip at each end) can reach."""
+    from scipy.optimize import brentq
+    a, v = n_spheres * 9.0, n_spheres * 27.0          # sum R^2, sum R^3
+    best = None
+    for n in range(1, 100):
+        def residual(R):
+            return n * ((a - large * R * R) / n) ** 1.5 + large * R ** 3 - v
+        lo, hi = math.sqrt(a / (n + large)) * (1 + 1e-12), math.sqrt(a / large) * (1 - 1e-12)
+        if residual(lo) * residual(hi) > 0:
+            continue
+        R = brentq(residual, lo, hi)
+        r = math.sqrt((a - large * R * R) / n)
+        e = n * energetics.helfrich_sphere_energy(r, c0) + large * energetics.helfrich_sphere_energy(R, c0)
+        if best is None or e < best["energy"]:
+            best = dict(large=large, small=n, spheres=n + large, r_small=r, R_large=R, ratio=R / r, energy=e,
+                        energy_hom=n_spheres * energetics.helfrich_sphere_energy(3.0, c0),
+                        large_volume_fraction=large * R ** 3 / v)
+    best["dE_over_E_hom"] = 1 - best["energy"] / best["energy_hom"]
+    return best
 
 
 def history(run):
@@ -156,10 +181,7 @@ def main():
     study.write_csv(HERE / "why.csv", why)
     cols = sorted({k for r in necks_csv for k in r}, key=lambda k: (k != "run", k != "t", k))
     study.write_csv(HERE / "necks.csv", necks_csv, columns=cols)
-    sharp = [energetics.delta_energy(C0_LAMBDA, 8, v) for v in ("optimised", "paper")]
-    for d in sharp:
-        print(d["variant"], "spheres", d["n_small"] + 1, "R_L/r_s", d["R_L"] / d["r_s"],
-              "dE/E_hom", d["dE"] / d["E_hom"])
+    study.write_csv(HERE / "why_sharp.csv", [sharp_optimum(m) for m in (1, 2)])
     plot(necks_csv, why)
 
 
