@@ -159,9 +159,15 @@ def eps2_fit(rows):
             y = np.array([r["rel_error"] for r in sel])
             c = float(x @ y / (x @ x))
             c_fine = float(y[np.argmin(x)] / x.min())    # from the finest eps alone
+            # the same excess per sphere in units of the bare bending energy 8 pi:
+            # E - E_sharp = 8 pi c_bare sum_i (eps/R_i)^2  (c = c_bare / (1 - C0 R/2)^2 for equal R)
+            radii = chains()[chain]
+            bare = [(r["energy"] - r["energy_sharp"]) / (8 * math.pi * sum((r["eps"] / R) ** 2 for R in radii))
+                    for r in sel]
             out.append(dict(chain=chain, c0_lambda=c0_lambda, c=c, c_finest=c_fine,
                             max_fit_residual=float(np.max(np.abs(y - c * x))),
-                            eps_over_r_for_1pc=math.sqrt(0.01 / c_fine) if c_fine > 0 else math.inf))
+                            eps_over_r_for_1pc=math.sqrt(0.01 / c_fine) if c_fine > 0 else math.inf,
+                            c_bare=" ".join(f"{b:.3f}" for b in bare)))
     return out
 
 
