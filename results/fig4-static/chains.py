@@ -94,17 +94,25 @@ def plan_band_chain():
                      RUNS / "homogeneous-band-h0.125-c0.95-eps0.5")
 
 
-def main_single():
+def main_single(report_only=False):
+    """Run the spheres (``report_only``: only read the finished ones) and write the tables from
+    every complete (chain, resolution, C0)."""
     planned = plan_single()
-    done = study.run_all(run for *_, run in planned)
+    if report_only:
+        done = [study.finished(run) for *_, run in planned]
+    else:
+        done = study.run_all(run for *_, run in planned)
     energy = {}
     for (R, eps, h, c0_lambda, _), d in zip(planned, done):
-        energy[R, eps, h, c0_lambda] = d.summary
+        if d is not None:
+            energy[R, eps, h, c0_lambda] = d.summary
     rows = []
     for eps, h in SINGLE_RESOLUTIONS:
         for c0_lambda in C0_LAMBDA:
             c0 = c0_lambda / LAMBDA
             for chain, radii in chains().items():
+                if any((round(R, 12), eps, h, c0_lambda) not in energy for R in radii):
+                    continue
                 parts = [energy[round(R, 12), eps, h, c0_lambda] for R in radii]
                 e = sum(p["energy_helfrich"] for p in parts)
                 e_sharp = sharp_energy(radii, c0)
@@ -115,10 +123,37 @@ def main_single():
                                  unknowns_per_sphere=max(p["unknowns_total"] for p in parts),
                                  wall_s=sum(p["wall_s"] for p in parts)))
                 print(rows[-1], flush=True)
+    # a line needs two C0 with both chains
+    resolutions = [(eps, h) for eps, h in SINGLE_RESOLUTIONS
+                   if len({r["c0_lambda"] for r in rows if r["eps"] == eps and r["h_over_eps"] == h / eps}) >= 2]
+    crossings, fit = crossings_of(rows, resolutions), eps2_fit(rows)
     study.write_csv(HERE / "sums.csv", rows)
-    study.write_csv(HERE / "crossing_sums.csv", crossings_of(rows, SINGLE_RESOLUTIONS))
-    study.write_csv(HERE / "eps2_fit.csv", eps2_fit(rows))
+    study.write_csv(HERE / "crossing_sums.csv", crossings)
+    study.write_csv(HERE / "eps2_fit.csv", fit)
+    (HERE / "sums.md").write_text(sums_markdown(rows, crossings, fit))
     return rows
+
+
+def sums_markdown(rows, crossings, fit):
+    """The README's tables from sums.csv, crossing_sums.csv and eps2_fit.csv."""
+    out = ["| eps, h | eps/R_min | " + " | ".join(f"{c:g} hom / inh" for c in C0_LAMBDA) + " |",
+           "|---|---|" + "---|" * len(C0_LAMBDA)]
+    for eps, h in SINGLE_RESOLUTIONS:
+        e = {(r["chain"], r["c0_lambda"]): r for r in rows if r["eps"] == eps and r["h_over_eps"] == h / eps}
+        if not e:
+            continue
+        cells = [f"{100 * e['homogeneous', c]['rel_error']:+.2f} % / {100 * e['inhomogeneous', c]['rel_error']:+.2f} %"
+                 if ("homogeneous", c) in e else "–" for c in C0_LAMBDA]
+        out.append(f"| {eps:g}, eps/{eps / h:g} | {next(iter(e.values()))['eps_over_r_min']:.3f} | "
+                   + " | ".join(cells) + " |")
+    out += ["", "| eps, h | C0c phase field | difference from sharp | slope |", "|---|---|---|---|"]
+    out += [f"| {c['eps']:g}, eps/{1 / c['h_over_eps']:g} | {c['c0c_phase_field']:.4f} | {c['difference']:+.4f} | "
+            f"{c['slope']:.2f} |" for c in crossings]
+    out += ["", "| chain | C0 lambda | c (fit, eps = 1, 1/2, 1/4) | c (finest eps alone) | max residual | "
+            "eps/R_min for 1 % | c_bare (eps = 1, 1/2, 1/4) |", "|---|---|---|---|---|---|---|"]
+    out += [f"| {f['chain']} | {f['c0_lambda']:g} | {f['c']:.2f} | {f['c_finest']:.2f} | {100 * f['max_fit_residual']:.2f} % | "
+            f"{f['eps_over_r_for_1pc']:.3f} | {f['c_bare']} |" for f in fit]
+    return "\n".join(out) + "\n"
 
 
 def main_whole_chain():
@@ -140,11 +175,11 @@ def crossings_of(rows, resolutions):
     out = []
     for eps, h in resolutions:
         e = {(r["chain"], r["c0_lambda"]): r for r in rows if r["eps"] == eps and r["h_over_eps"] == h / eps}
-        x = np.array(C0_LAMBDA)
-        de = np.array([e["homogeneous", c]["energy"] - e["inhomogeneous", c]["energy"] for c in C0_LAMBDA])
-        slope, intercept = np.polyfit(x, de, 1)
+        cs = [c for c in C0_LAMBDA if ("homogeneous", c) in e and ("inhomogeneous", c) in e]
+        de = np.array([e["homogeneous", c]["energy"] - e["inhomogeneous", c]["energy"] for c in cs])
+        slope, intercept = np.polyfit(np.array(cs), de, 1)
         out.append(dict(eps=eps, h_over_eps=h / eps, c0c_phase_field=-intercept / slope, c0c_sharp=c0c,
-                        difference=-intercept / slope - c0c, slope=slope))
+                        difference=-intercept / slope - c0c, slope=slope, c0_lambda_points=len(cs)))
     return out
 
 
@@ -155,6 +190,8 @@ def eps2_fit(rows):
     for chain in chains():
         for c0_lambda in C0_LAMBDA:
             sel = [r for r in rows if r["chain"] == chain and r["c0_lambda"] == c0_lambda and r["h_over_eps"] == 0.25]
+            if not sel:
+                continue
             x = np.array([r["eps_over_r_min"] ** 2 for r in sel])
             y = np.array([r["rel_error"] for r in sel])
             c = float(x @ y / (x @ x))
@@ -174,8 +211,9 @@ def eps2_fit(rows):
 def main():
     import sys
     if sys.argv[1:2] == ["sums"]:
-        study.arguments(argv=sys.argv[2:])
-        return main_single()
+        report_only = "report" in sys.argv[2:]
+        study.arguments(argv=[a for a in sys.argv[2:] if a != "report"])
+        return main_single(report_only)
     if sys.argv[1:2] == ["whole"]:
         study.arguments(argv=sys.argv[2:])
         return main_whole_chain()
