@@ -3,8 +3,9 @@
 its recorded calibrated C0 (same scene, same sets, so the same run), every stored step analysed:
 
 * necks.csv: per step, the radius of each final neck (r(z) at the final necks' z, the minimum
-  within 3 eps of it) and the volume of each segment between them (sharp volume of the phi = 0
-  profile, pi r^2 dz; the base segment ends at the mirror plane z = 0): how much volume crosses
+  within 3 eps of it) and the volume of each segment between them (the z-slab's diffuse volume
+  int (1 - phi)/2 of its cells, the conserved one; the base segment ends at the
+  mirror plane z = 0, the tip one holds the far field's tiny share): how much volume crosses
   a neck while its radius is above / below 2 eps.
 * why.csv: per run, the end state's energy against (a) the sharp equal-sphere chain of the run's
   area and volume, (b) the sharp energy of spheres holding the end state's segment volumes (the
@@ -44,25 +45,33 @@ def plan():
 
 
 def profiles(run_dir):
+    """(t, z, r of the profile, the diffuse volume density per cell and the cells' z) per step."""
     out = runio.RunOutput(run_dir)
     for frame in out.frames("phi"):
         prof = analysis.membrane_profile(frame.points, frame.values, cells=frame.cells)
-        yield frame.t, np.asarray(prof.z), np.asarray(prof.r)
+        yield frame.t, np.asarray(prof.z), np.asarray(prof.r), *cell_volumes(frame)
 
 
-def segment_volumes(z, r, cuts):
-    """Sharp volume pi r^2 dz of the profile between consecutive cuts (z ascending, 0 first)."""
-    vol = []
-    for a, b in zip(cuts[:-1], cuts[1:]):
-        m = (z >= a) & (z < b)
-        vol.append(float(TRAPZ(math.pi * r[m] ** 2, z[m])) if m.sum() > 1 else 0.0)
-    return vol
+def cell_volumes(frame):
+    """The diffuse volume int (1 - phi)/2 2 pi r dA of each P1 triangle (midpoint rule in r) and
+    its centroid's z: summed over z-slabs it is each segment's share of the conserved volume."""
+    x, c, phi = frame.points, np.asarray(frame.cells), frame.values
+    p0, p1, p2 = x[c[:, 0], :2], x[c[:, 1], :2], x[c[:, 2], :2]
+    area = 0.5 * np.abs((p1[:, 0] - p0[:, 0]) * (p2[:, 1] - p0[:, 1]) - (p2[:, 0] - p0[:, 0]) * (p1[:, 1] - p0[:, 1]))
+    r = (p0[:, 1] + p1[:, 1] + p2[:, 1]) / 3.0
+    inside = (1.0 - phi[c].mean(axis=1)) / 2.0
+    return area * inside * 2.0 * math.pi * r, (p0[:, 0] + p1[:, 0] + p2[:, 0]) / 3.0
+
+
+def segment_volumes(dv, zc, cuts):
+    """The diffuse volume between consecutive cuts (z ascending, 0 first)."""
+    return [float(dv[(zc >= a) & (zc < b)].sum()) for a, b in zip(cuts[:-1], cuts[1:])]
 
 
 def neck_history(run):
     """Rows (t, neck radii at the final necks, segment volumes) for every stored step."""
     frames = list(profiles(run.out))
-    t_end, z_end, r_end = frames[-1]
+    t_end, z_end, r_end = frames[-1][:3]
     pa = analysis.find_pearls(analysis.Profile(z_end, r_end, np.zeros((0, 2, 2))))
     # the final necks, base first; a pinched neck is a gap: its middle
     necks = sorted([zn for zn, _ in pa.necks] + [0.5 * (a + b) for a, b in pa.gaps])
@@ -70,12 +79,13 @@ def neck_history(run):
     z_tip = float(z_end[r_end > 0].max())
     cuts = [0.0] + necks + [z_tip + 5.0]
     rows = []
-    for t, z, r in frames:
+    cuts[-1] = math.inf
+    for t, z, r, dv, zc in frames:
         radii = []
         for zn in necks:
             m = np.abs(z - zn) <= 3.0
             radii.append(float(r[m].min()) if m.any() else float("nan"))
-        rows.append(dict(t=t, necks=radii, volumes=segment_volumes(z, r, cuts)))
+        rows.append(dict(t=t, necks=radii, volumes=segment_volumes(dv, zc, cuts)))
     return necks, rows, pa
 
 
