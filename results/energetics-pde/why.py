@@ -28,6 +28,9 @@ HERE = pathlib.Path(__file__).resolve().parent
 RUNS = HERE.parents[1] / "results" / "runs" / "energetics-pde"
 T_END = 1.7e5          # the time h_convergence.csv's runs stopped at
 C0_LAMBDA = 1.1
+# h = eps only: the h = eps/2 run (1487 s when h_convergence.csv was made) crawled at ~70 s per
+# step on the loaded machine and was stopped at t = 4.8e4; add 0.5 here to analyse it too
+H = (1.0,)
 TRAPZ = getattr(np, "trapezoid", None) or np.trapz
 SETS = {"boundary.base": "closed", "model.area_constraint": "global", "time.t_end": T_END,
         "output.progress": False}
@@ -37,7 +40,7 @@ def plan():
     with open(HERE / "h_convergence.csv") as f:
         c0 = {r["run"]: float(r["c0"]) for r in csv.DictReader(f)}
     runs = []
-    for h in (1.0, 0.5):
+    for h in H:
         name = f"inhomogeneous-closed-r10-h{h:g}"
         runs.append(study.Run(name, "inhomogeneous", {**SETS, "mesh.h": h, "model.c0": c0[name]},
                               RUNS / name))
@@ -199,8 +202,8 @@ def plot(necks_csv, why):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for ax, w in zip(axes, why):
+    fig, axes = plt.subplots(1, len(why), figsize=(6 * len(why), 4), squeeze=False)
+    for ax, w in zip(axes[0], why):
         rows = [r for r in necks_csv if r["run"] == w["run"]]
         t = [r["t"] for r in rows]
         neck_keys = sorted(k for k in rows[0] if k.startswith("neck"))
