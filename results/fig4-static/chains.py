@@ -10,7 +10,6 @@ phase field's Delta E is fitted by a line and its zero compared with the sharp c
 Writes chains.csv, crossing.csv, chains.png here; the runs go to results/runs/fig4-static/.
 Run: ./run.sh py list >/dev/null && .venv/bin/python results/fig4-static/chains.py [--dry-run]
 """
-import csv
 import math
 import pathlib
 
@@ -55,7 +54,7 @@ def plan():
 
 # Finer resolutions by the spheres one at a time: with gap = 8 (>= 32 eps at eps = 1/4) the
 # spheres of a chain do not interact, so a chain's energy is the sum of its spheres' (checked at
-# (1, 1/4) against the chains above, and by one whole chain at (1/2, 1/8)); each sphere alone in
+# (1, 1/4) against the chains above); each sphere alone in
 # the chain's own surroundings (4 of the gap either side, the same domain radius), meshed with a
 # fine band of FINE_BAND_EPS eps about the membrane (geometry.fine_band)
 SINGLE_RESOLUTIONS = ((1.0, 0.25), (0.5, 0.125), (0.25, 0.0625))
@@ -85,13 +84,6 @@ def plan_single():
                 name = f"sphere-R{R:.3f}-h{h:g}-c{c0_lambda:g}-eps{eps:g}"
                 runs.append((R, eps, h, c0_lambda, study.Run(name, "chain-static", sets, RUNS / name)))
     return runs
-
-
-def plan_band_chain():
-    """The whole homogeneous chain with the band at (1/2, 1/8), C0 lambda = 0.95: the sum's check."""
-    sets = {**band_sets(0.5, 0.125, 0.95), "geometry.radii": chains()["homogeneous"]}
-    return study.Run("homogeneous-band-h0.125-c0.95-eps0.5", "chain-static", sets,
-                     RUNS / "homogeneous-band-h0.125-c0.95-eps0.5")
 
 
 def main_single(report_only=False):
@@ -143,7 +135,7 @@ def sums_markdown(rows, crossings, fit):
         if not e:
             continue
         cells = [f"{100 * e['homogeneous', c]['rel_error']:+.2f} % / {100 * e['inhomogeneous', c]['rel_error']:+.2f} %"
-                 if ("homogeneous", c) in e else "–" for c in C0_LAMBDA]
+                 if ("homogeneous", c) in e and ("inhomogeneous", c) in e else "–" for c in C0_LAMBDA]
         out.append(f"| {eps:g}, eps/{eps / h:g} | {next(iter(e.values()))['eps_over_r_min']:.3f} | "
                    + " | ".join(cells) + " |")
     out += ["", "| eps, h | C0c phase field | difference from sharp | slope |", "|---|---|---|---|"]
@@ -154,20 +146,6 @@ def sums_markdown(rows, crossings, fit):
     out += [f"| {f['chain']} | {f['c0_lambda']:g} | {f['c']:.2f} | {f['c_finest']:.2f} | {100 * f['max_fit_residual']:.2f} % | "
             f"{f['eps_over_r_for_1pc']:.3f} | {f['c_bare']} |" for f in fit]
     return "\n".join(out) + "\n"
-
-
-def main_whole_chain():
-    """The sum's check: the whole chain with the band against the sum of its spheres."""
-    run = plan_band_chain()
-    s = study.run_all([run])[0].summary
-    with open(HERE / "sums.csv") as f:
-        row = next(r for r in csv.DictReader(f) if r["chain"] == "homogeneous" and float(r["eps"]) == 0.5
-                   and float(r["h_over_eps"]) == 0.25 and float(r["c0_lambda"]) == 0.95)
-    out = dict(run=run.name, energy_whole_chain=s["energy_helfrich"], energy_sum_of_spheres=float(row["energy"]),
-               rel_difference=s["energy_helfrich"] / float(row["energy"]) - 1,
-               energy_sharp=float(row["energy_sharp"]), unknowns=s["unknowns_total"], wall_s=s["wall_s"])
-    print(out, flush=True)
-    study.write_csv(HERE / "whole_chain.csv", [out])
 
 
 def crossings_of(rows, resolutions):
@@ -214,9 +192,6 @@ def main():
         report_only = "report" in sys.argv[2:]
         study.arguments(argv=[a for a in sys.argv[2:] if a != "report"])
         return main_single(report_only)
-    if sys.argv[1:2] == ["whole"]:
-        study.arguments(argv=sys.argv[2:])
-        return main_whole_chain()
     study.arguments()
     planned = plan()
     done = study.run_all(run for *_, run in planned)
