@@ -234,6 +234,7 @@ def report(ranks):
     dirs = {r["run"]: (RUNS / r["run"]) if r["variant"] != "present"
             else HERE.parent / "runs" / "paper" / r["run"].removesuffix("-present") for r in table + phase}
     report_h_convergence(ranks)
+    report_long(ranks)   # phase.csv keeps the continued 0.60 run's row
     figures("constraints.png", table, dirs)
     figures("phase.png", phase, dirs)
 
@@ -244,7 +245,7 @@ def report_long(ranks):
     name = f"phase-{LONG_C0L:g}-long"
     run = study.Run(name, PHASE_SCENE, {}, RUNS / name)
     r = done_row(run, "closed", LONG_C0L)
-    if r is None:
+    if r is None or not (HERE / "phase.csv").exists():
         return None
     r["energy_homogeneous_chain"] = homogeneous_chain_energy(run.out, r["c0"])
     with open(HERE / "phase.csv") as f:
