@@ -16,7 +16,7 @@ The phase diagram: one closed tube (tip-pearling's r0 = 13, 190 long) at C0 lamb
 it at 0.68.
 
     ./run.sh py list >/dev/null && .venv/bin/python results/constraints/constraints.py \
-        [variants|local|phase|dynamic|hconv|report ...] [--ranks N] [--dry-run]
+        [variants|local|phase|dynamic|hconv|long|report ...] [--ranks N] [--dry-run]
 
 Runs go to results/runs/constraints/ (not committed); finished runs are reused.  ``report``
 (always done last) writes constraints.csv, phase.csv and the figures here from every finished run.
@@ -332,7 +332,7 @@ def figures(name, rows, dirs):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("parts", nargs="*", metavar="PART",
-                    help="variants, local, phase, dynamic, hconv, report (default: the first three)")
+                    help="variants, local, phase, dynamic, hconv, long, report (default: the first three)")
     ap.add_argument("--ranks", type=int, default=1)
     ap.add_argument("--only", nargs="+", default=None, metavar="RUN",
                     help="run only these (e.g. inhomogeneous-closed phase-1.1); the report covers all")
