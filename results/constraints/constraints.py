@@ -16,7 +16,7 @@ The phase diagram: one closed tube (tip-pearling's r0 = 13, 190 long) at C0 lamb
 it at 0.68.
 
     ./run.sh py list >/dev/null && .venv/bin/python results/constraints/constraints.py \
-        [variants|local|phase|dynamic|hconv|report ...] [--ranks N] [--dry-run]
+        [variants|local|phase|dynamic|hconv|long|report ...] [--ranks N] [--dry-run]
 
 Runs go to results/runs/constraints/ (not committed); finished runs are reused.  ``report``
 (always done last) writes constraints.csv, phase.csv and the figures here from every finished run.
@@ -44,6 +44,9 @@ RUN = True   # False: plan from finished calibrations only (the report runs noth
 # the machine was shared 3-4 ways (load 8-11 on 2 cores)
 VARIANT_SETS = {"local": {"mesh.h": 1.0}, ("closed", "inhomogeneous"): {"mesh.h": 1.0}}
 DYNAMIC_C0L = (0.8,)   # section 4's equal-pearl case, same tube
+# section 3's 0.60 continued: phase-0.6 was still relaxing at 3e6 (E/E(0) = 0.112); the same run
+# (same calibration, same tube) to LONG_T_END, restarted with a later t_end if still falling
+LONG_C0L, LONG_T_END = 0.60, 1.0e7
 # section 4's pearl_size_ratio across h: the closed inhomogeneous tube (r0 = 10) at h = eps, eps/2
 # and the same tube at half size (every length halved) at h = eps, eps/2, eps/4, each run to the
 # time the r0 = 10, h = eps run was stopped at (its tip neck pinched at 1.1e5), scaled as r0^5
@@ -88,6 +91,11 @@ def plan_phase(ranks, c0ls=PHASE_C0L):
             runs.append(variant_run(name, PHASE_SCENE, "closed", c0l, ranks, tuned,
                                     {"mesh.h": PHASE_H}))
     return runs
+
+
+def plan_long(ranks):
+    return [variant_run(f"phase-{LONG_C0L:g}-long", PHASE_SCENE, "closed", LONG_C0L, ranks, True,
+                        {"mesh.h": PHASE_H, "time.t_end": LONG_T_END})]
 
 
 def plan_h_convergence(ranks):
@@ -226,8 +234,64 @@ def report(ranks):
     dirs = {r["run"]: (RUNS / r["run"]) if r["variant"] != "present"
             else HERE.parent / "runs" / "paper" / r["run"].removesuffix("-present") for r in table + phase}
     report_h_convergence(ranks)
+    report_long(ranks)   # phase.csv keeps the continued 0.60 run's row
     figures("constraints.png", table, dirs)
     figures("phase.png", phase, dirs)
+
+
+def report_long(ranks):
+    """phase.csv's row of the continued 0.60 run (added or replaced; the other rows kept), read
+    from its folder (whatever scene keys were added since it ran)."""
+    name = f"phase-{LONG_C0L:g}-long"
+    run = study.Run(name, PHASE_SCENE, {}, RUNS / name)
+    r = done_row(run, "closed", LONG_C0L)
+    if r is None or not (HERE / "phase.csv").exists():
+        return None
+    r["energy_homogeneous_chain"] = homogeneous_chain_energy(run.out, r["c0"])
+    with open(HERE / "phase.csv") as f:
+        rows = [x for x in csv.DictReader(f) if x["run"] != r["run"]]
+    study.write_csv(HERE / "phase.csv", rows + [r], columns=list(rows[0]) if rows else None)
+    figure_long(run.out, r)
+    return r
+
+
+def unduloid_period(neck, bulge):
+    """Period of the Delaunay unduloid with these neck and bulge radii: the perimeter of the
+    rolling ellipse with semi-axes (a + b)/2 and sqrt(a b) (its focus traces the meridian)."""
+    from scipy.special import ellipe
+    A, B = 0.5 * (neck + bulge), math.sqrt(neck * bulge)
+    return 4.0 * A * ellipe(1.0 - (B / A) ** 2)
+
+
+def figure_long(run_dir, r):
+    """The continued 0.60 run: its final membrane, and E/E(0) against t."""
+    import shutil
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+    h = history(run_dir)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 5.5))
+    ax1.add_collection(LineCollection(final_segments(run_dir), colors="k", linewidths=0.8))
+    ax1.set_aspect("equal")
+    ax1.set_xlim(0, 200)
+    ax1.set_ylim(-26, 26)
+    ax1.set_xlabel("z")
+    ax1.set_title(f"{r['run']}: t = {r['t']:.3g}, C0 V/A {r['c0_lambda_final']:.3f}, E/E0 {r['energy_ratio']:.3f}; "
+                  f"bulges {r['pearl_radii']}, necks {r['neck_radii']}", fontsize=8, loc="left")
+    e0 = float(h[0]["energy_helfrich"])
+    ax2.loglog([float(x["t"]) for x in h[1:]], [float(x["energy_helfrich"]) / e0 for x in h[1:]], "k-")
+    ax2.axhline(0.05, color="r", ls=":", lw=0.8, label="5 % of E(0)")
+    ax2.axvline(3e6, color="0.5", ls="--", lw=0.8, label="t = 3e6 (phase-0.6)")
+    ax2.set_xlabel("t")
+    ax2.set_ylabel("E / E(0)")
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(HERE / f"{r['run']}.png", dpi=110)
+    plt.close(fig)
+    if (run_dir / "strip.png").exists():
+        shutil.copy(run_dir / "strip.png", HERE / f"{r['run']}-strip.png")
 
 
 def final_segments(run_dir):
@@ -268,17 +332,18 @@ def figures(name, rows, dirs):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("parts", nargs="*", metavar="PART",
-                    help="variants, local, phase, dynamic, hconv, report (default: the first three)")
+                    help="variants, local, phase, dynamic, hconv, long, report (default: the first three)")
     ap.add_argument("--ranks", type=int, default=1)
     ap.add_argument("--only", nargs="+", default=None, metavar="RUN",
                     help="run only these (e.g. inhomogeneous-closed phase-1.1); the report covers all")
     a = study.arguments(ap)
     a.parts = a.parts or ["variants", "local", "phase"]
-    if set(a.parts) - {"variants", "local", "phase", "dynamic", "hconv", "report"}:
+    if set(a.parts) - {"variants", "local", "phase", "dynamic", "hconv", "long", "report"}:
         ap.error(f"unknown part in {a.parts}")
     plans = {"variants": lambda: plan_variants("closed", a.ranks),
              "local": lambda: plan_variants("local", a.ranks), "phase": lambda: plan_phase(a.ranks),
-             "dynamic": lambda: plan_phase(a.ranks, DYNAMIC_C0L), "hconv": lambda: plan_h_convergence(a.ranks)}
+             "dynamic": lambda: plan_phase(a.ranks, DYNAMIC_C0L), "hconv": lambda: plan_h_convergence(a.ranks),
+             "long": lambda: plan_long(a.ranks)}
     if a.dry_run:  # tuned runs are planned from finished calibrations only (no run starts)
         global RUN
         RUN = False
@@ -291,6 +356,8 @@ def main():
                     study.run_all([run], ok=None)
     if a.parts == ["hconv"]:   # its own table only (the full report reads every other run too)
         report_h_convergence(a.ranks)
+    elif a.parts == ["long"]:
+        report_long(a.ranks)
     else:
         report(a.ranks)
 
