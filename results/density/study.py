@@ -32,6 +32,12 @@ SCENES = {"tip-application": {}, "global-application": {"model.density_source_ra
 
 def membrane_profile(frame_phi, frame_rho):
     """(arc length from the tip, rho) along the phi = 0 contour of one stored step."""
+    s, _, _, rho = membrane_path(frame_phi, frame_rho)
+    return s, rho
+
+
+def membrane_path(frame_phi, frame_rho):
+    """(arc length from the tip, z, r, rho) along the phi = 0 contour of one stored step."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -45,7 +51,7 @@ def membrane_profile(frame_phi, frame_rho):
         path = path[::-1]                           # start at the tip (largest z)
     s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
     rho = mtri.LinearTriInterpolator(tri, frame_rho.values)(path[:, 0], path[:, 1])
-    return s, np.asarray(rho)
+    return s, path[:, 0], path[:, 1], np.asarray(rho)
 
 
 def profiles(run_dir):
