@@ -2,10 +2,10 @@
 global-application (the tip-pearling tube r0 = 13, 190 long, on the 200 x 40 domain) run to
 their t_end under mpirun -n 2, then their pearls and the polymer along the membrane.
 
-    ./run.sh exec python results/density/full_scenes.py [--dry-run] [--plot-only]
+    ./run.sh exec python results/density/full_scenes.py [--dry-run]
 
-The runs (into results/runs/density-full/, not committed; a completed one with the same
-scene is reused, so a second call only redoes the analysis) use h = eps = 1, the paper's
+The runs (into results/runs/density-full/, not committed; a folder with a completed or
+interrupted run is kept, so a second call only redoes the analysis) use h = eps = 1, the paper's
 resolution: at the shipped h = eps/2 a Newton iteration of the 5-field system costs ~6x
 (LU of 4.3e6 against 1.2e6 nonzeros, step_cost.py) and the pair does not fit the shared
 machine (README).  Writes
@@ -17,7 +17,6 @@ machine (README).  Writes
   full_profiles.csv  rho along the membrane (arc length from the tip, z, r) at each stored time
   full_rho_arclength.png  rho(arc length, t) for both scenes (colour map, log t) and profiles
 """
-import argparse
 import importlib.util
 import json
 import math
@@ -32,9 +31,15 @@ from dolfinx_pearl import study
 HERE = pathlib.Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
 RUNS = ROOT / "results" / "runs" / "density-full"
-# the paper's h = eps (README: why not the scenes' h = eps/2)
-SETS = {"mesh.h": 1.0}
+# the paper's h = eps (README: why not the scenes' h = eps/2); t_end 2e5, not 3e6: Newton's
+# convergence holds dt below ~5e3 on these scenes (README), and 2e5 is ~5 diffusion times
+# L^2/D of the polymer along the 190-long tube
+SETS = {"mesh.h": 1.0, "time.t_end": 2.0e5}
 SCENES = ["tip-application", "global-application"]
+KEPT = ("completed", "interrupted")   # interrupted: stopped by hand at a stated time (README)
+# the experiment's micropipette keeps feeding the tip: the source on for the whole run
+# (serial, the machine allows one 2-rank job at a time)
+CONTINUOUS = {"mesh.h": 1.0, "model.density_source_duration": 5.0e4, "time.t_end": 5.0e4}
 
 
 def _tiny_study():
@@ -46,7 +51,9 @@ def _tiny_study():
 
 
 def runs():
-    return [study.Run(name, name, dict(SETS), RUNS / f"{name}-h1", ranks=2) for name in SCENES]
+    return ([study.Run(name, name, dict(SETS), RUNS / f"{name}-h1", ranks=2) for name in SCENES]
+            + [study.Run("tip-application-continuous", "tip-application", dict(CONTINUOUS),
+                         RUNS / "tip-application-continuous-h1")])
 
 
 def analysed(run_dir):
@@ -90,7 +97,7 @@ def plot(path, by_run):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(2, len(by_run), figsize=(12, 8), squeeze=False)
+    fig, axes = plt.subplots(2, len(by_run), figsize=(5.5 * len(by_run), 8), squeeze=False)
     for col, (name, rows) in enumerate(by_run.items()):
         times = sorted({r["t"] for r in rows if r["t"] > 0})
         s_max = max(r["s"] for r in rows)
@@ -101,8 +108,7 @@ def plot(path, by_run):
             s = np.array([r["s"] for r in sel])
             image[k] = np.interp(grid, s, [r["rho"] for r in sel], right=np.nan)
         ax = axes[0, col]
-        edges_t = np.concatenate([[times[0] / 1.5], np.sqrt(np.multiply(times[:-1], times[1:])), [times[-1] * 1.5]])
-        mesh = ax.pcolormesh(grid, edges_t, image, shading="auto", cmap="viridis")
+        mesh = ax.pcolormesh(grid, times, image, shading="nearest", cmap="viridis")
         ax.set_yscale("log")
         ax.set_title(f"{name}: rho on the membrane")
         ax.set_xlabel("arc length from the tip")
@@ -122,15 +128,28 @@ def plot(path, by_run):
     fig.savefig(path, dpi=110)
 
 
+def outcomes(planned):
+    """Each run's Done: a folder whose summary says completed or interrupted is taken as it is
+    (a restarted run records its folder as the scene's source, which study.run_all's reuse
+    check would not match; delete the folder to rerun), the rest are run now."""
+    if study.DRY_RUN:
+        for run in planned:
+            kept = (study.read_summary(run.out) or {}).get("status") in KEPT
+            print(("# " if kept else "") + " ".join(map(str, run.command())))
+        raise SystemExit(0)
+    done = []
+    for run in planned:
+        summary = study.read_summary(run.out)
+        if summary is not None and summary.get("status") in KEPT:
+            done.append(study.Done(run, summary, None, None, skipped=True))
+        else:
+            done.append(study.execute(run, ok=None))
+    return done
+
+
 def main():
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--plot-only", action="store_true", help="analyse the run folders as they are")
-    args = study.arguments(parser)
-    planned = runs()
-    if args.plot_only:
-        done = [study.Done(r, study.read_summary(r.out), None, None) for r in planned]
-    else:
-        done = study.run_all(planned, ok=None)
+    study.arguments()
+    done = outcomes(runs())
     rows, pearls, timeline, by_run = [], [], [], {}
     for d in done:
         s, name = d.summary, d.run.name
