@@ -87,8 +87,9 @@ def timeline_and_profiles(name, run_dir, report):
                              rho_tip=float(rho[0]), s_first_neck=neck_s, rho_first_neck=neck_rho,
                              rho_min=float(np.nanmin(rho)), rho_max=float(np.nanmax(rho)),
                              rho_base=float(rho[-1]), arc_length=float(s[-1])))
-        keep = slice(None, None, 3)
-        profiles += [dict(run=name, t=fphi.t, s=float(a), z=float(b), r=float(c), rho=float(d))
+        keep = slice(None, None, 8)  # a point every ~3.5 of arc length: the CSV stays < 1 MB
+        profiles += [dict(run=name, t=fphi.t, s=round(float(a), 3), z=round(float(b), 3), r=round(float(c), 3),
+                          rho=round(float(d), 5))
                      for a, b, c, d in zip(s[keep], z[keep], r[keep], rho[keep])]
     return timeline, profiles
 
