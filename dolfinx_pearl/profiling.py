@@ -29,11 +29,12 @@ class Profile:
 
     def _timed(self, name, fn, count_if_assembled=False):
         def wrapper(*args):
-            before = self.fem.reuse.assemblies if count_if_assembled and self.fem.reuse else None
+            reuse = self.fem.reuse if count_if_assembled else None
+            before = (reuse.assemblies + reuse.fresh) if reuse else None
             t0 = time.perf_counter()
             fn(*args)
             self.seconds[name] += time.perf_counter() - t0
-            if before is None or self.fem.reuse.assemblies > before:
+            if before is None or reuse.assemblies + reuse.fresh > before:
                 self.calls[name] += 1
         return wrapper
 

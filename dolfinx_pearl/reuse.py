@@ -6,6 +6,11 @@
   within the solve (a chord / modified Newton iteration).
 * ``dt``      -- keep the factor across solves as long as the scalars the Jacobian depends on
   (dt and the BDF coefficient, ``model.jacobian_key()``) are unchanged.
+* ``factor``  -- assemble J at every Newton iteration (exact Newton, so the iteration counts the
+  dt controller reads keep their meaning) but solve it by GMRES preconditioned with the LU
+  factor of an earlier J; the factor is renewed only when GMRES needed more than
+  ``max_krylov`` iterations (or failed) in the last solve.  A triangular solve costs ~1/20 of
+  a factorisation (results/step-cost/), so a few Krylov iterations are cheap.
 
 In every reusing mode the matrix is rebuilt as soon as the residual stops falling fast
 (||F_k|| > ``contraction`` ||F_{k-1}||), after a rejected step, and whenever the key changes;
@@ -19,14 +24,16 @@ and are rebuilt at every iteration.
 
 
 class JacobianReuse:
-    def __init__(self, model, mode, contraction=0.25, dt_ratio=1.0):
+    def __init__(self, model, mode, contraction=0.25, dt_ratio=1.0, max_krylov=10):
         self.model, self.mode, self.contraction = model, mode, contraction
+        self.max_krylov = max_krylov  # "factor": renew the factor past this many GMRES its
         self.dt_ratio = dt_ratio  # "dt": a J built at dt_J serves dt within [dt_J/r, dt_J r]
         self.key = None          # jacobian_key() of the current matrix; None: no valid matrix
         self.last_norm = None
         self.full_newton = False  # set by the solver for a retry: rebuild at every iteration
-        self.assemblies = 0      # Jacobian assemblies (= numeric factorisations with LU)
-        self.reused = 0          # Newton iterations that reused the matrix
+        self.assemblies = 0      # matrices handed to the preconditioner (= LU factorisations)
+        self.fresh = 0           # "factor": the Jacobians assembled for the Krylov solver only
+        self.reused = 0          # Newton iterations that reused the matrix (its factor)
 
     def invalidate(self):
         """Force a rebuild at the next Newton iteration (after a rejected step)."""
@@ -48,6 +55,18 @@ class JacobianReuse:
                    or (k > 0 and self.last_norm is not None
                        and fnorm > self.contraction * self.last_norm))
         self.last_norm = fnorm
+        return self._count(rebuild, key)
+
+    def needs_factor(self, snes):
+        """Mode ``factor``, from the Jacobian callback (J itself is always assembled): True if
+        the preconditioner's matrix must be replaced by the new J (and so refactorised)."""
+        self.fresh += 1
+        ksp = snes.getKSP()
+        stale = (self.key is None or self.full_newton
+                 or ksp.getIterationNumber() > self.max_krylov or ksp.getConvergedReason() < 0)
+        return self._count(stale, self.model.jacobian_key())
+
+    def _count(self, rebuild, key):
         if rebuild:
             self.key = key
             self.assemblies += 1

@@ -170,8 +170,12 @@ PDE_SCHEMA = {
         "rtol": Key(1e-9, float, pos),
         "atol": Key(1e-10, float, pos),
         "max_it": Key(25, int, positive_int, "Newton iterations per step (a reused Jacobian converges linearly)"),
-        "jacobian_reuse": Key("never", str, choices=["never", "step", "dt"],
-                              doc="rebuild J every Newton iteration, once per step, or only when dt changes"),
+        "jacobian_reuse": Key("never", str, choices=["never", "step", "dt", "factor"],
+                              doc="rebuild J every Newton iteration, once per step, or only when dt "
+                                  "changes; factor: J every iteration, solved by GMRES with an "
+                                  "earlier J's LU factor, renewed past reuse_max_krylov iterations"),
+        "reuse_max_krylov": Key(10, int, positive_int,
+                                "jacobian_reuse=factor: renew the factor when GMRES needed more"),
         "reuse_contraction": Key(0.25, float, (lambda v: 0 < v < 1, "must be in (0, 1)"),
                                  "rebuild a reused J when ||F|| falls by less than this factor"),
         "reuse_dt_ratio": Key(1.0, float, (lambda v: v >= 1, "must be >= 1"),
@@ -452,6 +456,9 @@ def _check_pde(p):
         raise SceneError("time.grow_below_its must be < time.shrink_above_its")
     if t.dt_levels and t.adaptive != "error":
         raise SceneError("time.dt_levels needs time.adaptive=error")
+    if p.solver.jacobian_reuse == "factor" and (p.solver.linear != "lu" or m.area_constraint == "global"):
+        raise SceneError("solver.jacobian_reuse=factor needs solver.linear=lu and model.area_constraint "
+                         "none or local (the bordered global system keeps its own inner solve)")
     outside = [v for v in t.output_times if not 0.0 <= v <= t.t_end]
     if outside:
         raise SceneError(f"time.output_times must lie in [0, time.t_end={t.t_end:g}], got "

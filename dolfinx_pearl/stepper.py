@@ -37,9 +37,18 @@ DEFAULT_PETSC = {
 }
 
 
+# jacobian_reuse = "factor": GMRES on the fresh J, preconditioned by an earlier J's LU factor
+FACTOR_REUSE_PETSC = {"ksp_type": "gmres", "ksp_rtol": 1e-8, "ksp_atol": 1e-14,
+                      "ksp_max_it": 60, "ksp_gmres_restart": 60}
+
+
 def default_petsc(solver_params):
     """The shipped PETSc options of the scene's linear solver."""
-    return DEFAULT_PETSC if solver_params.linear == "lu" else block_pc.PETSC_DEFAULTS[solver_params.linear]
+    if solver_params.linear != "lu":
+        return block_pc.PETSC_DEFAULTS[solver_params.linear]
+    if solver_params.jacobian_reuse == "factor":
+        return {**DEFAULT_PETSC, **FACTOR_REUSE_PETSC}
+    return DEFAULT_PETSC
 
 
 class FEMProblem:
@@ -49,6 +58,7 @@ class FEMProblem:
         self.model = model
         self.b = fem_petsc.create_vector(model.residual)
         self.A = fem_petsc.create_matrix(model.jacobian)
+        self.P = self.A  # the matrix the preconditioner factorises (its own with reuse "factor")
         self.x = compat.vector(model.u)
         self.reuse = None  # a reuse.JacobianReuse, set by NewtonSolver
 
@@ -65,8 +75,19 @@ class FEMProblem:
         compat.set_bc(b, self.model.bcs, x, -1.0)
 
     def J(self, snes, x, A, P):
+        if self.P is not self.A:  # reuse "factor": J always fresh, P (the factor's matrix) now and then
+            self._assemble(A)
+            if self.reuse.needs_factor(snes):  # a new P: PCSetUp refactorises
+                if P.assembled:
+                    A.copy(P, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+                else:
+                    self._assemble(P)
+            return
         if self.reuse is not None and not self.reuse.needs_assembly(snes):
             return  # matrix untouched: PCSetUp keeps its factor (see reuse.py)
+        self._assemble(A)
+
+    def _assemble(self, A):
         A.zeroEntries()
         fem_petsc.assemble_matrix(A, self.model.jacobian, bcs=self.model.bcs)
         A.assemble()
@@ -74,7 +95,9 @@ class FEMProblem:
     # SNES plumbing
     def attach(self, snes):
         snes.setFunction(self.F, self.b)
-        snes.setJacobian(self.J, self.A, self.A)
+        if self.reuse is not None and self.reuse.mode == "factor":
+            self.P = fem_petsc.create_matrix(self.model.jacobian)
+        snes.setJacobian(self.J, self.A, self.P)
 
     def solution_vector(self):
         return self.x
@@ -204,7 +227,8 @@ class NewtonSolver:
         if fem.reuse is None:
             fem.reuse = reuse.JacobianReuse(problem.model, solver_params.jacobian_reuse,
                                             solver_params.reuse_contraction,
-                                            solver_params.reuse_dt_ratio)
+                                            solver_params.reuse_dt_ratio,
+                                            solver_params.reuse_max_krylov)
         self.reuse = fem.reuse
         self.snes = PETSc.SNES().create(problem.model.mesh.comm)
         self.snes.setOptionsPrefix(self.options.prefix)  # before attach: inner solvers inherit it

@@ -108,6 +108,26 @@ def test_dt_levels_keep_few_distinct_steps_and_reuse_the_factor():
     assert stepper.solver.reuse.assemblies < len(steps) / 2  # factors kept across steps
 
 
+def test_factor_reuse_is_exact_newton_with_fewer_factorisations():
+    # jacobian_reuse = factor: J assembled at every iteration, solved by GMRES with an older
+    # J's LU.  Newton itself is unchanged, so the steps, Newton counts and energies are those of
+    # full Newton (to the Krylov tolerance), with fewer factorisations than Newton iterations
+    runs = {}
+    for mode in ("never", "factor"):
+        sim = tiny_tube("be", adaptive="newton", dt=0.5, dt_max=64.0, solver=dict(jacobian_reuse=mode))
+        steps = []
+        stepper = sim.start_stepping(None)
+        stepper.run(lambda info: steps.append((info["newton_its"], sim.model.helfrich_energy())))
+        runs[mode] = stepper, np.array(steps)
+    (full, s_full), (lag, s_lag) = runs["never"], runs["factor"]
+    assert len(s_lag) == len(s_full) > 5 and np.array_equal(s_lag[:, 0], s_full[:, 0])
+    assert np.max(np.abs(s_lag[:, 1] - s_full[:, 1]) / np.abs(s_full[:, 1])) < 1e-8
+    newton_its = s_full[:, 0].sum()
+    assert full.solver.reuse.assemblies >= newton_its  # full Newton: one LU per iteration
+    assert lag.solver.reuse.assemblies < newton_its / 2
+    assert lag.solver.snes.getKSP().getType() == "gmres"
+
+
 def test_bdf2_coefficients_and_milne_constants():
     # constant steps: the textbook values
     assert timeint.bdf_coefficients("bdf2", 1.0, 1.0) == pytest.approx((1.5, -2.0, 0.5))

@@ -49,6 +49,11 @@ CONFIGS = {
     # as levels, a reused factor kept until the residual falls by less than 2x per iteration
     "levels-c05": (LEVELS + ["solver.reuse_contraction=0.5"], []),
     "levels-c05-telescope": (LEVELS + ["solver.reuse_contraction=0.5"], TELESCOPE),
+    # exact Newton (J every iteration, so the same steps as shipped) solved by GMRES with the LU
+    # factor of an earlier J, renewed when GMRES needs more than 10 iterations
+    "factor": (['solver.jacobian_reuse="factor"'], []),
+    # the same with the inner solve to 1e-4 relative (inexact Newton)
+    "factor-rtol4": (['solver.jacobian_reuse="factor"'], ["-ksp_rtol", "1e-4"]),
 }
 
 COLUMNS = ["config", "round", "status", "wall_process_s", "wall_s", "load_before", "load_after",
