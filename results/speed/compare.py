@@ -160,18 +160,25 @@ def priced_s(run_dir, ref_dir):
 
 def report():
     rows = list(csv.DictReader(open(CSV)))
+    # the priced columns of runs whose folders are gone (runs/ is not committed): as last reported
+    earlier = ({(r["config"], r["round"]): r for r in csv.DictReader(open(HERE / "compare.csv"))}
+               if (HERE / "compare.csv").exists() else {})
     for r in rows:
         f = floor_s(RUNS / f"{r['config']}-{r['round']}")
         r["floor_s"] = "" if f is None else f"{f:.1f}"
         # prices: the shipped run of the same round (complete or not: its cost per call);
         # counts of the reference: a completed shipped run (they are the same every run)
         prices = RUNS / f"shipped-{r['round']}"
-        done = [x for x in rows if x["config"] == "shipped" and x["status"] == "completed"]
+        done = [x for x in rows if x["config"] == "shipped" and x["status"] == "completed"
+                and (RUNS / f"shipped-{x['round']}").exists()]
         p = priced_s(RUNS / f"{r['config']}-{r['round']}", prices)
         p0 = priced_s(RUNS / f"shipped-{done[0]['round']}", prices) if done else None
         ok = p is not None and p0 is not None and r["status"] == "completed"
         r["priced_s"] = f"{p:.1f}" if ok else ""
         r["priced_ratio"] = f"{p0 / p:.2f}" if ok else ""
+        old = earlier.get((r["config"], r["round"]))
+        if f is None and p is None and old:
+            r.update({k: old.get(k, "") for k in ("floor_s", "priced_s", "priced_ratio")})
     # each run against the completed shipped run of its round, else against the first completed one
     complete = [r for r in rows if r["config"] == "shipped" and r["status"] == "completed"]
     shipped = {r["round"]: r for r in complete}
