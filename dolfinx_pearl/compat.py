@@ -171,3 +171,27 @@ def library_versions():
     except ImportError:
         pass
     return v
+
+
+def evaluate_at_points(function, points):
+    """Values of a Function at (n, 3) points on this rank's cells (serial use: a point outside
+    the local cells is NaN).  0.5 builds the tree as BoundingBoxTree and collides with
+    ``compute_collisions``; 0.7+ has ``bb_tree`` and ``compute_collisions_points``."""
+    from dolfinx import geometry
+    mesh = function.function_space.mesh
+    tdim = mesh.topology.dim
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    if LEGACY:
+        tree = geometry.BoundingBoxTree(mesh, tdim)
+        candidates = geometry.compute_collisions(tree, points)
+    else:
+        tree = geometry.bb_tree(mesh, tdim)
+        candidates = geometry.compute_collisions_points(tree, points)
+    colliding = geometry.compute_colliding_cells(mesh, candidates, points)
+    size = int(np.prod(function.ufl_shape))  # () -> 1
+    out = np.full((len(points), size), np.nan)
+    found = [(i, colliding.links(i)[0]) for i in range(len(points)) if len(colliding.links(i))]
+    if found:
+        rows, cells = (np.array(c) for c in zip(*found))
+        out[rows] = function.eval(points[rows], cells.astype(np.int32)).reshape(len(rows), size)
+    return out

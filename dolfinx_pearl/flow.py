@@ -44,6 +44,12 @@ def divergence(coords, x, u):
     return ufl.div(u) if hoop is None else ufl.div(u) + hoop
 
 
+def surface_divergence(coords, x, u, n):
+    """div_s u = P:grad u (+ the hoop rate u_r/r, which is tangential: e_theta lies in every
+    axisymmetric surface), P = I - n n: the membrane's area strain rate."""
+    return divergence(coords, x, u) - ufl.inner(ufl.dot(ufl.grad(u), n), n)
+
+
 def stokes_integrand(coords, x, eta, u, p, v, q):
     """The symmetric saddle form's integrand (times the weight w dx, which the caller adds)."""
     return (eta * dissipation(coords, x, u, v)

@@ -65,6 +65,7 @@ from .shapes import AREA_DENSITY, SQRT2, helfrich_scale
 LOCAL_FIELDS = ["sigma", "a_ref"]  # the local multiplier and the reference density it holds
 # the Taylor-Hood pair of model.flow = "stokes", last in the mixed space (the velocity is P_k+1)
 FLOW_FIELDS = ["pressure", "velocity"]
+TENSION_FIELDS = ["tension"]  # model.inextensible: the membrane tension sigma(x), P1
 
 
 class MembraneModel:
@@ -83,8 +84,10 @@ class MembraneModel:
         self.constraint = m.area_constraint
         self.scheme = p.time.scheme
         self.flow = m.flow == "stokes"
+        self.inextensible = self.flow and m.inextensible
         self.field_names = (["phi", "Phi", "mu"] + (LOCAL_FIELDS if self.constraint == "local" else [])
                             + (density.FIELDS if m.density == "dynamic" else [])
+                            + (TENSION_FIELDS if self.inextensible else [])
                             + (FLOW_FIELDS if self.flow else []))
         self._make_states(m.degree, p.time)
         fields = ufl.split(self.u)
@@ -229,8 +232,34 @@ class MembraneModel:
         self.viscosity = self._constant(m.viscosity / helfrich_scale(m.eps))
         x = ufl.SpatialCoordinate(self.mesh)
         stokes = flow.stokes_integrand(self.coords, x, self.viscosity, u, p, v, q)
-        return self._integral(stokes - mu * ufl.inner(ufl.grad(phi), v)
+        rows = self._integral(stokes - mu * ufl.inner(ufl.grad(phi), v)
                               + self.dt * ufl.inner(u, ufl.grad(phi)) * q_mu)
+        if self.inextensible:
+            rows += self._tension_rows(fields, tests, x, u, v, m)
+        return rows
+
+    def _tension_rows(self, fields, tests, x, u, v, m):
+        """Local inextensibility (docs/model.md): the tension sigma's stress sigma b P on the
+        diffuse membrane in the momentum row, and the constraint b div_s u = 0 from the same
+        bilinear form, so the saddle system is symmetric and, with v = u and q = sigma, the
+        tension's power is the regularisation's dissipation c(sigma, sigma) >= 0.
+        b = level_set_area_density(phi): under advection d b/dt + div(u b) = b div_s u exactly,
+        so div_s u = 0 weighted by b is what keeps each patch's level-set area.  The
+        regularisation c = (s / (eta_d eps)) int (sigma q + eps^2 grad sigma . grad q): a
+        dilational viscosity eta_d on the membrane, and off it (b -> 0) sigma's harmonic
+        extension over ~eps (as Aland et al. 2014), which also fixes its constant."""
+        i = self.field_names.index("tension")
+        phi, sigma, q_sigma = fields[0], fields[i], tests[i]
+        grad_phi = ufl.grad(phi)
+        normal = grad_phi / ufl.sqrt(ufl.inner(grad_phi, grad_phi) + self._grad_floor())
+        b = self.level_set_area_density(phi)
+        self.tension_regularisation = self._constant(helfrich_scale(m.eps) / (m.dilational_viscosity * m.eps))
+        strain = flow.surface_divergence(self.coords, x, u, normal)
+        self.tension_power = b * sigma * strain  # its integral: the tension's power (F units)
+        regularisation = self.tension_regularisation * (
+            sigma * q_sigma + self.eps ** 2 * ufl.inner(ufl.grad(sigma), ufl.grad(q_sigma)))
+        return self._integral(b * sigma * flow.surface_divergence(self.coords, x, v, normal)
+                              + b * q_sigma * strain - regularisation)
 
     def _compile(self, residual, Phi, phi, area):
         """The forms: residual, its Jacobian, the functionals reported every step."""

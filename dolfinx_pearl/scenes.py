@@ -119,6 +119,10 @@ PDE_SCHEMA = {
                     doc="none: purely diffusive dynamics; stokes: phi advected by a Stokes flow driven "
                         "by the membrane force (velocity and pressure unknowns, docs/model.md)"),
         "viscosity": Key(1.0, float, pos, "flow: the fluid's viscosity eta (time in units of eta r0^3 / kappa)"),
+        "inextensible": Key(False, bool, doc="flow: a tension field sigma(x) holds the surface divergence of "
+                                             "u to zero on the diffuse membrane (local inextensibility, docs/model.md)"),
+        "dilational_viscosity": Key(1e6, float, pos, "inextensible: the regularisation's membrane dilational "
+                                                     "viscosity eta_d (eta x length); inextensible as eta_d / (eta R) -> inf"),
         "kT": Key(0.0, float, nonneg, "thermal noise: temperature in units of kappa (0: deterministic; "
                                       "needs time.scheme=be, time.adaptive fixed or newton; seeded by initial.seed)"),
     },
@@ -481,10 +485,15 @@ def _check_pde(p):
 def _check_flow(p):
     m = p.model
     if m.flow == "none":
+        if m.inextensible:
+            raise SceneError("model.inextensible=true needs model.flow=stokes (the tension acts through the flow)")
         return
     if p.geometry.coordinates == "3d" or p.solver.linear != "lu" or m.kT > 0:
         raise SceneError("model.flow=stokes needs 2D coordinates (axisymmetric or cartesian2d), "
                          "solver.linear=lu and model.kT=0")
+    if m.inextensible and m.area_constraint != "none":
+        raise SceneError(f"model.inextensible=true holds the area itself: it needs model.area_constraint=none "
+                         f"(got {m.area_constraint})")
 
 
 def _check_density(p):
@@ -584,6 +593,7 @@ def estimate_unknowns(p, nodes):
     vertex (+ the flow's velocity, gdim = 2 components of P_k+1, and pressure P_k)."""
     fields = 3 + 2 * (p.model.area_constraint == "local") + 2 * (p.model.density == "dynamic")
     flow = (2 * (p.model.degree + 1) ** 2 + p.model.degree ** 2) if p.model.flow == "stokes" else 0
+    fields += p.model.inextensible  # the tension
     return fields * nodes * p.model.degree ** 2 + flow * nodes
 
 

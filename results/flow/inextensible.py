@@ -1,0 +1,134 @@
+"""Local inextensibility (model.inextensible, issue 16 §3): an axisymmetric prolate vesicle
+relaxing in a Stokes fluid, with the tension field and without.
+
+    .venv/bin/python results/flow/inextensible.py RUN-SET [--out CSV]
+
+A sphere R = 5 (eps = 1) perturbed to r = R (1 + a P2(cos theta)), a = 0.15 (a prolate
+near-ellipsoid, axis ratio ~1.35), half of it in a free-slip box 20 x 10 (the base z = 0 is a
+mirror plane), C0 = 0, no area constraint, eta = 1, backward Euler with fixed dt.  The sampled
+tanh profile relaxes (initial.relax = 5 eps^2/M) with the tension on; the comparison without it
+("released") starts from that same state and sets the tension's regularisation x 1e30 (sigma ->
+0).  With model.inextensible = false from the start the relaxation must be short (0.02 eps^2/M):
+the shape itself relaxes on the flow's time ~eta R^3/kappa, far faster than eps^2/M at small M.  Measured from the
+start of the clock to t_end:
+
+* total area: the model's A = int a[phi] (``area``) and the level-set area B = int b[phi]
+  (the density the constraint weights: under advection d b/dt + div(u b) = b div_s u);
+* local stretching: 41 Lagrangian markers on the phi = 0 contour moved with the computed u
+  (dolfinx_pearl/markers.py): the largest relative area change of a band between neighbours;
+  and |phi| at the markers (how far the diffusive mobility has moved the contour off them).
+
+Run sets (each appends rows to inextensible.csv unless --out is given):
+  onoff   inextensible on, released after the relaxation, and (relax 0.02) on and off
+          (M = 1e-2, h = 0.5, dt = 1, t = 10)
+  mobility  M = 1e-1, 1e-2, 1e-3 (on)
+  etad    eta_d = 1e4 .. 1e8 (on): the regularisation's effect
+  dt      dt = 2, 1, 0.5 (on)
+  h       h = 1, 0.5, 0.25 (on)
+"""
+import argparse
+import csv
+import math
+import pathlib
+import time
+
+import numpy as np
+
+HERE = pathlib.Path(__file__).resolve().parent
+R, AMPLITUDE = 5.0, 0.15
+OFF = 1e30  # the regularisation's factor that switches the tension off after the relaxation
+FIELDS = ["inextensible", "relax", "mobility", "dilational_viscosity", "dt", "h", "t_end", "area_change",
+          "levelset_area_change", "max_stretching", "markers_area_change", "max_phi_at_markers",
+          "energy_start", "energy_end", "wall_s"]
+
+
+def scene(inextensible, mobility, eta_d, dt, h, t_end, relax):
+    from dolfinx_pearl import scenes
+    return scenes.resolve({
+        "scene": {"name": "inextensible-prolate"},
+        "geometry": dict(shape="sphere", radius=R, domain_length=20.0, domain_radius=10.0),
+        "mesh": dict(h=h, h_far=max(2.0, 2 * h)),
+        "model": dict(eps=1.0, c0=0.0, flow="stokes", mobility=mobility, inextensible=inextensible,
+                      dilational_viscosity=eta_d),
+        "initial": dict(relax=relax),
+        "time": dict(t_end=t_end, dt=dt, dt_max=dt, scheme="be", adaptive="fixed"),
+        "output": dict(progress=False)})
+
+
+def prolate(amplitude=AMPLITUDE):
+    def phi0(x):
+        rho = np.sqrt(x[0] ** 2 + x[1] ** 2)
+        c = x[0] / np.maximum(rho, 1e-12)
+        return np.tanh((rho - R * (1.0 + amplitude * 0.5 * (3.0 * c ** 2 - 1.0))) / math.sqrt(2.0))
+    return phi0
+
+
+def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, relax=5.0, log=print):
+    """One run's row (FIELDS).  inextensible: "on"; "released" (built and on while the profile
+    relaxes, so the start is the "on" run's, then sigma -> 0 by a regularisation x OFF); "off"
+    (model.inextensible = false: needs a short relax, or the shape relaxes with it)."""
+    import ufl
+    from dolfinx import fem
+    from mpi4py import MPI
+
+    from dolfinx_pearl.markers import MembraneMarkers
+    from dolfinx_pearl.simulation import Simulation
+    start = time.time()
+    sim = Simulation.from_scene(scene(inextensible != "off", mobility, eta_d, dt, h, t_end, relax),
+                                MPI.COMM_SELF)
+    model = sim.model
+    model.set_initial(prolate())
+    sim.compute_initial_state()
+    sim.relax(log=lambda line: None)
+    levelset = fem.form(model._integral(model.level_set_area_density(ufl.split(model.u)[0])))
+    markers = MembraneMarkers(model, 41)
+    a0, b0, e0 = model.assemble(model.area_form), model.assemble(levelset), model.helfrich_energy()
+    if inextensible == "released":
+        model.tension_regularisation.value *= OFF
+    stepper = sim.start_stepping(None)
+    worst, last_t = [0.0], [0.0]
+
+    def on_step(info):
+        markers.advance(stepper.t - last_t[0])
+        last_t[0] = stepper.t
+        worst[0] = max(worst[0], float(np.abs(markers.stretching()).max()))
+    stepper.run(on_step)
+    row = dict(inextensible=inextensible, relax=relax, mobility=mobility, dilational_viscosity=eta_d, dt=dt, h=h,
+               t_end=t_end, area_change=model.assemble(model.area_form) / a0 - 1,
+               levelset_area_change=model.assemble(levelset) / b0 - 1, max_stretching=worst[0],
+               markers_area_change=markers.band_areas().sum() / markers.areas0.sum() - 1,
+               max_phi_at_markers=float(np.abs(markers.phi_at()).max()), energy_start=e0,
+               energy_end=model.helfrich_energy(), wall_s=round(time.time() - start, 1))
+    log(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()))
+    return row
+
+
+SETS = {
+    "onoff": [dict(inextensible="on"), dict(inextensible="released"),
+              dict(inextensible="on", relax=0.02), dict(inextensible="off", relax=0.02)],
+    "mobility": [dict(mobility=m) for m in (1e-1, 1e-2, 1e-3)],
+    "etad": [dict(eta_d=e) for e in (1e4, 1e5, 1e6, 1e7, 1e8)],
+    "dt": [dict(dt=d) for d in (2.0, 1.0, 0.5)],
+    "h": [dict(h=hh) for hh in (1.0, 0.5, 0.25)],
+}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("sets", nargs="+", choices=sorted(SETS))
+    ap.add_argument("--out", default=str(HERE / "inextensible.csv"))
+    args = ap.parse_args()
+    out = pathlib.Path(args.out)
+    new = not out.exists()
+    with open(out, "a", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=FIELDS)
+        if new:
+            w.writeheader()
+        for name in args.sets:
+            for kwargs in SETS[name]:
+                w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in run(**kwargs).items()})
+                f.flush()
+
+
+if __name__ == "__main__":
+    main()
