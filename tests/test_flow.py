@@ -104,9 +104,9 @@ def test_stokes_converges_at_second_order(coords):
 
 
 # -- the coupled model (model.flow = "stokes") on a tiny case ---------------------------------
-def tiny_tube(flow):
+def tiny_tube(flow, **model):
     """The open perturbed tube segment of tests/test_time_schemes.py (structured, ~100 nodes),
-    its profile relaxed, with or without flow."""
+    its profile relaxed, with or without flow (``model``: more model keys)."""
     from mpi4py import MPI
 
     from dolfinx_pearl import scenes
@@ -114,7 +114,7 @@ def tiny_tube(flow):
     data = {"geometry": dict(shape="tube", radius=3.0, length=12.0, cap=False, domain_length=12.0,
                              domain_radius=7.0),
             "mesh": dict(h=1.0, h_far=1.0, structured=True),
-            "model": dict(eps=1.0, c0=0.0, flow=flow),
+            "model": dict(eps=1.0, c0=0.0, flow=flow, **model),
             "initial": dict(perturbation=0.15, modes=2, seed=3),
             "time": dict(t_end=1.0, dt=1.0, dt_min=1e-9, dt_max=1e6, scheme="be", adaptive="fixed"),
             "output": dict(progress=False)}

@@ -6,10 +6,10 @@ relaxing in a Stokes fluid, with the tension field and without.
 A sphere R = 5 (eps = 1) perturbed to r = R (1 + a P2(cos theta)), a = 0.15 (a prolate
 near-ellipsoid, axis ratio ~1.35), half of it in a free-slip box 20 x 10 (the base z = 0 is a
 mirror plane), C0 = 0, no area constraint, eta = 1, backward Euler with fixed dt.  The sampled
-tanh profile relaxes (initial.relax = 5 eps^2/M) with the tension on; the comparison without it
-("released") starts from that same state and sets the tension's regularisation x 1e30 (sigma ->
-0).  With model.inextensible = false from the start the relaxation must be short (0.02 eps^2/M):
-the shape itself relaxes on the flow's time ~eta R^3/kappa, far faster than eps^2/M at small M.  Measured from the
+tanh profile relaxes with the tension on at M = 1 for 5 eps^2/M (at the run's small M the
+diffusion would relax the shape itself over 5 eps^2/M), then M is set to the run's; the
+comparison without the tension ("released") starts from that same state and sets the tension's
+regularisation x 1e30 (sigma -> 0).  Measured from the
 start of the clock to t_end:
 
 * total area: the model's A = int a[phi] (``area``) and the level-set area B = int b[phi]
@@ -37,7 +37,7 @@ import numpy as np
 HERE = pathlib.Path(__file__).resolve().parent
 R, AMPLITUDE = 5.0, 0.15
 OFF = 1e30  # the regularisation's factor that switches the tension off after the relaxation
-FIELDS = ["inextensible", "relax", "mobility", "dilational_viscosity", "dt", "h", "t_end", "area_change",
+FIELDS = ["inextensible", "relax", "mobility", "dilational_viscosity", "normal_extension", "dt", "h", "t_end", "area_change",
           "levelset_area_change", "max_stretching", "markers_area_change", "max_phi_at_markers",
           "energy_start", "energy_end", "wall_s"]
 
@@ -63,7 +63,8 @@ def prolate(amplitude=AMPLITUDE):
     return phi0
 
 
-def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, relax=5.0, log=print):
+def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, relax=5.0, log=print,
+        normal_extension=None):
     """One run's row (FIELDS).  inextensible: "on"; "released" (built and on while the profile
     relaxes, so the start is the "on" run's, then sigma -> 0 by a regularisation x OFF); "off"
     (model.inextensible = false: needs a short relax, or the shape relaxes with it)."""
@@ -72,9 +73,10 @@ def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, 
     from mpi4py import MPI
 
     from dolfinx_pearl.markers import MembraneMarkers
+    from dolfinx_pearl.model import TENSION_NORMAL_EXTENSION
     from dolfinx_pearl.simulation import Simulation
     start = time.time()
-    sim = Simulation.from_scene(scene(inextensible != "off", mobility, eta_d, dt, h, t_end, relax),
+    sim = Simulation.from_scene(scene(inextensible != "off", 1.0, eta_d, dt, h, t_end, relax),
                                 MPI.COMM_SELF)
     model = sim.model
     model.set_initial(prolate())
@@ -83,6 +85,9 @@ def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, 
     levelset = fem.form(model._integral(model.level_set_area_density(ufl.split(model.u)[0])))
     markers = MembraneMarkers(model, 41)
     a0, b0, e0 = model.assemble(model.area_form), model.assemble(levelset), model.helfrich_energy()
+    model.mobility.value = mobility  # the profile relaxed at M = 1 (relax x eps^2 / 1), the run at M
+    if normal_extension is not None:
+        model.tension_normal.value *= normal_extension / TENSION_NORMAL_EXTENSION
     if inextensible == "released":
         model.tension_regularisation.value *= OFF
     stepper = sim.start_stepping(None)
@@ -93,7 +98,8 @@ def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, 
         last_t[0] = stepper.t
         worst[0] = max(worst[0], float(np.abs(markers.stretching()).max()))
     stepper.run(on_step)
-    row = dict(inextensible=inextensible, relax=relax, mobility=mobility, dilational_viscosity=eta_d, dt=dt, h=h,
+    row = dict(inextensible=inextensible, relax=relax, mobility=mobility, dilational_viscosity=eta_d,
+               normal_extension=float(normal_extension or TENSION_NORMAL_EXTENSION), dt=dt, h=h,
                t_end=t_end, area_change=model.assemble(model.area_form) / a0 - 1,
                levelset_area_change=model.assemble(levelset) / b0 - 1, max_stretching=worst[0],
                markers_area_change=markers.band_areas().sum() / markers.areas0.sum() - 1,
@@ -104,8 +110,8 @@ def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, 
 
 
 SETS = {
-    "onoff": [dict(inextensible="on"), dict(inextensible="released"),
-              dict(inextensible="on", relax=0.02), dict(inextensible="off", relax=0.02)],
+    "onoff": [dict(inextensible="on"), dict(inextensible="released")],
+    "normal": [dict(normal_extension=k) for k in (1.0, 1e4)],
     "mobility": [dict(mobility=m) for m in (1e-1, 1e-2, 1e-3)],
     "etad": [dict(eta_d=e) for e in (1e4, 1e5, 1e6, 1e7, 1e8)],
     "dt": [dict(dt=d) for d in (2.0, 1.0, 0.5)],

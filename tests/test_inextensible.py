@@ -1,0 +1,132 @@
+"""Local inextensibility (model.inextensible, issue 16 §3) against independent truth: the
+tension's power is the regularisation's dissipation only (energy law), and a prolate vesicle
+relaxing in a Stokes fluid keeps its total area and, measured by Lagrangian markers moved with
+the computed velocity (markers.py), the area of every band of membrane -- while the same start
+without the tension loses both (so the measurements can fail)."""
+import math
+
+import numpy as np
+import pytest
+
+from test_flow import tiny_tube
+
+R, AMPLITUDE = 5.0, 0.15
+
+
+def test_a_scene_without_inextensible_builds_no_tension():
+    plain, inext = tiny_tube("stokes"), tiny_tube("stokes", inextensible=True)
+    assert "tension" not in plain.model.field_names and not plain.model.inextensible
+    assert not hasattr(plain.model, "tension_regularisation")
+    assert inext.model.field_names == ["phi", "Phi", "mu", "tension", "pressure", "velocity"]
+    n_plain, n_inext = plain.model.unknowns_per_field(), inext.model.unknowns_per_field()
+    assert n_inext == dict(n_plain, tension=n_plain["phi"])
+
+
+def test_energy_law_with_tension():  # ~25 s
+    """Backward Euler with the tension: with v = u and q = sigma the tension's power is the
+    regularisation's dissipation c(sigma, sigma) >= 0, so the discrete power int mu (phi - phi_n)
+    is -dt x (viscous + diffusive + c) to the solver's tolerance; c's share falls with eta_d
+    (the tension does no work on an inextensible membrane).  Measured on this coarse tube (two
+    nodes across the interface): 1.1 % at eta_d = 1e6, 0.21 % at 1e8 (there the normal
+    extension's part, K = 100, dominates)."""
+    shares = [one_step_with_tension(eta_d) for eta_d in (1e6, 1e8)]
+    print(shares)
+    assert 0 < shares[1] < shares[0] / 3 and shares[0] < 0.02
+
+
+def one_step_with_tension(eta_d):
+    """One step's energy balance asserted; returns c's share of the dissipation."""
+    import dataclasses
+
+    import ufl
+    from dolfinx import fem
+
+    from dolfinx_pearl import flow
+    from dolfinx_pearl.shapes import helfrich_scale
+    sim = tiny_tube("stokes", inextensible=True, mobility=0.1, dilational_viscosity=eta_d)
+    model, m = sim.model, sim.scene.model
+    fields = ufl.split(model.u)
+    phi, mu = fields[0], fields[2]
+    u, sigma = fields[model.field_names.index("velocity")], fields[model.field_names.index("tension")]
+    phi_before = fem.Function(model.sub_maps[0][0])
+    phi_before.x.array[:] = model.u.x.array[model.sub_maps[0][1]]
+    x = ufl.SpatialCoordinate(model.mesh)
+    w, s = model.coords.weight(x), helfrich_scale(m.eps)
+    normal = ufl.grad(phi) / ufl.sqrt(ufl.inner(ufl.grad(phi), ufl.grad(phi)) + model._grad_floor())
+    forms = dict(
+        viscous=m.viscosity * flow.dissipation(model.coords, x, u, u) * w * ufl.dx,
+        diffusive=s * m.mobility * ufl.inner(ufl.grad(mu), ufl.grad(mu)) * w * ufl.dx,
+        # c(sigma, sigma) in physical units (s x the model's, whose sigma is the tension / s)
+        regularisation=s * (model.tension_regularisation * (
+            sigma ** 2 + m.eps ** 2 * ufl.inner(ufl.grad(sigma), ufl.grad(sigma)))
+            + model.tension_normal * ufl.inner(normal, ufl.grad(sigma)) ** 2) * w * ufl.dx,
+        tension=s * model.tension_power * w * ufl.dx,
+        power=s * model._lumped((phi - phi_before) * mu))
+    dt = 0.2
+    stepper = sim.start_stepping(None, dataclasses.replace(sim.scene.time, t_end=dt, dt=dt))
+    stepper.run(lambda info: None)
+    v = {k: model.assemble(fem.form(f)) for k, f in forms.items()}
+    print(v)
+    dissipated = dt * (v["viscous"] + v["diffusive"] + v["regularisation"])
+    assert v["power"] == pytest.approx(-dissipated, rel=1e-7)
+    assert v["tension"] == pytest.approx(v["regularisation"], rel=1e-6)
+    assert v["viscous"] > 0.1 * v["diffusive"]
+    return v["regularisation"] / (v["viscous"] + v["diffusive"])
+
+
+def prolate_run(released, t_end=8.0):
+    """The prolate vesicle of results/flow/inextensible.py, coarser (h = 1, eps = 1, R = 5,
+    M = 1e-2, dt = 1), its profile relaxed with the tension on at M = 1 for 5 eps^2/M (at
+    M = 1e-2 the diffusion would relax the shape too); ``released``: then sigma -> 0
+    (the regularisation x 1e30).  (level-set area change, model area change, the markers'
+    largest band stretching over the run, their total area change)."""
+    import ufl
+    from dolfinx import fem
+    from mpi4py import MPI
+
+    from dolfinx_pearl import scenes
+    from dolfinx_pearl.markers import MembraneMarkers
+    from dolfinx_pearl.simulation import Simulation
+    p = scenes.resolve({
+        "geometry": dict(shape="sphere", radius=R, domain_length=16.0, domain_radius=8.0),
+        "mesh": dict(h=1.0, h_far=2.0),
+        "model": dict(eps=1.0, c0=0.0, flow="stokes", mobility=1.0, inextensible=True),
+        "time": dict(t_end=t_end, dt=1.0, dt_max=1.0, scheme="be", adaptive="fixed"),
+        "output": dict(progress=False)})
+    sim = Simulation.from_scene(p, MPI.COMM_SELF)
+    model = sim.model
+
+    def phi0(x):
+        rho = np.sqrt(x[0] ** 2 + x[1] ** 2)
+        c = x[0] / np.maximum(rho, 1e-12)
+        return np.tanh((rho - R * (1.0 + AMPLITUDE * 0.5 * (3.0 * c ** 2 - 1.0))) / math.sqrt(2.0))
+    model.set_initial(phi0)
+    sim.compute_initial_state()
+    sim.relax(log=lambda line: None)
+    levelset = fem.form(model._integral(model.level_set_area_density(ufl.split(model.u)[0])))
+    markers = MembraneMarkers(model, 31)
+    b0, a0 = model.assemble(levelset), model.assemble(model.area_form)
+    model.mobility.value = 1e-2  # the profile relaxed at M = 1 (5 time units), the run at 1e-2
+    if released:
+        model.tension_regularisation.value *= 1e30
+    stepper = sim.start_stepping(None)
+    worst = [0.0]
+
+    def on_step(info):
+        markers.advance(1.0)
+        worst[0] = max(worst[0], float(np.abs(markers.stretching()).max()))
+    stepper.run(on_step)
+    assert stepper.step == int(t_end)
+    return (model.assemble(levelset) / b0 - 1, model.assemble(model.area_form) / a0 - 1, worst[0],
+            markers.band_areas().sum() / markers.areas0.sum() - 1)
+
+
+def test_prolate_vesicle_keeps_its_local_and_total_area():
+    held, free = prolate_run(False), prolate_run(True)
+    print("held", held, "free", free)
+    levelset, area, stretching, markers_total = held
+    assert abs(levelset) < 1e-4 and abs(area) < 1e-4
+    assert stretching < 1e-3
+    # the same start without the tension relaxes towards the sphere: area and bands shrink
+    assert free[0] < -10 * abs(levelset) and free[1] < -10 * abs(area)
+    assert free[2] > 3 * stretching and free[3] < -10 * abs(markers_total)
