@@ -66,8 +66,8 @@ LOCAL_FIELDS = ["sigma", "a_ref"]  # the local multiplier and the reference dens
 # the Taylor-Hood pair of model.flow = "stokes", last in the mixed space (the velocity is P_k+1)
 FLOW_FIELDS = ["pressure", "velocity"]
 TENSION_FIELDS = ["tension"]  # model.inextensible: the membrane tension sigma(x), P1
-# the weight (x s / eta) of (n.grad sigma)^2 in the tension's regularisation (docs/model.md)
-TENSION_NORMAL_EXTENSION = 100.0
+# the weight (x s / eta) of sigma's extension phi^2 eps^2 |grad sigma|^2 off the membrane (docs/model.md)
+TENSION_EXTENSION = 0.01
 
 
 class MembraneModel:
@@ -248,10 +248,10 @@ class MembraneModel:
         b = level_set_area_density(phi): under advection d b/dt + div(u b) = b div_s u exactly,
         so div_s u = 0 weighted by b is what keeps each patch's level-set area.  The
         regularisation c = (s / (eta_d eps)) int (sigma q + eps^2 grad sigma . grad q)
-        + K (s / eta) int (n . grad sigma)(n . grad q): a dilational viscosity eta_d on the
-        membrane, sigma's harmonic extension over ~eps off it (b -> 0; as Aland et al. 2014),
-        which also fixes its constant, and sigma constant along the normals (K =
-        TENSION_NORMAL_EXTENSION), so that b div_s u = 0 holds as the average across the band."""
+        + zeta (s / eta) int phi^2 eps^2 grad sigma . grad q: a dilational viscosity eta_d on the
+        membrane (which also fixes sigma's constant), and sigma's harmonic extension where
+        phi^2 -> 1 (zeta = TENSION_EXTENSION; as Aland et al. 2014), which frees the tails'
+        level sets of the constraint."""
         i = self.field_names.index("tension")
         phi, sigma, q_sigma = fields[0], fields[i], tests[i]
         grad_phi = ufl.grad(phi)
@@ -260,13 +260,13 @@ class MembraneModel:
         self.tension_regularisation = self._constant(helfrich_scale(m.eps) / (m.dilational_viscosity * m.eps))
         strain = flow.surface_divergence(self.coords, x, u, normal)
         self.tension_power = b * sigma * strain  # its integral: the tension's power (F units)
-        # sigma constant along the normals: without it the pointwise constraint on every level set
-        # of the band locks (measured: max |sigma| 4.7, 40, 115 at eta_d = 1e6, 1e8, 1e10; with it
-        # 0.240 at all three), with it the constraint is the band's average, the sharp one
-        self.tension_normal = self._constant(TENSION_NORMAL_EXTENSION * helfrich_scale(m.eps) / m.viscosity)
-        regularisation = (self.tension_regularisation * (
-            sigma * q_sigma + self.eps ** 2 * ufl.inner(ufl.grad(sigma), ufl.grad(q_sigma)))
-            + self.tension_normal * ufl.inner(normal, ufl.grad(sigma)) * ufl.inner(normal, ufl.grad(q_sigma)))
+        # sigma's harmonic extension off the core, of fixed strength: with only the eta_d term
+        # (-> 0) the constraint held every level set of the tanh's tails and locked (measured:
+        # max |sigma| 4.7, 40, 115 at eta_d = 1e6, 1e8, 1e10; with it 0.56 at all three)
+        self.tension_extension = self._constant(TENSION_EXTENSION * helfrich_scale(m.eps) / m.viscosity)
+        grad_grad = self.eps ** 2 * ufl.inner(ufl.grad(sigma), ufl.grad(q_sigma))
+        regularisation = (self.tension_regularisation * (sigma * q_sigma + grad_grad)
+                          + self.tension_extension * phi ** 2 * grad_grad)
         return self._integral(b * sigma * flow.surface_divergence(self.coords, x, v, normal)
                               + b * q_sigma * strain - regularisation)
 

@@ -21,10 +21,11 @@ start of the clock to t_end:
 Run sets (each appends rows to inextensible.csv unless --out is given):
   onoff   inextensible on, released after the relaxation, and (relax 0.02) on and off
           (M = 1e-2, h = 0.5, dt = 1, t = 10)
-  mobility  M = 1e-1, 1e-2, 1e-3 (on)
-  etad    eta_d = 1e4 .. 1e8 (on): the regularisation's effect
-  dt      dt = 2, 1, 0.5 (on)
-  h       h = 1, 0.5, 0.25 (on)
+  mobility  M = 1e-1, 1e-3 (on; 1e-2 is the default's)
+  etad    eta_d = 1e4, 1e5, 1e7, 1e8 (on; 1e6 is the default's): the regularisation's effect
+  extension  the extension's weight zeta = 1e-3, 1e-1 (on; 1e-2 is the default's)
+  dt      dt = 2, 0.5 (on; 1 is the default's)
+  h       h = 1, 0.35 (on; 0.5 is the default's)
 """
 import argparse
 import csv
@@ -37,7 +38,7 @@ import numpy as np
 HERE = pathlib.Path(__file__).resolve().parent
 R, AMPLITUDE = 5.0, 0.15
 OFF = 1e30  # the regularisation's factor that switches the tension off after the relaxation
-FIELDS = ["inextensible", "relax", "mobility", "dilational_viscosity", "normal_extension", "dt", "h", "t_end", "area_change",
+FIELDS = ["inextensible", "relax", "mobility", "dilational_viscosity", "extension", "markers", "dt", "h", "t_end", "area_change",
           "levelset_area_change", "max_stretching", "markers_area_change", "max_phi_at_markers",
           "energy_start", "energy_end", "wall_s"]
 
@@ -64,7 +65,7 @@ def prolate(amplitude=AMPLITUDE):
 
 
 def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, relax=5.0, log=print,
-        normal_extension=None):
+        extension=None, markers=41):
     """One run's row (FIELDS).  inextensible: "on"; "released" (built and on while the profile
     relaxes, so the start is the "on" run's, then sigma -> 0 by a regularisation x OFF); "off"
     (model.inextensible = false: needs a short relax, or the shape relaxes with it)."""
@@ -73,7 +74,7 @@ def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, 
     from mpi4py import MPI
 
     from dolfinx_pearl.markers import MembraneMarkers
-    from dolfinx_pearl.model import TENSION_NORMAL_EXTENSION
+    from dolfinx_pearl.model import TENSION_EXTENSION
     from dolfinx_pearl.simulation import Simulation
     start = time.time()
     sim = Simulation.from_scene(scene(inextensible != "off", 1.0, eta_d, dt, h, t_end, relax),
@@ -83,11 +84,12 @@ def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, 
     sim.compute_initial_state()
     sim.relax(log=lambda line: None)
     levelset = fem.form(model._integral(model.level_set_area_density(ufl.split(model.u)[0])))
-    markers = MembraneMarkers(model, 41)
+    markers = MembraneMarkers(model, markers)
+    n_markers = len(markers.X)
     a0, b0, e0 = model.assemble(model.area_form), model.assemble(levelset), model.helfrich_energy()
     model.mobility.value = mobility  # the profile relaxed at M = 1 (relax x eps^2 / 1), the run at M
-    if normal_extension is not None:
-        model.tension_normal.value *= normal_extension / TENSION_NORMAL_EXTENSION
+    if extension is not None:
+        model.tension_extension.value *= extension / TENSION_EXTENSION
     if inextensible == "released":
         model.tension_regularisation.value *= OFF
     stepper = sim.start_stepping(None)
@@ -99,7 +101,7 @@ def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, 
         worst[0] = max(worst[0], float(np.abs(markers.stretching()).max()))
     stepper.run(on_step)
     row = dict(inextensible=inextensible, relax=relax, mobility=mobility, dilational_viscosity=eta_d,
-               normal_extension=float(normal_extension or TENSION_NORMAL_EXTENSION), dt=dt, h=h,
+               extension=float(extension or TENSION_EXTENSION), markers=n_markers, dt=dt, h=h,
                t_end=t_end, area_change=model.assemble(model.area_form) / a0 - 1,
                levelset_area_change=model.assemble(levelset) / b0 - 1, max_stretching=worst[0],
                markers_area_change=markers.band_areas().sum() / markers.areas0.sum() - 1,
@@ -111,11 +113,11 @@ def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, 
 
 SETS = {
     "onoff": [dict(inextensible="on"), dict(inextensible="released")],
-    "normal": [dict(normal_extension=k) for k in (1.0, 1e4)],
-    "mobility": [dict(mobility=m) for m in (1e-1, 1e-2, 1e-3)],
-    "etad": [dict(eta_d=e) for e in (1e4, 1e5, 1e6, 1e7, 1e8)],
-    "dt": [dict(dt=d) for d in (2.0, 1.0, 0.5)],
-    "h": [dict(h=hh) for hh in (1.0, 0.5, 0.25)],
+    "extension": [dict(extension=k) for k in (1e-3, 1e-1)],
+    "mobility": [dict(mobility=m) for m in (1e-1, 1e-3)],
+    "etad": [dict(eta_d=e) for e in (1e4, 1e8)],
+    "dt": [dict(dt=d) for d in (2.0, 0.5)],
+    "h": [dict(h=hh) for hh in (1.0, 0.35)],
 }
 
 
