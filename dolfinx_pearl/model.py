@@ -75,7 +75,8 @@ class MembraneModel:
 
     Only what the scene asks for exists: the multiplier field only for ``local``, the scalar
     multiplier only for ``global``, the density field only when C0 varies in space, the
-    pressure and velocity only for ``flow = "stokes"`` (flow.py, _flow_rows).
+    pressure and velocity only for ``flow = "stokes"`` (flow.py, _flow_rows), the tension only
+    for ``inextensible`` (_tension_rows).
     """
 
     def __init__(self, mesh, facet_tags, p, coords):
