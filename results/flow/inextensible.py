@@ -26,6 +26,7 @@ Run sets (each appends rows to inextensible.csv unless --out is given):
   extension  the extension's weight zeta = 1e-3, 1e-1 (on; 1e-2 is the default's)
   dt      dt = 2, 0.5 (on; 1 is the default's)
   h       h = 1, 0.35 (on; 0.5 is the default's)
+  bands   on and released: each band's stretching at t = 10 (inextensible_bands.csv)
 """
 import argparse
 import csv
@@ -107,7 +108,8 @@ def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, 
                markers_area_change=markers.band_areas().sum() / markers.areas0.sum() - 1,
                max_phi_at_markers=float(np.abs(markers.phi_at()).max()), energy_start=e0,
                energy_end=model.helfrich_energy(), wall_s=round(time.time() - start, 1))
-    log(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()))
+    row["bands"] = markers.stretching()  # the last state's, band by band (the "bands" set)
+    log(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items() if k != "bands"))
     return row
 
 
@@ -121,9 +123,26 @@ SETS = {
 }
 
 
+def bands():
+    """inextensible_bands.csv: each band's stretching at t = 10, tension on and released, and
+    the on-run's projection on the released pattern (the smooth part it keeps)."""
+    on, off = (run(inextensible=k)["bands"] for k in ("on", "released"))
+    off_c = off - off.mean()
+    share = float((on - on.mean()) @ off_c / (off_c @ off_c))
+    scatter = float(np.sqrt(np.mean((on - on.mean() - share * off_c) ** 2)))
+    print(f"on = {share:.4f} x released's pattern + scatter of rms {scatter:.3g}")
+    with open(HERE / "inextensible_bands.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["band", "stretching_on", "stretching_released"])
+        for i, (a, b) in enumerate(zip(on, off)):
+            w.writerow([i, f"{a:.6g}", f"{b:.6g}"])
+        w.writerow(["projection_on_released", f"{share:.6g}", ""])
+        w.writerow(["scatter_rms", f"{scatter:.6g}", ""])
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("sets", nargs="+", choices=sorted(SETS))
+    ap.add_argument("sets", nargs="+", choices=sorted(SETS) + ["bands"])
     ap.add_argument("--out", default=str(HERE / "inextensible.csv"))
     args = ap.parse_args()
     out = pathlib.Path(args.out)
@@ -133,8 +152,12 @@ def main():
         if new:
             w.writeheader()
         for name in args.sets:
+            if name == "bands":
+                bands()
+                continue
             for kwargs in SETS[name]:
-                w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in run(**kwargs).items()})
+                w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v)
+                            for k, v in run(**kwargs).items() if k != "bands"})
                 f.flush()
 
 
