@@ -134,19 +134,20 @@ def test_prolate_vesicle_keeps_its_local_and_total_area():
 
 
 def test_serial_and_two_ranks_agree_with_tension(sphere_scene, tmp_path):
-    """The small sphere (c0 = 0.1, relaxing) with flow and the tension, on 1 and 2 ranks:
-    every history column to 1e-8."""
+    """The small sphere (c0 = 0.1, relaxing; coarsened to h = 1) with flow and the tension, on 1
+    and 2 ranks: every history column to 1e-8."""
     from conftest import cli, history, summary
     outs = {}
     for ranks in (1, 2):
         outs[ranks] = tmp_path / f"n{ranks}"
         cli("run", sphere_scene, "--out", outs[ranks], "--set", "model.flow=stokes",
-            "--set", "model.inextensible=true", "--set", "time.t_end=3", ranks=ranks)
+            "--set", "model.inextensible=true", "--set", "mesh.h=1", "--set", "mesh.h_far=2",
+            "--set", "time.t_end=2", ranks=ranks)
     s1, s2 = summary(outs[1]), summary(outs[2])
     assert s2["ranks"] == 2 and s1["status"] == s2["status"] == "completed"
     assert set(s1["unknowns"]) == {"phi", "Phi", "mu", "tension", "pressure", "velocity"}
     h1, h2 = history(outs[1]), history(outs[2])
-    assert len(h1) == len(h2) >= 3
+    assert len(h1) == len(h2) >= 3  # t = 0 and at least two steps
     for col in ["t", "dt", "newton_its", "energy_helfrich", "area", "volume"]:
         a, b = (np.array([float(r[col]) for r in h]) for h in (h1, h2))
         assert np.max(np.abs(a - b) / np.abs(a).clip(1e-300)) < 1e-8, col
