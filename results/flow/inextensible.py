@@ -19,8 +19,7 @@ start of the clock to t_end:
   and |phi| at the markers (how far the diffusive mobility has moved the contour off them).
 
 Run sets (each appends rows to inextensible.csv unless --out is given):
-  onoff   inextensible on, released after the relaxation, and (relax 0.02) on and off
-          (M = 1e-2, h = 0.5, dt = 1, t = 10)
+  onoff   inextensible on, and released after the relaxation (M = 1e-2, h = 0.5, dt = 1, t = 10)
   mobility  M = 1e-1, 1e-3 (on; 1e-2 is the default's)
   etad    eta_d = 1e4, 1e5, 1e7, 1e8 (on; 1e6 is the default's): the regularisation's effect
   extension  the extension's weight zeta = 1e-3, 1e-1 (on; 1e-2 is the default's)
