@@ -4,8 +4,7 @@ relaxing in a Stokes fluid, with the tension field and without.
     .venv/bin/python results/flow/inextensible.py RUN-SET [--out CSV]
 
 A sphere R = 5 (eps = 1) perturbed to r = R (1 + a P2(cos theta)), a = 0.15 (a prolate
-near-ellipsoid, axis ratio ~1.35), half of it in a free-slip box 20 x 10 (the base z = 0 is a
-mirror plane), C0 = 0, no area constraint, eta = 1, backward Euler with fixed dt.  The sampled
+near-ellipsoid, axis ratio ~1.35) in a free-slip box z in [-10, 10], r <= 10, C0 = 0, no area constraint, eta = 1, backward Euler with fixed dt.  The sampled
 tanh profile relaxes with the tension on at M = 1 for 5 eps^2/M (at the run's small M the
 diffusion would relax the shape itself over 5 eps^2/M), then M is set to the run's; the
 comparison without the tension ("released") starts from that same state and sets the tension's
@@ -16,12 +15,13 @@ start of the clock to t_end:
   (the density the constraint weights: under advection d b/dt + div(u b) = b div_s u);
 * local stretching: 41 Lagrangian markers on the phi = 0 contour moved with the computed u
   (dolfinx_pearl/markers.py): the largest relative area change of a band between neighbours;
-  and |phi| at the markers (how far the diffusive mobility has moved the contour off them).
+  and |phi| at the markers (how far the contour has left them: the mobility and the
+  discretisation of phi's advection).
 
 Run sets (each appends rows to inextensible.csv unless --out is given):
   onoff   inextensible on, and released after the relaxation (M = 1e-2, h = 0.5, dt = 1, t = 10)
   mobility  M = 1e-1, 1e-3 (on; 1e-2 is the default's)
-  etad    eta_d = 1e4, 1e5, 1e7, 1e8 (on; 1e6 is the default's): the regularisation's effect
+  etad    eta_d = 1e4, 1e8 (on; 1e6 is the default's): the regularisation's effect
   extension  the extension's weight zeta = 1e-3, 1e-1 (on; 1e-2 is the default's)
   dt      dt = 2, 0.5 (on; 1 is the default's)
   h       h = 1, 0.35 (on; 0.5 is the default's)
