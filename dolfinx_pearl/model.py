@@ -65,6 +65,9 @@ from .shapes import AREA_DENSITY, SQRT2, helfrich_scale
 LOCAL_FIELDS = ["sigma", "a_ref"]  # the local multiplier and the reference density it holds
 # the Taylor-Hood pair of model.flow = "stokes", last in the mixed space (the velocity is P_k+1)
 FLOW_FIELDS = ["pressure", "velocity"]
+TENSION_FIELDS = ["tension"]  # model.inextensible: the membrane tension sigma(x), P1
+# the weight (x s / eta) of sigma's extension phi^2 eps^2 |grad sigma|^2 off the membrane (docs/model.md)
+TENSION_EXTENSION = 0.01
 
 
 class MembraneModel:
@@ -72,7 +75,8 @@ class MembraneModel:
 
     Only what the scene asks for exists: the multiplier field only for ``local``, the scalar
     multiplier only for ``global``, the density field only when C0 varies in space, the
-    pressure and velocity only for ``flow = "stokes"`` (flow.py, _flow_rows).
+    pressure and velocity only for ``flow = "stokes"`` (flow.py, _flow_rows), the tension only
+    for ``inextensible`` (_tension_rows).
     """
 
     def __init__(self, mesh, facet_tags, p, coords):
@@ -83,8 +87,10 @@ class MembraneModel:
         self.constraint = m.area_constraint
         self.scheme = p.time.scheme
         self.flow = m.flow == "stokes"
+        self.inextensible = self.flow and m.inextensible
         self.field_names = (["phi", "Phi", "mu"] + (LOCAL_FIELDS if self.constraint == "local" else [])
                             + (density.FIELDS if m.density == "dynamic" else [])
+                            + (TENSION_FIELDS if self.inextensible else [])
                             + (FLOW_FIELDS if self.flow else []))
         self._make_states(m.degree, p.time)
         fields = ufl.split(self.u)
@@ -229,8 +235,41 @@ class MembraneModel:
         self.viscosity = self._constant(m.viscosity / helfrich_scale(m.eps))
         x = ufl.SpatialCoordinate(self.mesh)
         stokes = flow.stokes_integrand(self.coords, x, self.viscosity, u, p, v, q)
-        return self._integral(stokes - mu * ufl.inner(ufl.grad(phi), v)
+        rows = self._integral(stokes - mu * ufl.inner(ufl.grad(phi), v)
                               + self.dt * ufl.inner(u, ufl.grad(phi)) * q_mu)
+        if self.inextensible:
+            rows += self._tension_rows(fields, tests, x, u, v, m)
+        return rows
+
+    def _tension_rows(self, fields, tests, x, u, v, m):
+        """Local inextensibility (docs/model.md): the tension sigma's stress sigma b P on the
+        diffuse membrane in the momentum row, and the constraint b div_s u = 0 from the same
+        bilinear form, so the saddle system is symmetric and, with v = u and q = sigma, the
+        tension's power is the regularisation's dissipation c(sigma, sigma) >= 0.
+        b = level_set_area_density(phi): under advection d b/dt + div(u b) = b div_s u exactly,
+        so div_s u = 0 weighted by b is what keeps each patch's level-set area.  The
+        regularisation c = (s / (eta_d eps)) int (sigma q + eps^2 grad sigma . grad q)
+        + zeta (s / eta) int phi^2 eps^2 grad sigma . grad q: a dilational viscosity eta_d on the
+        membrane (which also fixes sigma's constant), and sigma's harmonic extension where
+        phi^2 -> 1 (zeta = TENSION_EXTENSION; as Aland et al. 2014), which frees the tails'
+        level sets of the constraint."""
+        i = self.field_names.index("tension")
+        phi, sigma, q_sigma = fields[0], fields[i], tests[i]
+        grad_phi = ufl.grad(phi)
+        normal = grad_phi / ufl.sqrt(ufl.inner(grad_phi, grad_phi) + self._grad_floor())
+        b = self.level_set_area_density(phi)
+        self.tension_regularisation = self._constant(helfrich_scale(m.eps) / (m.dilational_viscosity * m.eps))
+        strain = flow.surface_divergence(self.coords, x, u, normal)
+        self.tension_power = b * sigma * strain  # its integral: the tension's power (F units)
+        # sigma's harmonic extension off the core, of fixed strength: with only the eta_d term
+        # (-> 0) the constraint held every level set of the tanh's tails and locked (measured:
+        # max |sigma| 4.7, 40, 115 at eta_d = 1e6, 1e8, 1e10; with it 0.56 at all three)
+        self.tension_extension = self._constant(TENSION_EXTENSION * helfrich_scale(m.eps) / m.viscosity)
+        grad_grad = self.eps ** 2 * ufl.inner(ufl.grad(sigma), ufl.grad(q_sigma))
+        regularisation = (self.tension_regularisation * (sigma * q_sigma + grad_grad)
+                          + self.tension_extension * phi ** 2 * grad_grad)
+        return self._integral(b * sigma * flow.surface_divergence(self.coords, x, v, normal)
+                              + b * q_sigma * strain - regularisation)
 
     def _compile(self, residual, Phi, phi, area):
         """The forms: residual, its Jacobian, the functionals reported every step."""
