@@ -1,0 +1,173 @@
+"""The full tip-pearling scene (r0 = 13, 190 long, C0 lambda = 0.68, t_end = 3e6) with thermal
+noise: ten seeds at one kT against the deterministic run, at the paper's h = eps, plus a pilot
+over kT and a few seeds at the default h = eps/2 (issue 14 section 2).
+
+    .venv/bin/python results/noise/tip_seeds.py [--only GLOB ...] [--report] [--dry-run]
+
+Each run is the shipped scene with ``time.scheme = be``, ``time.adaptive = newton`` (dt spans
+1 ... 1e5 here: the noise's per-step covariance scales with the step's own dt, noise.py),
+``model.kT``, ``initial.seed``, no XDMF fields.  Finished runs are skipped (resumable); ``--only``
+runs just the named cases (fnmatch patterns on the names below, to run parts side by side);
+``--report`` runs nothing and tabulates whatever has finished.  Writes tip_seeds.csv (one row per
+pearl of each run), tip_seeds_runs.csv (one row per run) and tip_seeds.png.
+
+The energy before a pearl: each pearl's appearance row i (pearl_order's time), the rise of the
+Helfrich energy over the WINDOW steps before it, max E - E(start) (tip_activation.rise), against
+the same rise over every WINDOW-step window of the run that contains no pearl appearance (what
+the noise alone does: its "heating"), as the median and the maximum of those windows.  With the
+adaptive dt the steps are near-uniform in log t, so a window of WINDOW steps covers a similar
+fraction of t everywhere.  The noise's heating is also read against the deterministic run:
+E(t) - E_det(t) at the same t (interpolated in log t).
+"""
+import argparse
+import fnmatch
+import pathlib
+
+import numpy as np
+
+from dolfinx_pearl import study
+from tip_activation import history, rise, row_of  # the tiny-tube study's readers (same folder)
+
+HERE = pathlib.Path(__file__).parent
+RUNS = HERE.parent / "runs" / "noise-tip-seeds"
+SCENE = "tip-pearling"
+WINDOW = 5          # steps before a pearl's appearance
+KT = 0.03           # the ten seeds' kT (chosen by the pilot, README)
+PILOT = [(0.01, 1), (0.01, 2), (0.03, 1), (0.03, 2), (0.1, 1)]
+T_END_NOISE = 1.0e6  # the noisy runs' t_end (the deterministic one: the scene's 3e6)
+SEEDS = range(1, 11)
+FINE_SEEDS = (1, 2)  # at h = eps/2 beside their deterministic run
+
+
+def plan(kT, seed, h):
+    name = f"h{h:g}-det" if kT == 0 else f"h{h:g}-kT{kT:g}-s{seed}"
+    sets = [f"mesh.h={h}", "time.scheme=be", "time.adaptive=newton", "output.fields=[]",
+            "output.progress=false", f"model.kT={kT}", f"initial.seed={seed}"]
+    if kT:  # the deterministic pearls all appear by t = 2.7e5; with noise dt stays ~1e4 (Newton)
+        sets.append(f"time.t_end={T_END_NOISE:g}")
+    return study.Run(name, SCENE, sets, RUNS / name)
+
+
+def cases():
+    """(kT, seed, h) of every run, in the order they are run."""
+    out = [(0.0, 1, 1.0)] + [(kT, s, 1.0) for kT, s in PILOT]
+    out += [(KT, s, 1.0) for s in SEEDS if (KT, s) not in PILOT]
+    out += [(0.0, 1, 0.5)] + [(KT, s, 0.5) for s in FINE_SEEDS]
+    return out
+
+
+def energy_at(hist, t):
+    """E at time t, linear in log t between rows (None outside the run)."""
+    ts = np.array([r["t"] for r in hist])
+    es = np.array([r["energy_helfrich"] for r in hist])
+    if t <= 0 or t > ts[-1] or len(ts) < 2:
+        return None
+    return float(np.interp(np.log(t), np.log(ts[1:]), es[1:])) if t >= ts[1] else float(es[0])
+
+
+def quiet_rises(energies, event_rows):
+    """The WINDOW-step rise over every window of the run that holds no pearl appearance."""
+    return [rise(energies, j, WINDOW) for j in range(WINDOW, len(energies))
+            if not any(j - WINDOW < i <= j for i in event_rows)]
+
+
+def analyse(kT, seed, h, done, det):
+    """(the run's row, its pearls' rows, its energy curve) from a finished run."""
+    s, hist = done.summary, history(done.run.out)
+    appeared = s["pearl_order"]["appeared"] if s.get("pearl_order") else []
+    energies = [r["energy_helfrich"] for r in hist]
+    event_rows = [row_of(hist, a[0]) for a in appeared]
+    quiet = quiet_rises(energies, event_rows)
+    base = dict(h=h, kT=kT, seed=seed if kT else "", status=s["status"],
+                reason=s.get("reason", s.get("error", "")))
+    pearls = []
+    for k, ((t, z, d), i) in enumerate(zip(appeared, event_rows), 1):
+        e_det = energy_at(det, t) if det else None
+        pearls.append(dict(base, pearl=k, t=t, z=z, distance_from_tip=d,
+                           dt_at=hist[i]["dt"], window_t=t - hist[max(i - WINDOW, 0)]["t"],
+                           rise_before=rise(energies, i, WINDOW),
+                           quiet_rise_median=float(np.median(quiet)) if quiet else None,
+                           quiet_rise_max=max(quiet) if quiet else None,
+                           # where the pre-pearl rise falls among the quiet windows' (0.5: typical)
+                           rise_percentile=float(np.mean(np.array(quiet) < rise(energies, i, WINDOW)))
+                           if quiet else None,
+                           energy_at=hist[i]["energy_helfrich"],
+                           heating=hist[i]["energy_helfrich"] - e_det if e_det is not None else None))
+    run = dict(base, steps=s.get("steps"), t_end=s.get("t"), n_pearls=s.get("n_pearls"),
+               tip_first=s.get("pearls_tip_first"),
+               first_pearl_t=appeared[0][0] if appeared else None,
+               pearl_times=" ".join(f"{a[0]:.4g}" for a in appeared),
+               pearl_distances=" ".join(f"{a[2]:.0f}" for a in appeared),
+               radii=" ".join(f"{p[1]:.1f}" for p in s.get("pearls", [])),
+               min_neck=s.get("min_neck_radius"), connected=s.get("connected"),
+               energy_initial=s.get("energy_helfrich_initial"), energy_end=s.get("energy_helfrich"),
+               energy_rises=sum(b > a for a, b in zip(energies, energies[1:])),
+               rejected_steps=s.get("rejected_steps"), wall_s=s.get("wall_s"))
+    return run, pearls, ([r["t"] for r in hist], energies, [a[0] for a in appeared])
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--only", nargs="*", help="fnmatch patterns: run only these cases")
+    parser.add_argument("--report", action="store_true", help="run nothing, tabulate what finished")
+    args = study.arguments(parser)
+    todo = [c for c in cases() if not args.report and
+            (not args.only or any(fnmatch.fnmatch(plan(*c).name, p) for p in args.only))]
+    # a failed run is an outcome (reported, not rerun); a timed-out or crashed one reruns
+    study.run_all((plan(*c) for c in todo), reuse=("completed", "failed"), ok=(0, 1))
+    runs, pearls, curves = [], [], {}
+    dets = {}
+    for c in cases():
+        summary = study.read_summary(plan(*c).out)
+        if summary is None or summary.get("status") not in ("completed", "failed"):
+            continue
+        done = study.Done(plan(*c), summary, None, None)
+        run, rows, curve = analyse(*c, done, dets.get(c[2]))
+        if c[0] == 0:
+            dets[c[2]] = history(done.run.out)
+        runs.append(run)
+        pearls += rows
+        curves[c] = curve
+        print(run, flush=True)
+    if runs:
+        study.write_csv(HERE / "tip_seeds_runs.csv", runs)
+    if pearls:
+        study.write_csv(HERE / "tip_seeds.csv", pearls)
+    if curves:
+        plot(curves)
+
+
+def plot(curves):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2), gridspec_kw=dict(width_ratios=[3, 2]))
+    for (kT, seed, h), (t, e, tp) in curves.items():
+        if h != 1.0 or kT not in (0.0, KT):
+            continue
+        style = dict(color="k", lw=2, zorder=3) if kT == 0 else dict(lw=0.8, alpha=0.8)
+        line, = ax.plot(t[1:], e[1:], label="deterministic" if kT == 0 else None, **style)
+        ax.plot(tp, np.interp(tp, t, e), "o", ms=4, color=line.get_color(), zorder=4)
+    ax.set_xscale("log")
+    ax.set_xlabel("t")
+    ax.set_ylabel("Helfrich energy (kappa = 1)")
+    ax.set_title(f"h = eps: kT = {KT:g}, {len(SEEDS)} seeds (dots: a pearl appears)", fontsize=9)
+    ax.legend()
+    markers = {1: "o", 2: "s", 3: "^", 4: "v"}
+    for (kT, seed, h), (t, e, tp) in curves.items():
+        if h != 1.0:
+            continue
+        y = 0 if kT == 0 else {0.01: 1, 0.03: 2, 0.1: 3}.get(kT, 4) + (seed % 10) * 0.07 - 0.35
+        for k, tk in enumerate(tp, 1):
+            bx.plot(tk, y, markers.get(k, "x"), color=f"C{k - 1}", ms=5,
+                    label=f"pearl {k}" if (kT, seed) == (KT, 1) else None)
+    bx.set_xscale("log")
+    bx.set_yticks([0, 1, 2, 3], ["kT = 0", "0.01", "0.03", "0.1"])
+    bx.set_xlabel("appearance time (h = eps)")
+    bx.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(HERE / "tip_seeds.png", dpi=120)
+
+
+if __name__ == "__main__":
+    main()
