@@ -32,7 +32,7 @@ HERE = pathlib.Path(__file__).parent
 RUNS = HERE.parent / "runs" / "noise-tip-seeds"
 SCENE = "tip-pearling"
 WINDOW = 5          # steps before a pearl's appearance
-KT = 0.03           # the ten seeds' kT (chosen by the pilot, README)
+KT = 0.01           # the ten seeds' kT (chosen by the pilot, README)
 PILOT = [(0.01, 1), (0.01, 2), (0.03, 1), (0.03, 2), (0.1, 1)]
 T_END_NOISE = 1.0e6  # the noisy runs' t_end (the deterministic one: the scene's 3e6)
 SEEDS = range(1, 11)
@@ -65,6 +65,17 @@ def energy_at(hist, t):
     return float(np.interp(np.log(t), np.log(ts[1:]), es[1:])) if t >= ts[1] else float(es[0])
 
 
+def persistent_times(hist, n):
+    """For k = 1..n: the first t from which the analysis counts >= k pearls at every later row
+    (the noise makes a pearl near the detection threshold flicker in and out of the count)."""
+    counts = [int(r["n_pearls"] or 0) for r in hist]
+    out = []
+    for k in range(1, n + 1):
+        later = [i for i in range(len(counts)) if all(c >= k for c in counts[i:])]
+        out.append(hist[later[0]]["t"] if later else None)
+    return out
+
+
 def quiet_rises(energies, event_rows):
     """The WINDOW-step rise over every window of the run that holds no pearl appearance."""
     return [rise(energies, j, WINDOW) for j in range(WINDOW, len(energies))
@@ -80,23 +91,26 @@ def analyse(kT, seed, h, done, det):
     quiet = quiet_rises(energies, event_rows)
     base = dict(h=h, kT=kT, seed=seed if kT else "", status=s["status"],
                 reason=s.get("reason", s.get("error", "")))
-    pearls = []
+    pearls, held = [], persistent_times(hist, len(appeared))
     for k, ((t, z, d), i) in enumerate(zip(appeared, event_rows), 1):
         e_det = energy_at(det, t) if det else None
-        pearls.append(dict(base, pearl=k, t=t, z=z, distance_from_tip=d,
+        pearls.append(dict(base, pearl=k, t=t, z=z, distance_from_tip=d, t_held=held[k - 1],
                            dt_at=hist[i]["dt"], window_t=t - hist[max(i - WINDOW, 0)]["t"],
                            rise_before=rise(energies, i, WINDOW),
+                           change_before=energies[i] - energies[max(i - WINDOW, 0)],
                            quiet_rise_median=float(np.median(quiet)) if quiet else None,
                            quiet_rise_max=max(quiet) if quiet else None,
                            # where the pre-pearl rise falls among the quiet windows' (0.5: typical)
                            rise_percentile=float(np.mean(np.array(quiet) < rise(energies, i, WINDOW)))
                            if quiet else None,
                            energy_at=hist[i]["energy_helfrich"],
-                           heating=hist[i]["energy_helfrich"] - e_det if e_det is not None else None))
+                           heating=hist[i]["energy_helfrich"] - e_det if e_det is not None else 0.0))
     run = dict(base, steps=s.get("steps"), t_end=s.get("t"), n_pearls=s.get("n_pearls"),
                tip_first=s.get("pearls_tip_first"),
                first_pearl_t=appeared[0][0] if appeared else None,
                pearl_times=" ".join(f"{a[0]:.4g}" for a in appeared),
+               pearl_times_held=" ".join(f"{t:.4g}" if t else "-" for t in held),
+               count_flips=sum(a["n_pearls"] != b["n_pearls"] for a, b in zip(hist, hist[1:])),
                pearl_distances=" ".join(f"{a[2]:.0f}" for a in appeared),
                radii=" ".join(f"{p[1]:.1f}" for p in s.get("pearls", [])),
                min_neck=s.get("min_neck_radius"), connected=s.get("connected"),
