@@ -32,6 +32,7 @@ HERE = pathlib.Path(__file__).parent
 RUNS = HERE.parent / "runs" / "noise-tip-seeds"
 SCENE = "tip-pearling"
 WINDOW = 5          # steps before a pearl's appearance
+MATCH = 15.0        # a sighting within this of a final pearl's z is that pearl (spacing ~55)
 KT = 0.01           # the ten seeds' kT (chosen by the pilot, README)
 PILOT = [(0.01, 1), (0.01, 2), (0.03, 1), (0.03, 2), (0.1, 1)]
 T_END_NOISE = 1.0e6  # the noisy runs' t_end (the deterministic one: the scene's 3e6)
@@ -76,48 +77,83 @@ def persistent_times(hist, n):
     return out
 
 
-def quiet_rises(energies, event_rows):
-    """The WINDOW-step rise over every window of the run that holds no pearl appearance."""
+def quiet_rises(energies, event_rows, times=None, near=None):
+    """The WINDOW-step rise over every window of the run that holds no pearl appearance (with
+    ``near``: only the windows ending within a factor 3 of that time -- similar dt, as the
+    noise's kick per step and backward Euler's damping of the fast modes both depend on dt)."""
     return [rise(energies, j, WINDOW) for j in range(WINDOW, len(energies))
-            if not any(j - WINDOW < i <= j for i in event_rows)]
+            if not any(j - WINDOW < i <= j for i in event_rows)
+            and (near is None or near / 3 <= times[j] <= 3 * near)]
 
 
-def analyse(kT, seed, h, done, det):
-    """(the run's row, its pearls' rows, its energy curve) from a finished run."""
+def median_or_none(values):
+    return float(np.median(values)) if values else None
+
+
+def match_final(appeared, finals):
+    """For each sighting (t, z, d): the index (1 = tip) of the final pearl within MATCH of its z,
+    or None (a transient bulge: the noise's, gone by the end)."""
+    out = []
+    for t, z, d in appeared:
+        dist = [abs(z - zf) for zf, _ in finals]
+        out.append(int(np.argmin(dist)) + 1 if dist and min(dist) < MATCH else None)
+    return out
+
+
+def analyse(kT, seed, h, done, det):  # long: one row per run and per sighting, every column named
+    """(the run's row, its sightings' rows, its energy curve) from a finished run."""
     s, hist = done.summary, history(done.run.out)
     appeared = s["pearl_order"]["appeared"] if s.get("pearl_order") else []
-    energies = [r["energy_helfrich"] for r in hist]
+    finals = s.get("pearls") or []  # (z, r) from the tip
+    energies, times = [r["energy_helfrich"] for r in hist], [r["t"] for r in hist]
     event_rows = [row_of(hist, a[0]) for a in appeared]
+    matched = match_final(appeared, finals)
+    first_of = {k: j for j, k in reversed(list(enumerate(matched))) if k is not None}
     quiet = quiet_rises(energies, event_rows)
     base = dict(h=h, kT=kT, seed=seed if kT else "", status=s["status"],
                 reason=s.get("reason", s.get("error", "")))
-    pearls, held = [], persistent_times(hist, len(appeared))
-    for k, ((t, z, d), i) in enumerate(zip(appeared, event_rows), 1):
+    pearls, held = [], persistent_times(hist, len(finals))
+    for j, ((t, z, d), i) in enumerate(zip(appeared, event_rows)):
         e_det = energy_at(det, t) if det else None
-        pearls.append(dict(base, pearl=k, t=t, z=z, distance_from_tip=d, t_held=held[k - 1],
+        up = rise(energies, i, WINDOW)
+        pearls.append(dict(base, sighting=j + 1, t=t, z=z, distance_from_tip=d,
+                           final_pearl=matched[j] or "", first_sighting=first_of.get(matched[j]) == j,
                            dt_at=hist[i]["dt"], window_t=t - hist[max(i - WINDOW, 0)]["t"],
-                           rise_before=rise(energies, i, WINDOW),
-                           change_before=energies[i] - energies[max(i - WINDOW, 0)],
-                           quiet_rise_median=float(np.median(quiet)) if quiet else None,
-                           quiet_rise_max=max(quiet) if quiet else None,
+                           rise_before=up, change_before=energies[i] - energies[max(i - WINDOW, 0)],
+                           quiet_rise_median=median_or_none(quiet),
+                           quiet_rise_median_near=median_or_none(quiet_rises(energies, event_rows, times, t)),
+                           quiet_rising=float(np.mean(np.array(quiet) > 0)) if quiet else None,
                            # where the pre-pearl rise falls among the quiet windows' (0.5: typical)
-                           rise_percentile=float(np.mean(np.array(quiet) < rise(energies, i, WINDOW)))
-                           if quiet else None,
-                           energy_at=hist[i]["energy_helfrich"],
-                           heating=hist[i]["energy_helfrich"] - e_det if e_det is not None else 0.0))
+                           rise_percentile=float(np.mean(np.array(quiet) < up)) if quiet else None,
+                           energy_at=energies[i],
+                           heating=energies[i] - e_det if e_det is not None else 0.0))
+    # the final pearls, from the tip: when each was first seen where it ends
+    t_final = [appeared[first_of[k]][0] if k in first_of else None for k in range(1, len(finals) + 1)]
+    seen = [t for t in t_final if t is not None]
     run = dict(base, steps=s.get("steps"), t_end=s.get("t"), n_pearls=s.get("n_pearls"),
-               tip_first=s.get("pearls_tip_first"),
+               tip_first_sightings=s.get("pearls_tip_first"),
+               tip_first=len(seen) == len(finals) > 0 and seen == sorted(seen),
                first_pearl_t=appeared[0][0] if appeared else None,
-               pearl_times=" ".join(f"{a[0]:.4g}" for a in appeared),
-               pearl_times_held=" ".join(f"{t:.4g}" if t else "-" for t in held),
+               first_pearl_distance=appeared[0][2] if appeared else None,
+               final_pearl_times=" ".join(f"{t:.3g}" if t else "-" for t in t_final),
+               held_times=" ".join(f"{t:.3g}" if t else "-" for t in held),
+               sightings=len(appeared), transient=sum(m is None for m in matched),
                count_flips=sum(a["n_pearls"] != b["n_pearls"] for a, b in zip(hist, hist[1:])),
-               pearl_distances=" ".join(f"{a[2]:.0f}" for a in appeared),
-               radii=" ".join(f"{p[1]:.1f}" for p in s.get("pearls", [])),
+               final_z=" ".join(f"{z:.0f}" for z, _ in finals),
+               radii=" ".join(f"{r:.1f}" for _, r in finals),
                min_neck=s.get("min_neck_radius"), connected=s.get("connected"),
-               energy_initial=s.get("energy_helfrich_initial"), energy_end=s.get("energy_helfrich"),
+               energy_initial=s.get("energy_helfrich_initial"),
+               energy_at_1e6=energy_at(hist, 1.0e6), energy_end=s.get("energy_helfrich"),
                energy_rises=sum(b > a for a, b in zip(energies, energies[1:])),
+               # ... of which on a step shorter than the one before (after a rejection): less
+               # damping of the fast modes, backward Euler's factor 2/(2 + lambda dt) nearer 1
+               rises_on_shorter_dt=sum(energies[n] > energies[n - 1] and hist[n]["dt"] < hist[n - 1]["dt"]
+                                       for n in range(2, len(hist))),
+               largest_rise=max([0.0] + [b - a for a, b in zip(energies[1:], energies[2:])]),
+               heating_t1=energies[1] - det[1]["energy_helfrich"] if det else 0.0,
+               heating_t1e3=energy_at(hist, 1e3) - energy_at(det, 1e3) if det else 0.0,
                rejected_steps=s.get("rejected_steps"), wall_s=s.get("wall_s"))
-    return run, pearls, ([r["t"] for r in hist], energies, [a[0] for a in appeared])
+    return run, pearls, (times, energies, [a[0] for a in appeared], t_final)
 
 
 def main():
@@ -155,30 +191,38 @@ def plot(curves):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2), gridspec_kw=dict(width_ratios=[3, 2]))
-    for (kT, seed, h), (t, e, tp) in curves.items():
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4.6), gridspec_kw=dict(width_ratios=[3, 2]))
+    for (kT, seed, h), (t, e, sightings, t_final) in curves.items():
         if h != 1.0 or kT not in (0.0, KT):
             continue
         style = dict(color="k", lw=2, zorder=3) if kT == 0 else dict(lw=0.8, alpha=0.8)
         line, = ax.plot(t[1:], e[1:], label="deterministic" if kT == 0 else None, **style)
-        ax.plot(tp, np.interp(tp, t, e), "o", ms=4, color=line.get_color(), zorder=4)
+        firsts = [x for x in t_final if x is not None]
+        ax.plot(firsts, np.interp(firsts, t, e), "o", ms=4, color=line.get_color(), zorder=4)
+        others = [x for x in sightings if x not in firsts]
+        ax.plot(others, np.interp(others, t, e), "x", ms=4, color=line.get_color(), zorder=4)
     ax.set_xscale("log")
+    ax.set_xlim(1e2, 3e6)
     ax.set_xlabel("t")
     ax.set_ylabel("Helfrich energy (kappa = 1)")
-    ax.set_title(f"h = eps: kT = {KT:g}, {len(SEEDS)} seeds (dots: a pearl appears)", fontsize=9)
+    ax.set_title(f"h = eps, kT = {KT:g}, seeds 1-{len(SEEDS)} (o: a final pearl first seen, "
+                 "x: a transient bulge)", fontsize=9)
     ax.legend()
-    markers = {1: "o", 2: "s", 3: "^", 4: "v"}
-    for (kT, seed, h), (t, e, tp) in curves.items():
+    labels, y = [], 0
+    for (kT, seed, h), (t, e, sightings, t_final) in sorted(curves.items()):
         if h != 1.0:
             continue
-        y = 0 if kT == 0 else {0.01: 1, 0.03: 2, 0.1: 3}.get(kT, 4) + (seed % 10) * 0.07 - 0.35
-        for k, tk in enumerate(tp, 1):
-            bx.plot(tk, y, markers.get(k, "x"), color=f"C{k - 1}", ms=5,
-                    label=f"pearl {k}" if (kT, seed) == (KT, 1) else None)
+        for k, tk in enumerate(t_final, 1):
+            if tk is not None:
+                bx.plot(tk, y, "o^sv"[min(k, 4) - 1], color=f"C{k - 1}", ms=6,
+                        label=f"pearl {k} from the tip" if y == 0 else None)
+        labels.append("deterministic" if kT == 0 else f"kT {kT:g} s{seed}")
+        y += 1
+    bx.set_yticks(range(len(labels)), labels, fontsize=7)
+    bx.invert_yaxis()
     bx.set_xscale("log")
-    bx.set_yticks([0, 1, 2, 3], ["kT = 0", "0.01", "0.03", "0.1"])
-    bx.set_xlabel("appearance time (h = eps)")
-    bx.legend(fontsize=8)
+    bx.set_xlabel("first seen at its final place (t, h = eps)")
+    bx.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(HERE / "tip_seeds.png", dpi=120)
 
