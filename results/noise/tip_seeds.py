@@ -86,6 +86,19 @@ def quiet_rises(energies, event_rows, times=None, near=None):
             and (near is None or near / 3 <= times[j] <= 3 * near)]
 
 
+def climb(energies, end, window=WINDOW):
+    """The largest upward excursion max_{j <= k} E_k - E_j over the ``window`` steps up to row
+    ``end`` (a rise that stays below the window's first value counts too, unlike ``rise``)."""
+    e = energies[max(end - window, 0):end + 1]
+    return max(e[k] - min(e[:k + 1]) for k in range(len(e)))
+
+
+def rising_steps(energies, hist, end, window=WINDOW):
+    """(steps with E up, of which on a step shorter than the previous) in the window to ``end``."""
+    steps = [n for n in range(max(end - window, 1) + 1, end + 1) if energies[n] > energies[n - 1]]
+    return len(steps), sum(hist[n]["dt"] < hist[n - 1]["dt"] for n in steps)
+
+
 def median_or_none(values):
     return float(np.median(values)) if values else None
 
@@ -110,6 +123,8 @@ def analyse(kT, seed, h, done, det):  # long: one row per run and per sighting, 
     matched = match_final(appeared, finals)
     first_of = {k: j for j, k in reversed(list(enumerate(matched))) if k is not None}
     quiet = quiet_rises(energies, event_rows)
+    quiet_climbs = [climb(energies, j) for j in range(WINDOW, len(energies))
+                    if not any(j - WINDOW < i <= j for i in event_rows)]
     base = dict(h=h, kT=kT, seed=seed if kT else "", status=s["status"],
                 reason=s.get("reason", s.get("error", "")))
     pearls, held = [], persistent_times(hist, len(finals))
@@ -123,6 +138,12 @@ def analyse(kT, seed, h, done, det):  # long: one row per run and per sighting, 
                            quiet_rise_median=median_or_none(quiet),
                            quiet_rise_median_near=median_or_none(quiet_rises(energies, event_rows, times, t)),
                            quiet_rising=float(np.mean(np.array(quiet) > 0)) if quiet else None,
+                           climb_before=climb(energies, i),
+                           quiet_climb_median=median_or_none(quiet_climbs),
+                           quiet_climbing=float(np.mean(np.array(quiet_climbs) > 0)) if quiet_climbs else None,
+                           rising_steps_before=rising_steps(energies, hist, i)[0],
+                           rising_on_shorter_dt=rising_steps(energies, hist, i)[1],
+                           rejected_before=hist[i]["rejected_steps"] - hist[max(i - WINDOW, 0)]["rejected_steps"],
                            # where the pre-pearl rise falls among the quiet windows' (0.5: typical)
                            rise_percentile=float(np.mean(np.array(quiet) < up)) if quiet else None,
                            energy_at=energies[i],
