@@ -212,7 +212,8 @@ def plot(curves):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4.6), gridspec_kw=dict(width_ratios=[3, 2]))
+    fig, (ax, cx, bx) = plt.subplots(1, 3, figsize=(15, 4.6), gridspec_kw=dict(width_ratios=[3, 2, 2]))
+    det = curves.get((0.0, 1, 1.0))
     for (kT, seed, h), (t, e, sightings, t_final) in curves.items():
         if h != 1.0 or kT not in (0.0, KT):
             continue
@@ -229,6 +230,20 @@ def plot(curves):
     ax.set_title(f"h = eps, kT = {KT:g}, seeds 1-{len(SEEDS)} (o: a final pearl first seen, "
                  "x: a transient bulge)", fontsize=9)
     ax.legend()
+    # the noise's heating: E - E_det at the same t, before either run has a pearl
+    for (kT, seed, h), (t, e, sightings, t_final) in curves.items():
+        if h != 1.0 or kT == 0 or det is None:
+            continue
+        before = [n for n in range(1, len(t)) if t[n] < min(sightings + det[2] + [t[-1]])]
+        cx.plot([t[n] for n in before], [e[n] - np.interp(t[n], det[0], det[1]) for n in before],
+                color={0.01: "C0", 0.03: "C1", 0.1: "C3"}.get(kT, "C4"), lw=0.8,
+                label=f"kT = {kT:g}" if seed == 1 else None)
+    cx.set_xscale("log")
+    cx.set_yscale("log")
+    cx.set_xlabel("t (before the first pearl)")
+    cx.set_ylabel("E - E_deterministic")
+    cx.set_title("heating by the noise; dt grows ~ t/3", fontsize=9)
+    cx.legend(fontsize=8)
     labels, y = [], 0
     for (kT, seed, h), (t, e, sightings, t_final) in sorted(curves.items()):
         if h != 1.0:
