@@ -140,6 +140,7 @@ def analyse(kT, seed, h, done, det):  # long: one row per run and per sighting, 
                            quiet_rising=float(np.mean(np.array(quiet) > 0)) if quiet else None,
                            climb_before=climb(energies, i),
                            quiet_climb_median=median_or_none(quiet_climbs),
+                           quiet_climb_positive_median=median_or_none([c for c in quiet_climbs if c > 0]),
                            quiet_climbing=float(np.mean(np.array(quiet_climbs) > 0)) if quiet_climbs else None,
                            rising_steps_before=rising_steps(energies, hist, i)[0],
                            rising_on_shorter_dt=rising_steps(energies, hist, i)[1],
@@ -206,6 +207,48 @@ def main():
         study.write_csv(HERE / "tip_seeds.csv", pearls)
     if curves:
         plot(curves)
+    if runs:
+        (HERE / "tip_seeds.md").write_text(table(runs, pearls))
+
+
+def _g(x, fmt="{:.3g}"):
+    return "–" if x in (None, "") else fmt.format(x)
+
+
+def table(runs, pearls):  # long: the per-run table and the pooled statistics, one markdown page
+    """The README's table: one line per run, then the pooled numbers per (h, kT)."""
+    lines = ["| h | kT | seed | status | final pearls z (from the tip) | first seen there, t (tip → base) | "
+             "tip first (final / all sightings) | transient bulges | radii | min neck | E(1e6) | "
+             "E(1e3) − E_det | steps (rejected) |", "|" + "---|" * 13]
+    for r in runs:
+        lines.append(f"| {r['h']:g} | {r['kT']:g} | {r['seed']} | {r['status']} | {r['final_z']} | "
+                     f"{r['final_pearl_times']} | {r['tip_first']} / {r['tip_first_sightings']} | "
+                     f"{r['transient']} | {r['radii']} | {_g(r['min_neck'])} | {_g(r['energy_at_1e6'])} | "
+                     f"{_g(r['heating_t1e3'])} | {r['steps']} ({r['rejected_steps']}) |")
+    lines.append("")
+    for h, kT in sorted({(r["h"], r["kT"]) for r in runs}):
+        group = [r for r in runs if (r["h"], r["kT"]) == (h, kT)]
+        ev = [p for p in pearls if (p["h"], p["kT"]) == (h, kT)]
+        first = [r["first_pearl_t"] for r in group if r["first_pearl_t"]]
+        firsts = [p for p in ev if p["first_sighting"]]
+        quiet = [p["quiet_climbing"] for p in ev if p["quiet_climbing"] is not None]
+        by_pearl = {k: sorted(p["t"] for p in firsts if p["final_pearl"] == k) for k in (1, 2, 3)}
+        lines.append(
+            f"* h = {h:g}, kT = {kT:g}: {len(group)} runs, {sum(r['status'] == 'completed' for r in group)} "
+            f"completed; final pearls tip first in {sum(bool(r['tip_first']) for r in group)}/{len(group)} "
+            f"(every sighting tip first: {sum(bool(r['tip_first_sightings']) for r in group)}/{len(group)}); "
+            f"first pearl t = {_g(min(first) if first else None)} … {_g(max(first) if first else None)} "
+            f"(median {_g(float(np.median(first)) if first else None)}); pearl k first seen at its place, "
+            f"median [min, max]: " + "; ".join(
+                f"{k}: {_g(float(np.median(v)))} [{_g(v[0])}, {_g(v[-1])}]" for k, v in by_pearl.items() if v)
+            + f". Windows of {WINDOW} steps before a final pearl's first sighting with any energy climb: "
+            f"{sum(p['climb_before'] > 0 for p in firsts)}/{len(firsts)} "
+            f"(in {sum(p['rising_on_shorter_dt'] > 0 for p in firsts)} of them a rising step was shorter than "
+            f"the one before, after a rejection); quiet windows (no sighting) with a climb: "
+            f"{_g(float(np.mean(quiet)) if quiet else None, '{:.0%}')} (mean over runs); "
+            f"climbs before a pearl: {' '.join(_g(p['climb_before']) for p in firsts if p['climb_before'] > 0) or 'none'}"
+            f" against a median nonzero quiet climb of {_g(median_or_none([p['quiet_climb_positive_median'] for p in firsts if p['quiet_climb_positive_median'] is not None]))}.")
+    return "\n".join(lines) + "\n"
 
 
 def plot(curves):
