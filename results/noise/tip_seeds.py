@@ -36,6 +36,7 @@ MATCH = 15.0        # a sighting within this of a final pearl's z is that pearl 
 KT = 0.01           # the ten seeds' kT (chosen by the pilot, README)
 PILOT = [(0.01, 1), (0.01, 2), (0.03, 1), (0.03, 2), (0.1, 1)]
 T_END_NOISE = 1.0e6  # the noisy runs' t_end (the deterministic one: the scene's 3e6)
+T_END_HOT = 1.0e5    # the kT = 0.1 pilot's: does the tube pearl all along from the first steps?
 SEEDS = range(1, 11)
 FINE_SEEDS = (1, 2)  # at h = eps/2 beside their deterministic run
 
@@ -45,7 +46,7 @@ def plan(kT, seed, h):
     sets = [f"mesh.h={h}", "time.scheme=be", "time.adaptive=newton", "output.fields=[]",
             "output.progress=false", f"model.kT={kT}", f"initial.seed={seed}"]
     if kT:  # the deterministic pearls all appear by t = 2.7e5; with noise dt stays ~1e4 (Newton)
-        sets.append(f"time.t_end={T_END_NOISE:g}")
+        sets.append(f"time.t_end={T_END_HOT if kT >= 0.1 else T_END_NOISE:g}")
     return study.Run(name, SCENE, sets, RUNS / name)
 
 
