@@ -8,7 +8,9 @@ Each run is the shipped scene with ``time.scheme = be``, ``time.adaptive = newto
 1 ... 1e5 here: the noise's per-step covariance scales with the step's own dt, noise.py),
 ``model.kT``, ``initial.seed``, no XDMF fields.  Finished runs are skipped (resumable); ``--only``
 runs just the named cases (fnmatch patterns on the names below, to run parts side by side);
-``--report`` runs nothing and tabulates whatever has finished.  Writes tip_seeds.csv (one row per
+``--report`` runs nothing and tabulates whatever has finished.  (The h = eps/2 cases, FINE_SEEDS
+beside their deterministic run, were planned but not run in the first session: about 4x a seed
+at h = eps; a plain run of the script adds them.)  Writes tip_seeds.csv (one row per
 pearl of each run), tip_seeds_runs.csv (one row per run) and tip_seeds.png.
 
 The energy before a pearl: each pearl's appearance row i (pearl_order's time), the rise of the
