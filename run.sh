@@ -141,10 +141,29 @@ ensure_paraview() {
 # (4.1 reads the first variable, 5.0 the second). Quiet mode also drops its note when a rank dies
 # on a signal, so that note is given here in one line. SIGTERM/SIGINT/SIGHUP to this script go
 # to mpirun, which hands them to the ranks (they stop with a checkpoint: `status: interrupted`).
+# Quiet mode does not cover every banner: when rank 0 exits 2 while another rank is still
+# starting, Open MPI 5 prints "prterun detected that one or more processes exited with
+# non-zero status ..." anyway (a race: seen in CI on Debian 13). So the job-end banners, each a
+# block between dashed lines, are also dropped from mpirun's stderr; every other line passes.
+mpi_banner_filter() {
+  awk '
+    /^-----------+$/ {
+      if (inblock) {
+        block = block $0 "\n"
+        if (block !~ /Primary job|detected that one or more processes exited/) printf "%s", block
+        inblock = 0; block = ""; fflush(); next
+      }
+      inblock = 1; block = $0 "\n"; next
+    }
+    inblock { block = block $0 "\n"; next }
+    { print; fflush() }
+    END { if (inblock) printf "%s", block }'
+}
+
 run_mpi() {
   local n="$1" pid rc; shift
   OMPI_MCA_orte_execute_quiet=1 PRTE_MCA_prte_execute_quiet=1 \
-    mpirun -n "$n" python -m dolfinx_pearl "$@" &
+    mpirun -n "$n" python -m dolfinx_pearl "$@" 2> >(mpi_banner_filter >&2) &
   pid=$!
   trap 'kill -TERM "$pid" 2>/dev/null' TERM INT HUP
   while true; do  # wait returns early when a trapped signal arrives: wait again

@@ -64,6 +64,35 @@ def test_bad_petsc_option_under_mpirun(sphere_scene, tmp_path):
     assert not out.exists()
 
 
+# what Open MPI 4.1 and 5.0 print around a rank's exit code 2 (5.0 even in quiet mode when rank
+# 0 exits while another rank is still starting: the race CI met on Debian 13)
+MPI_BANNERS = """dolfinx_pearl: error: mesh.h must be > 0, got -1.0
+-------------------------------------------------------
+Primary job  terminated normally, but 1 process returned
+a non-zero exit code. Per user-direction, the job has been aborted.
+-------------------------------------------------------
+--------------------------------------------------------------------------
+prterun detected that one or more processes exited with non-zero status,
+thus causing the job to be terminated. The first process to do so was:
+
+   Process name: [prterun-vm-25395@1,0]
+   Exit code:    2
+--------------------------------------------------------------------------
+--------------------------------------------------------------------------
+WARNING: some other Open MPI note that must reach the user
+--------------------------------------------------------------------------
+"""
+
+
+def test_run_sh_drops_only_the_mpirun_job_end_banners():
+    script = ('source <(sed -n "/^mpi_banner_filter() {/,/^}/p" "$0"); mpi_banner_filter')
+    p = subprocess.run(["bash", "-c", script, str(ROOT / "run.sh")], input=MPI_BANNERS,
+                       capture_output=True, text=True, timeout=30)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.splitlines() == ["dolfinx_pearl: error: mesh.h must be > 0, got -1.0"] + [
+        "-" * 74, "WARNING: some other Open MPI note that must reach the user", "-" * 74]
+
+
 def test_bad_input_under_run_sh_mpi_is_one_line_without_the_mpirun_banner(tmp_path):
     """`./run.sh mpi 2 ...` (and `./run.sh`, the same path): Open MPI's "Primary job terminated
     normally, but 1 process returned a non-zero exit code" banner is switched off there.
