@@ -9,8 +9,10 @@
 * ``factor``  -- assemble J at every Newton iteration (exact Newton, so the iteration counts the
   dt controller reads keep their meaning) but solve it by GMRES preconditioned with the LU
   factor of an earlier J; the factor is renewed only when GMRES needed more than
-  ``max_krylov`` iterations (or failed) in the last solve.  A triangular solve costs ~1/20 of
-  a factorisation (results/step-cost/), so a few Krylov iterations are cheap.
+  ``max_krylov`` iterations (or failed) in the last solve.  It pays only where a triangular
+  solve is cheap against a factorisation (serial, ~1/18: 1.38x on the coarse main job); on 2
+  ranks (~1/9) GMRES's 7.6 iterations per solve cost more than the factorisations saved
+  (0.86x, results/speed/).
 
 In every reusing mode the matrix is rebuilt as soon as the residual stops falling fast
 (||F_k|| > ``contraction`` ||F_{k-1}||), after a rejected step, and whenever the key changes;
