@@ -230,3 +230,51 @@ def test_two_ranks_agree_with_serial_in_3d(tmp_path_factory):
             a, b = (np.array([float(r[col]) for r in h]) for h in (h1, h2))
             assert np.max(np.abs(a - b) / np.maximum(np.abs(a), 1e-300)) < 1e-8, col
     comm.barrier()
+
+
+def _m2_decay(coordinates, steps=40, dt=2.0, a=0.05, r0=5.0):
+    """ln(a(t_end)/a(t_0)) / t of the m = 2, k = 0 mode r = r0 (1 +- a cos 2 theta) of a straight
+    tube (3D quarter slab, z-invariant) or of its cross-section (cartesian2d disk); the odd part
+    of the +a and -a runs, which cancels the 3D mesh's own cos 2 theta imprint to first order."""
+    import ufl
+    from dolfinx import fem
+    from mpi4py import MPI
+
+    from dolfinx_pearl.simulation import Simulation
+    g = (dict(shape="tube", coordinates="3d", cap=False, radius=r0, length=4.0, domain_length=4.0,
+              domain_radius=12.0, fine_radius=9.0) if coordinates == "3d" else
+         dict(shape="sphere", coordinates="cartesian2d", radius=r0, domain_length=24.0,
+              domain_radius=12.0, fine_margin=4.0))
+    scene = scenes.resolve({"scene": {"name": f"m2-{coordinates}"}, "geometry": g,
+                            "model": dict(eps=1.0, c0=0.272), "boundary": dict(base="closed"),
+                            "mesh": dict(h=1.0, h_far=2.0), "output": dict(progress=False),
+                            "time": dict(t_end=steps * dt, dt=dt, dt_max=dt, adaptive="fixed")})
+    odd = 0.0
+    for sign in (1.0, -1.0):
+        sim = Simulation.from_scene(scene, MPI.COMM_SELF)
+        model = sim.model
+        model.set_initial(lambda x: np.tanh((np.hypot(x[0], x[1]) - r0 * (1 + sign * a * (x[0] ** 2 - x[1] ** 2)
+                                                                           / (x[0] ** 2 + x[1] ** 2 + 1e-300)))
+                                            / math.sqrt(2.0)))
+        sim.compute_initial_state()
+        x, chi = ufl.SpatialCoordinate(model.mesh), (1 - ufl.split(model.u)[0]) / 2
+        forms = [fem.form(model._integral(chi * w)) for w in ((x[0] ** 2 - x[1] ** 2) / (x[0] ** 2 + x[1] ** 2), 1.0)]
+        amplitude = lambda: model.assemble(forms[0]) / model.assemble(forms[1])
+        seen = []
+        sim.start_stepping(None).run(lambda info: seen.append(amplitude()))
+        odd = odd + sign * np.array([seen[9], seen[-1]]) / 2  # after the profile's first 10 steps
+    return math.log(odd[1] / odd[0]) / ((steps - 10) * dt)
+
+
+def test_m2_mode_of_a_tube_decays_in_3d_as_its_cross_section_does_in_2d():
+    """A z-invariant field of the 3D model obeys the 2D model in the cross-section, so the m = 2,
+    k = 0 mode of a cylinder (r0 = 5, C0 lambda = 0.68) in the 3D quarter must decay as the same
+    disk's in cartesian2d: an independent discretisation (triangles) of the only non-axisymmetric
+    dynamics 3D adds (a mirror plane that is not one, or an azimuthal error in the 3D operator,
+    moves it).  Measured here (h = eps, t in [20, 80]): 3D 0.00694, 2D 0.00755 per unit time
+    (-8 %), within h = eps's own error: the 2D rate is 0.0076 / 0.0087 / 0.0089 at h = eps, eps/2,
+    eps/4, and 3D at h = eps/2 is 3.4 % below 2D at every t (results/3d/m2.py, README there)."""
+    rate_3d, rate_2d = _m2_decay("3d"), _m2_decay("cartesian2d")
+    print("m = 2 decay rates: 3d", rate_3d, "2d", rate_2d)
+    assert rate_2d < -0.005  # it decays: m = 2 is stable on a Helfrich tube
+    assert rate_3d == pytest.approx(rate_2d, rel=0.12)
