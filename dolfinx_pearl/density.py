@@ -31,6 +31,12 @@ from .shapes import helfrich_scale
 FIELDS = ["psi", "nu"]  # psi = logit(rho), the unknown that carries rho
 FLOOR = 1e-4  # b_floor as a fraction of b's peak 3 / (4 sqrt2 eps)
 NOISE_BAND = 0.01  # rho's noise acts on cells with b >= this x its peak at every vertex (99.6 % of \int b)
+# rho's noise acts only where a node holds many polymers and many vacancies: the Gaussian
+# (linearised-entropy) law's relative variance of the scarcer count there, var(rho_i) /
+# min(rho_i, 1 - rho_i)^2 = (kT / kT_rho) max(rho, 1 - rho) / (min(rho, 1 - rho) m_i b_i), at most
+# this (>= 50 of the scarcer kind; a step's load then exceeds what the node holds plus what
+# diffusion refills in the step only beyond sqrt(2 / bound) = 10 standard deviations: docs/model.md)
+NOISE_COUNT_VARIANCE = 0.02
 TINY = 1e-300  # an initial rho is kept in [TINY, 1 - 1e-16] before its logit (psi finite)
 
 
@@ -108,6 +114,7 @@ class MembraneDensity:
         self.active = const(1.0)
         self.chi = self._source_region(m, model.p.geometry)
         self.added = 0.0               # polymer the source has added (accepted steps)
+        self._membrane_area = None     # the nodes' lumped \int w b v_i (rho's noise cut-off)
 
     def surface_delta(self, phi):
         """b[phi] = 3 / (4 sqrt2 eps) (1 - phi^2)^2 + b_floor (= a[phi] at the tanh profile)."""
@@ -151,14 +158,50 @@ class MembraneDensity:
         return self.model._w * self.diffusion * slope / self.kT * b
 
     def noise_band(self, n_cells):
-        """Which of the first n_cells local cells (ghosts included) have b[phi_n] >= NOISE_BAND x
-        its peak at every vertex: where rho's noise acts (docs/model.md: in the tails a node's
-        Gaussian spread of rho exceeds (0, 1), and backward Euler has no solution for the load)."""
+        """Which of the first n_cells local cells (ghosts included) have every vertex in the
+        noise's reach (noise_nodes) at the step's start: where rho's noise acts."""
+        V = self.model.sub_maps[0][0]
+        return np.all(self.noise_nodes()[compat.cell_dofs(V)[:n_cells]], axis=1)
+
+    def noise_nodes(self):
+        """The nodes (V's local dofs, ghosts included) where rho's noise may act, at u_n: on the
+        membrane (b[phi_n] >= NOISE_BAND x its peak; in the tails a node's Gaussian spread of rho
+        exceeds (0, 1)) and holding a large count (count_variance <= NOISE_COUNT_VARIANCE: linear,
+        Gaussian fluctuations hold only for many occupants and vacancies; a node the noise has
+        nearly emptied gets none until diffusion refills it)."""
         model = self.model
-        V, dofs = model.sub_maps[0]
-        phi = model.u_n.x.array[dofs]
-        vertex_b = (1 - phi ** 2) ** 2 + FLOOR  # over the peak
-        return np.min(vertex_b[compat.cell_dofs(V)[:n_cells]], axis=1) >= NOISE_BAND
+        phi = model.u_n.x.array[model.sub_maps[0][1]]
+        on_membrane = (1 - phi ** 2) ** 2 + FLOOR >= NOISE_BAND  # b over its peak
+        return on_membrane & (self.count_variance() <= NOISE_COUNT_VARIANCE)
+
+    def count_variance(self):
+        """Per node at u_n, the linearised entropy's relative variance of the scarcer count
+        (occupied or empty sites): (kT / kT_rho) max(rho, 1 - rho) / (min(rho, 1 - rho) m_i b_i),
+        m_i b_i the node's lumped \\int w b v_i (its membrane area)."""
+        model = self.model
+        if self._membrane_area is None:
+            V = model.sub_maps[0][0]
+            self._membrane_area = fem.form(model._lumped(self.surface_delta(ufl.split(model.u_n)[0])
+                                                          * ufl.TestFunction(V)))
+        area = model._assemble_with_ghosts(self._membrane_area)
+        rho = logistic(model.u_n.x.array[model.sub_maps[self.index][1]])
+        scarce = np.minimum(rho, 1.0 - rho)
+        ratio = model.noise.temperature / float(self.kT.value)  # kT / kT_rho: a site's area
+        with np.errstate(divide="ignore", over="ignore"):
+            return ratio * (1.0 - scarce) / (scarce * area)
+
+    def noise_coverage(self):
+        """(share of N, share of \\int b) on the nodes where rho's noise may act (owned nodes
+        summed over the ranks): what the count cut-off leaves noisy."""
+        model = self.model
+        V = model.sub_maps[0][0]
+        owned = compat.owned_size(V)
+        noisy = self.noise_nodes()[:owned]
+        area = model._assemble_with_ghosts(self._membrane_area)[:owned]
+        rho = logistic(model.u_n.x.array[model.sub_maps[self.index][1]])[:owned]
+        sums = model.mesh.comm.allreduce(np.array([np.sum(area * rho * noisy), np.sum(area * rho),
+                                                   np.sum(area * noisy), np.sum(area)]))
+        return sums[0] / sums[1], sums[2] / sums[3]
 
     def _carried(self, phi, phi_step):
         """dt b u (the floor not carried), u = -(d phi/dt) grad phi / |grad phi|^2 the level sets'

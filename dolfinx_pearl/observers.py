@@ -255,8 +255,11 @@ def density_columns(density, base):
     total = density.total()
     if base.density0 is None:  # the first row: the baseline is the state it measures
         base.density0 = total
-    return dict(density_total=total, density_added=density.added,
-                density_drift=(total - base.density0 - density.added) / base.density0)
+    columns = dict(density_total=total, density_added=density.added,
+                   density_drift=(total - base.density0 - density.added) / base.density0)
+    if density.model.noise is not None:  # the count cut-off of rho's noise (density.noise_nodes)
+        columns.update(zip(output.DENSITY_NOISE_COLUMNS, density.noise_coverage()))
+    return columns
 
 
 def build(sim, run_dir, baseline, summary, resumed=None):
@@ -269,7 +272,9 @@ def build(sim, run_dir, baseline, summary, resumed=None):
     pearls = Pearls(model, p.time.t_end, run_dir, resumed and resumed.t) if track else None
     extra_columns = ((output.PEARL_COLUMNS + [output.SPREAD_COLUMN] * (model.coords.gdim == 3)
                       if track else [])
-                     + (output.DENSITY_COLUMNS if model.density is not None else []))
+                     + (output.DENSITY_COLUMNS if model.density is not None else [])
+                     + (output.DENSITY_NOISE_COLUMNS if model.density is not None and model.noise is not None
+                        else []))
     if resumed:
         writer = fieldio.FieldWriter(comm, xdmf, model, p.output.fields, new_file=False,
                                      mesh_xpath=resumed.mesh_xpath)

@@ -19,6 +19,8 @@ HISTORY_COLUMNS = ["step", "t", "dt", "newton_its", "linear_its", "wall_s", "ene
 PEARL_COLUMNS = ["n_pearls", "min_neck", "connected"]  # when the scene tracks pearls
 # model.density = dynamic: the total N = int b rho, what the source added, (N - N0 - added) / N0
 DENSITY_COLUMNS = ["density_total", "density_added", "density_drift"]
+# and with model.kT > 0: the shares of N and of \int b on the nodes where rho's noise acts
+DENSITY_NOISE_COLUMNS = ["density_noise_share", "density_noise_area"]
 SPREAD_COLUMN = "azimuthal_spread"  # 3D, besides: the membrane's largest spread of r over azimuth
 
 
