@@ -120,30 +120,39 @@ def test_flat_membrane_modes_match_equipartition(tmp_path):
     assert np.mean(a ** 2, axis=0)[0] / predicted[0] == pytest.approx(1.0, abs=0.15)
 
 
-def density_overrides(kT, length, height, dt, t_end, h=1.0):
+def density_overrides(kT, length, height, dt, t_end, h=1.0, rho0=0.5):
     """A flat line at rest (phi held by the test) carrying the dynamic polymer density, coupling off."""
     return fl.flat_scene_overrides(length, height, kT, h=h, t_end=t_end, dt=dt) + [
-        "model.density=dynamic", "model.density_value=0.5", "model.density_entropy=0.05",
+        "model.density=dynamic", f"model.density_value={rho0}", "model.density_entropy=0.05",
         "model.density_diffusion=1.0", "model.c0_polymer=0.0", "initial.relax=0.0"]
 
 
-def test_rho_fluctuations_match_the_linearised_entropy(tmp_path):
+@pytest.mark.parametrize("rho0, kT", [(0.5, 2.5e-5), (0.05, 1e-6)])
+def test_rho_fluctuations_match_the_linearised_entropy(tmp_path, rho0, kT):
     """Noise in rho's equation (cov 2 T dt K_rho, noise.py) on a held flat membrane: the cosine
     modes a_n = \\int b (rho - rho0) cos(q_n x) fluctuate with the variance of the Gaussian
     (linearised-entropy) law exp(-F_rho / T) restricted to a fixed total:
     <a_n^2> = (kT / kT_rho) rho0 (1 - rho0) [\\int b cos^2 - (\\int b cos)^2 / \\int b] (lumped
     sums over the mesh's nodes), times backward Euler's factor 2 / (2 + lambda dt) from the measured
-    step-to-step correlation (lambda = D q_n^2 for the mode uniform across the membrane)."""
+    step-to-step correlation (lambda = D q_n^2 for the mode uniform across the membrane).  At
+    rho0 = 0.05 (the sparse start of the polymer scenes, where the count cut-off matters) kT is
+    low enough that every node of the membrane band holds a large count (relative variance of
+    the scarcer count <= 0.032 at the start, the cut-off 0.1): the noise acts on every cell that
+    carries the conductance, so the whole prediction applies."""
     import ufl
     from dolfinx import fem
-    length, kT, dt, steps = 10.0, 2.5e-5, 1.0, 2000
-    sim = build(scenes.load("tip-pearling", density_overrides(kT, length, 10.0, dt, steps * dt)))
+    from dolfinx_pearl import density
+    length, dt, steps = 10.0, 1.0, 2000
+    sim = build(scenes.load("tip-pearling", density_overrides(kT, length, 10.0, dt, steps * dt, rho0=rho0)))
     m = sim.model
     m.mobility.value, m.noise.mobility = 0.0, 0.0  # phi held: only rho moves
     sim.compute_initial_state()
+    phi = m.u_n.x.array[m.sub_maps[0][1]]
+    band = (1 - phi ** 2) ** 2 + density.FLOOR >= density.NOISE_BAND
+    assert np.array_equal(m.density.noise_nodes(), band)  # the count cut-off leaves the band whole
     x, b, rho = ufl.SpatialCoordinate(m.mesh), m.density.b, m.density.rho
     cosines = [ufl.cos(n * math.pi / length * x[0]) for n in (1, 2, 3, 4)]
-    amplitude = [fem.form(m._lumped(b * (rho - 0.5) * c)) for c in cosines]
+    amplitude = [fem.form(m._lumped(b * (rho - rho0) * c)) for c in cosines]
     lumped = lambda e: m.assemble(fem.form(m._lumped(e)))
     s0 = lumped(b)
     spread = np.array([lumped(b * c * c) - lumped(b * c) ** 2 / s0 for c in cosines])
@@ -152,7 +161,7 @@ def test_rho_fluctuations_match_the_linearised_entropy(tmp_path):
     stepper.run(lambda info: series.append([m.assemble(f) for f in amplitude]))
     a = np.array(series)[100:]
     r = fl.lag1_correlation(a)
-    predicted = kT / 0.05 * 0.25 * spread * fl.backward_euler_factor(r)
+    predicted = kT / 0.05 * rho0 * (1 - rho0) * spread * fl.backward_euler_factor(r)
     ratio = np.mean(a ** 2, axis=0) / predicted
     error = np.sqrt(2 * (1 + r ** 2) / (len(a) * (1 - r ** 2)))
     print("ratio", ratio, "stat error", error, "lag1", r)
@@ -183,6 +192,35 @@ def test_rho_noise_same_on_two_ranks_and_after_restart(tmp_path):
     rho, phi = (stored_frames(tmp_path / "n1", f)[-1].values for f in ("rho", "phi"))
     # per node sqrt((kT / kT_rho) rho0 (1 - rho0) / (m b)) ~ 0.015 on the membrane (h = 1)
     assert 0.003 < np.std(rho[np.abs(phi) < 0.5]) < 0.05
+
+
+# The suite's tiny tube (r0 = 5, h = eps) with tip-application's polymer: rho0 = 0.01,
+# kT_rho = 0.05, the tip source on; kT = 1e-3, fixed dt = 4 to t = 40.
+SPARSE_TUBE = ["geometry.radius=5.0", "geometry.length=50.0", "geometry.domain_length=60.0",
+               "geometry.domain_radius=14.0", "geometry.fine_radius=9.0", "mesh.h=1.0", "mesh.h_far=2.0",
+               "model.kT=1e-3", "time.dt=4.0", "time.adaptive=fixed", "time.t_end=40.0",
+               "output.fields=['phi', 'rho']", "output.every=5"]
+
+
+def test_sparse_polymer_and_noise_run_together_on_a_tube(tmp_path):
+    """Without the count cut-off (rho's noise on the whole band b >= 0.01 x peak) this run failed
+    at step 2 at every dt down to dt_min: at rho0 = 0.01 a node at the band's edge holds a few
+    polymers (relative variance 7-1000 at kT = 1e-3), a cell's conductance -- set by its richer
+    vertices -- kicked out more than it held, and no rho in (0, 1) solved the step.  With it the
+    run completes without a rejection; at the start no node holds a large count (share 0), and
+    where the source has raised rho the noise acts (the share of N grows)."""
+    from conftest import stored_frames
+    out = tmp_path / "sparse"
+    cli("run", "tip-application", *[a for k in SPARSE_TUBE for a in ("--set", k)], "--out", out)
+    s, rows = summary(out), history(out)
+    assert s["status"] == "completed" and s["t"] == pytest.approx(40.0) and s["rejected_steps"] == 0
+    assert abs(s["density_drift"]) < 1e-8
+    share = np.array([float(r["density_noise_share"]) for r in rows])
+    area = np.array([float(r["density_noise_area"]) for r in rows])
+    assert share[0] == 0.0 and area[0] == 0.0
+    assert share[-1] > 0.3 and 0.0 < area[-1] <= share[-1]  # the noisy nodes are the rich ones
+    values = np.concatenate([f.values for f in stored_frames(out, "rho")])
+    assert np.all(np.isfinite(values)) and 0.0 < values.min() and values.max() < 1.0
 
 
 @pytest.mark.mpi
