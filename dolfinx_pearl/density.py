@@ -201,7 +201,7 @@ class MembraneDensity:
         rho = logistic(model.u_n.x.array[model.sub_maps[self.index][1]])[:owned]
         sums = model.mesh.comm.allreduce(np.array([np.sum(area * rho * noisy), np.sum(area * rho),
                                                    np.sum(area * noisy), np.sum(area)]))
-        return sums[0] / sums[1], sums[2] / sums[3]
+        return float(sums[0] / sums[1]), float(sums[2] / sums[3])  # plain floats for the CSV
 
     def _carried(self, phi, phi_step):
         """dt b u (the floor not carried), u = -(d phi/dt) grad phi / |grad phi|^2 the level sets'
