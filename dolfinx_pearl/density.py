@@ -33,7 +33,7 @@ FLOOR = 1e-4  # b_floor as a fraction of b's peak 3 / (4 sqrt2 eps)
 NOISE_BAND = 0.01  # rho's noise acts on cells with b >= this x its peak at every vertex (99.6 % of \int b)
 # rho's noise acts only where a node holds many polymers and many vacancies: the linearised
 # entropy's relative variance of the scarcer count there, var(rho_i) / min(rho_i, 1 - rho_i)^2
-# = (kT / kT_rho) max(rho, 1 - rho) / (min(rho, 1 - rho) m_i b_i), at most this (>= ~10 of the
+# = (kT / kT_rho) max(rho, 1 - rho) / (min(rho, 1 - rho) m_i b_i), at most this (>= 5-10 of the
 # scarcer kind; a step's load then exceeds what the node holds plus what diffusion refills in the
 # step only beyond ~sqrt(2 / bound) = 4.5 standard deviations: docs/model.md)
 NOISE_COUNT_VARIANCE = 0.1
