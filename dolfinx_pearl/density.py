@@ -141,6 +141,28 @@ class MembraneDensity:
         held = model._lumped((self.psi - ufl.split(model.u_n)[self.index]) * q_rho)
         return nu_row + self.active * transport + (1 - self.active) * held
 
+    def potential_rows(self, fields, q_phi):
+        """What phi's chemical potential row gains: mu* = dF/dphi at fixed polymer n = b rho
+        (not at fixed rho) plus the adjoint of the carried flux, so that the phi-rho system is a
+        gradient flow (docs/model.md, "Energy law").  The residual (mu*, q)_L - dE_eff/dphi [q]
+        gets
+
+            + d/dphi (nu, b[phi] rho)_L [q]  -  (rho carried(q), grad nu)
+
+        The first is the envelope theorem again: L = F(phi, rho) - (nu, b rho - n)_L is
+        stationary in rho exactly where the nu row holds, so dF(phi, n)/dphi = dL/dphi =
+        dF/dphi|_rho - (nu rho b'(phi), q)_L (by ufl.derivative; with nu's entropy part kT g'
+        the tension kT b' g becomes the 2D osmotic pressure kT b' (g - rho g')).  The second
+        is the transport row's carried term with phi_step -> q and q_rho -> nu, the same
+        integrand on the same quadrature: tested with q = d phi/dt and q_rho = nu the two
+        cancel, and dF/dt = -\\int M |grad mu*|^2 - \\int M(rho) b |grad nu|^2 (exact for the
+        semi-discrete forms; backward Euler adds only its own Taylor remainder).  Off
+        (``active`` = 0) while rho is held: then F's gradient at fixed rho is the flow's."""
+        phi, nu = fields[0], self.nu
+        work = ufl.derivative(self.model._lumped(nu * self.surface_delta(phi) * self.rho), phi, q_phi)
+        adjoint = self._integral(self.rho * ufl.inner(self._carried(phi, q_phi), ufl.grad(nu)))
+        return self.active * (work - adjoint)
+
     def _integral(self, integrand):
         return integrand * self.model._w * self._dx
 

@@ -115,6 +115,8 @@ class MembraneModel:
             residual += self.density.residual(E_eff, fields, tests,
                                               self._phi_increment(phi, ufl.split(self.u_n)[0]),
                                               self._increment)
+            # mu at fixed polymer n = b rho, and the carried flux's adjoint: a gradient flow
+            residual += self.density.potential_rows(fields, tests[0])
             self.density.compile()
         self._compile(residual, Phi, phi, area)
         self.bcs = self._boundary_conditions(facet_tags, p.boundary)

@@ -236,6 +236,96 @@ def test_total_conserved_and_energy_non_increasing_on_a_moving_membrane(moving_r
     assert np.all(np.diff(energy) <= 1e-9 * np.abs(energy[1:])), np.diff(energy)  # guard off
 
 
+# A closed capsule (capped tube r = 4, its mirror image beyond the closed base: 20 long) whose
+# polymer is uniform at rho = 0.3, thirty times the entropy's reference 0.01: the mixing
+# entropy's force on the membrane is the 2D osmotic pressure kT (g - rho g') = kT ln(0.7/0.99)
+# < 0 at fixed polymer, while at fixed rho it would be the tension kT g > 0.
+CAPSULE = """
+[scene]
+name = "density-capsule"
+[geometry]
+shape = "tube"
+radius = 4.0
+length = 10.0
+domain_length = 18.0
+domain_radius = 11.0
+[mesh]
+h = 1.0
+h_far = 1.0
+[model]
+eps = 1.0
+c0 = 0.1
+density = "dynamic"
+density_value = 0.01
+density_diffusion = 1.0
+density_entropy = 0.1
+c0_polymer = 0.3
+[boundary]
+base = "closed"
+[initial]
+relax = 5.0
+"""
+
+
+def _capsule_energy_law(sim, dt, steps):
+    """F + F_rho, the area and the total after each of ``steps`` backward Euler steps from the
+    prepared state, and dt x the dissipation at the step's end: dt (\\int M |grad mu|^2 +
+    \\int M(rho) b |grad nu|^2), in Helfrich units like the energy."""
+    import ufl
+    from dolfinx import fem
+    from dolfinx_pearl.shapes import helfrich_scale
+    m = sim.model
+    state = ufl.split(m.u)
+    mu, nu = state[2], state[m.density.index + 1]
+    dissipation = fem.form(m.dt * (m.mobility * ufl.inner(ufl.grad(mu), ufl.grad(mu)) * m._w * ufl.dx
+                                   + m.density._conductance(state) * ufl.inner(ufl.grad(nu), ufl.grad(nu))
+                                   * m.density._dx))
+    energy, area, total, dissipated = [m.helfrich_energy()], [m.assemble(m.area_form)], [m.density.total()], []
+    for _ in range(steps):
+        _step(sim, dt)
+        energy.append(m.helfrich_energy())
+        area.append(m.assemble(m.area_form))
+        total.append(m.density.total())
+        dissipated.append(helfrich_scale(m.eps) * m.assemble(dissipation))
+    return np.array(energy), np.array(area), np.array(total), np.array(dissipated)
+
+
+def test_energy_non_increasing_when_the_area_changes_at_fixed_polymer(tmp_path):
+    """The gradient flow of F(phi, n), n = b rho (docs/model.md, "Energy law"): on the closed
+    capsule, no source, no noise, no guard, the diffuse area changes by percents and F + F_rho
+    falls at every step, by dt x the dissipation up to backward Euler's remainder, which is
+    first order in dt.  On the code before the fix (mu at fixed rho) the same steps raised
+    F + F_rho from 23.709 to 24.473 (+0.320 in the first step; the energy change over dt x the
+    dissipation was -1.3 ... -2.2 in the first steps, +0.15 at the tenth)."""
+    from dolfinx_pearl.density import logit
+    sim = _in_process(CAPSULE, tmp_path)
+    m = sim.model
+    sim.compute_initial_state()
+    sim.relax(lambda line: None)  # the sampled tanh settles, rho held
+    prepared = None
+    runs = {}
+    for dt, steps in ((0.5, 10), (0.25, 20)):
+        if prepared is None:
+            _set_rho(m, lambda x: np.full(x.shape[1], 0.3))
+            sim.compute_initial_state()
+            prepared = m.u.x.array.copy()
+        else:  # the same start again
+            for f in [m.u, m.u_n] + m.u_old:
+                f.x.array[:] = prepared
+        runs[dt] = _capsule_energy_law(sim, dt, steps)
+    energy, area, total, dissipated = runs[0.5]
+    assert abs(area[-1] / area[0] - 1) > 0.02, area  # the membrane's area changed (-2.8 %)
+    assert np.max(np.abs(total / total[0] - 1)) < 1e-10   # the polymer is conserved
+    drop = -np.diff(energy)
+    assert np.all(drop > 1e-9 * np.abs(energy[1:])), np.diff(energy)  # falls at every step
+    # the drop is dt x the dissipation up to BE's remainder: ratio -> 1 as the step's change
+    # slows, and the excess halves with dt (first order)
+    ratio = drop / dissipated
+    assert np.all(ratio > 1.0) and ratio[-1] < 1.05, ratio
+    half = -np.diff(runs[0.25][0])[1::2] / runs[0.25][3][1::2]  # the same times, t = 0.5 k
+    assert 0.35 < (half[-1] - 1) / (ratio[-1] - 1) < 0.65, (ratio, half)
+
+
 def test_serial_and_two_ranks_agree_with_a_dynamic_density(moving_runs):
     h1, h2 = history(moving_runs[1]), history(moving_runs[2])
     assert summary(moving_runs[2])["ranks"] == 2 and len(h1) == len(h2)
