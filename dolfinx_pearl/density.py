@@ -20,6 +20,10 @@ u = -(d phi/dt) grad phi / (|grad phi|^2 + floor) is the level sets' normal velo
 local constraint's reference density, model._local_constraint): it carries the polymer with
 the moving membrane.  With the test function q = 1 every flux term drops, so the discrete N
 changes only by the source: conserved to the Newton tolerance, with either time scheme.
+
+phi's chemical potential is F_eff's variation at fixed polymer n = b rho (what the transport row
+conserves and carries), plus the carried flux's adjoint (potential_rows): the coupled system is
+then the gradient flow of F(phi, n), dF/dt = -\int M |grad mu|^2 - \int M(rho) b |grad nu|^2.
 """
 import numpy as np
 import ufl
