@@ -11,7 +11,7 @@ e.g. commit 678521e exported with
     git archive 678521e | tar -x -C /tmp/pearl-main
     cd /tmp/pearl-main && ./run.sh py run tip-application --set mesh.h=1.0 --set time.t_end=4.0e4 --out DIR
 The fixed run is then continued to t = 2e5 (a copy restarted: the previous session's full run
-went there with dt <= 7e3).  Writes gradflow_runs.csv (one row per run), gradflow_history.csv (every step of both) and
+went there with dt <= 7e3) and, with --shipped-end, on to the scene's t_end = 3e6.  Writes gradflow_runs.csv (one row per run), gradflow_history.csv (every step of both) and
 gradflow_energy.png (E and the area against t).
 """
 import argparse
@@ -28,6 +28,7 @@ ROOT = HERE.parent.parent
 RUNS = ROOT / "results" / "runs" / "density-gradflow"
 SETS = {"mesh.h": 1.0, "time.t_end": 4.0e4}
 LONG = 2.0e5  # the 4e4 run continued (--restart of a copy) to the previous session's full-run t_end
+SHIPPED_END = 3.0e6  # the scene's own t_end (--shipped-end)
 SOURCE_END = 2000.0  # tip-application's density_source_duration (start 0)
 
 
@@ -77,25 +78,34 @@ def plot(path, by_run):
     fig.savefig(path, dpi=120)
 
 
+def continued(source, t_end):
+    """A copy of the run folder ``source`` continued (--restart) to t_end; kept once completed."""
+    out = RUNS / f"tip-application-h1-{t_end:.0e}".replace("+0", "")
+    summary = study.read_summary(out) or {}
+    if not (summary.get("status") == "completed" and summary.get("t", 0) >= t_end):
+        shutil.rmtree(out, ignore_errors=True)
+        shutil.copytree(source, out)
+        study.execute(study.Run(out.name, "tip-application", {"time.t_end": t_end}, out, restart=True))
+    return out
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--baseline", type=pathlib.Path, help="run folder of the code before the fix")
+    parser.add_argument("--shipped-end", action="store_true",
+                        help="continue further, to the scene's t_end 3e6 (~25 min more)")
     args = study.arguments(parser)
     run = study.Run("fixed", "tip-application", dict(SETS), RUNS / "tip-application-h1")
     done, = study.run_all([run])
-    longer = study.Run("fixed-2e5", "tip-application", {"time.t_end": LONG},
-                       RUNS / "tip-application-h1-2e5", restart=True)
-    summary = study.read_summary(longer.out) or {}
-    if not (summary.get("status") == "completed" and summary.get("t", 0) >= LONG):
-        shutil.rmtree(longer.out, ignore_errors=True)
-        shutil.copytree(run.out, longer.out)
-        study.execute(longer)
     by_run = {}
     if args.baseline:
         by_run["before the fix (678521e)"] = history(args.baseline)
     by_run["gradient flow (this code)"] = history(done.run.out)
     rows = [outcome(name, h) for name, h in by_run.items()]
-    rows.append(outcome("gradient flow, continued to 2e5", history(longer.out)))
+    source = run.out
+    for t_end in (LONG,) + ((SHIPPED_END,) if args.shipped_end else ()):
+        source = continued(source, t_end)
+        rows.append(outcome(f"gradient flow, continued to {t_end:.0e}", history(source)))
     study.write_csv(HERE / "gradflow_runs.csv", rows)
     study.write_csv(HERE / "gradflow_history.csv",
                     [dict(run=name, **{c: v[i] for c, v in h.items()})
