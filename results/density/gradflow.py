@@ -3,7 +3,7 @@ fix of docs/model.md "Energy law"): the shipped scene at h = eps to t = 4e4, ser
 energy, area, Newton iterations and dt step by step against the same run of the code before
 the fix (mu at fixed rho), whose E rose after the source.
 
-    ./run.sh exec python results/density/gradflow.py [--baseline RUN_DIR] [--dry-run]
+    ./run.sh exec python results/density/gradflow.py [--baseline RUN_DIR] [--shipped-end] [--dry-run]
 
 The run goes into results/runs/density-gradflow/ (not committed; a completed run there is
 reused).  --baseline: the run folder of the same command made with the code before the fix,
@@ -11,8 +11,10 @@ e.g. commit 678521e exported with
     git archive 678521e | tar -x -C /tmp/pearl-main
     cd /tmp/pearl-main && ./run.sh py run tip-application --set mesh.h=1.0 --set time.t_end=4.0e4 --out DIR
 The fixed run is then continued to t = 2e5 (a copy restarted: the previous session's full run
-went there with dt <= 7e3) and, with --shipped-end, on to the scene's t_end = 3e6.  Writes gradflow_runs.csv (one row per run), gradflow_history.csv (every step of both) and
-gradflow_energy.png (E and the area against t).
+went there with dt <= 7e3) and, with --shipped-end, on to the scene's t_end = 3e6.  Writes
+gradflow_runs.csv (one row per run), gradflow_history.csv (every step of the baseline and of
+the longest fixed run), gradflow_energy.png (E after the source and the area against t) and
+gradflow_shape.png (the longest run's own figure of its last state).
 """
 import argparse
 import csv
@@ -106,6 +108,8 @@ def main():
     for t_end in (LONG,) + ((SHIPPED_END,) if args.shipped_end else ()):
         source = continued(source, t_end)
         rows.append(outcome(f"gradient flow, continued to {t_end:.0e}", history(source)))
+    by_run["gradient flow (this code)"] = history(source)  # the plot: the longest run (4e4 its start)
+    shutil.copyfile(source / "shape.png", HERE / "gradflow_shape.png")  # the last run's end shape
     study.write_csv(HERE / "gradflow_runs.csv", rows)
     study.write_csv(HERE / "gradflow_history.csv",
                     [dict(run=name, **{c: v[i] for c, v in h.items()})
