@@ -85,7 +85,7 @@ class _HalfPlane(Coordinates):
                          h.h_far, fine_radius=g.fine_radius, fine_margin=g.fine_margin,
                          structured=h.structured)
         elif g.shape == "spheres":
-            domains.spheres(gmsh_model, chain_centres(g.radii, g.gap), g.radii, g.domain_length / 2,
+            domains.spheres(gmsh_model, chain_centres(g.radii, g.gap, g.neck), g.radii, g.domain_length / 2,
                             g.domain_radius, h.h, h.h_far, fine_margin=g.fine_margin,
                             structured=h.structured, fine_band=g.fine_band)
         else:

@@ -72,6 +72,8 @@ PDE_SCHEMA = {
         "radius": Key(15.0, float, pos, "tube radius r0 or sphere radius R"),
         "radii": Key([], list, item=float, doc="spheres: the chain's radii along the axis"),
         "gap": Key(8.0, float, pos, "spheres: distance between neighbouring surfaces"),
+        "neck": Key(0.0, float, nonneg, "spheres: > 0 joins neighbouring spheres by a neck of this "
+                                        "radius (they overlap, meeting in that circle; gap unused)"),
         "length": Key(170.0, float, pos, "tube: z of the tip (base at z = 0)"),
         "cap": Key(True, bool, doc="tube: hemispherical end cap (false: open segment along the whole domain)"),
         "domain_length": Key(200.0, float, pos, "tube: domain extent in z; sphere(s): box length"),
@@ -423,12 +425,16 @@ def _check_chain(g):
             raise SceneError(f"geometry.radii is for geometry.shape=spheres (shape is {g.shape})")
         if g.fine_band:
             raise SceneError(f"geometry.fine_band is for geometry.shape=spheres (shape is {g.shape})")
+        if g.neck:
+            raise SceneError(f"geometry.neck is for geometry.shape=spheres (shape is {g.shape})")
         return
     if not g.radii:
         raise SceneError("geometry.shape=spheres needs geometry.radii (e.g. [10, 10])")
     bad = [R for R in g.radii if R <= 0]
     if bad:
         raise SceneError(f"geometry.radii must all be > 0, got {bad[0]:g}")
+    if g.neck and g.neck >= min(g.radii):
+        raise SceneError(f"geometry.neck={g.neck:g} must be below the smallest radius {min(g.radii):g}")
 
 
 def _check_pde(p):
@@ -443,10 +449,11 @@ def _check_pde(p):
         if g.cap and not (g.radius < g.length <= g.domain_length - room):
             raise SceneError(f"geometry.length={g.length:g} must lie in (radius, domain_length - 3 eps]")
     elif g.shape == "spheres":
-        if max(g.radii) + room > g.domain_radius or chain_length(g.radii, g.gap) / 2 + room > g.domain_length / 2:
-            raise SceneError(f"geometry.radii do not fit: the chain ({chain_length(g.radii, g.gap):g} long, radius "
+        extent = chain_length(g.radii, g.gap, g.neck)
+        if max(g.radii) + room > g.domain_radius or extent / 2 + room > g.domain_length / 2:
+            raise SceneError(f"geometry.radii do not fit: the chain ({extent:g} long, radius "
                              f"{max(g.radii):g}) + 3 eps must lie within domain_length and domain_radius")
-        if g.gap < 2 * room:
+        if not g.neck and g.gap < 2 * room:
             raise SceneError(f"geometry.gap={g.gap:g} must be >= 6 eps: neighbouring interfaces "
                              "must not overlap")
     else:
@@ -561,7 +568,7 @@ def estimate_nodes(p):
         z_lo, z_hi, r_max = -half, half, g.domain_radius
         if g.shape == "spheres":  # domains.spheres: a box around each sphere
             boxes = [(z - R - g.fine_margin, z + R + g.fine_margin, R + g.fine_margin)
-                     for z, R in zip(chain_centres(g.radii, g.gap), g.radii)]
+                     for z, R in zip(chain_centres(g.radii, g.gap, g.neck), g.radii)]
         else:
             w = g.radius + g.fine_margin
             boxes = [(-w, w, w)]

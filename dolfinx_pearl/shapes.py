@@ -23,7 +23,7 @@ def initial_phi(p, coords):
     if g.shape == "sphere":
         return tanh_profile(sphere_distance(g.radius, coords), eps)
     if g.shape == "spheres":
-        return tanh_profile(chain_distance(chain_centres(g.radii, g.gap), g.radii, coords), eps)
+        return tanh_profile(chain_distance(chain_centres(g.radii, g.gap, g.neck), g.radii, coords), eps)
     radius_of_z = _perturbed_radius(g, ini) if ini.perturbation > 0.0 else None
     distance = capsule_distance(g.radius, g.length, coords, g.cap, radius_of_z)
     return tanh_profile(distance, eps)
@@ -73,19 +73,26 @@ def sphere_distance(radius, coords):
     return lambda x: np.sqrt(coords.axial(x) ** 2 + coords.radial(x) ** 2) - radius
 
 
-def chain_length(radii, gap):
-    """Axial extent of spheres of ``radii`` lined up on the axis, ``gap`` between neighbours."""
-    return 2.0 * sum(radii) + gap * (len(radii) - 1)
+def neck_offset(R, neck):
+    """Distance from a sphere's centre to the plane in which a neck of radius ``neck`` cuts it."""
+    return math.sqrt(R * R - neck * neck)
 
 
-def chain_centres(radii, gap):
+def chain_length(radii, gap, neck=0.0):
+    """Axial extent of spheres of ``radii`` lined up on the axis: ``gap`` between neighbouring
+    surfaces, or, with ``neck`` > 0, neighbours overlapping so that they meet in a circle (a neck)
+    of that radius (gap ignored)."""
+    return chain_centres(radii, gap, neck)[-1] - chain_centres(radii, gap, neck)[0] + radii[0] + radii[-1]
+
+
+def chain_centres(radii, gap, neck=0.0):
     """z of the centres of such a chain centred on z = 0."""
-    z = -0.5 * chain_length(radii, gap)
-    centres = []
-    for R in radii:
-        centres.append(z + R)
-        z += 2.0 * R + gap
-    return centres
+    z, centres = 0.0, [0.0]
+    for R0, R1 in zip(radii[:-1], radii[1:]):
+        z += neck_offset(R0, neck) + neck_offset(R1, neck) if neck > 0 else R0 + R1 + gap
+        centres.append(z)
+    shift = 0.5 * (centres[-1] + radii[-1] - radii[0])   # the extent's middle at z = 0
+    return [c - shift for c in centres]
 
 
 def chain_distance(centres, radii, coords):

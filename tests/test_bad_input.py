@@ -155,6 +155,8 @@ CASES = [
     ("fine-band-negative", ["run", "chain-static", "--set", "geometry.fine_band=-1"]),
     ("fine-band-below-eps", ["run", "chain-static", "--set", "geometry.fine_band=0.5", "--set", "mesh.h_far=4"]),
     ("spheres-gap-overlapping", ["run", "chain-static", "--set", "geometry.gap=2"]),
+    ("neck-without-spheres", ["run", S, "--set", "geometry.neck=3"]),
+    ("neck-not-below-smallest-radius", ["run", "chain-static", "--set", "geometry.neck=12"]),
     ("spheres-do-not-fit", ["run", "chain-static", "--set", "geometry.domain_length=100"]),
     ("spheres-with-reservoir", ["run", "chain-static", "--set", "boundary.base=reservoir"]),
     ("gmres-block-with-local", ["run", S, "--set", "solver.linear=gmres-block",

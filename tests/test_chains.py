@@ -86,3 +86,25 @@ def test_fine_band_node_estimate_matches_gmsh():
     finally:
         gmsh.finalize()
     assert 1 / 1.15 < scenes.estimate_nodes(p) / nodes < 1.15, (scenes.estimate_nodes(p), nodes)
+
+
+def test_neck_joins_neighbours_in_a_circle_of_that_radius():
+    """geometry.neck: neighbouring spheres overlap so that both surfaces pass through the circle
+    r = neck in one plane (the signed distance of the union is 0 there and negative on the axis
+    between them), the chain's extent is centred on z = 0, and neck = 0 keeps the gap layout."""
+    import numpy as np
+    from dolfinx_pearl.coordinates import AXISYMMETRIC
+    from dolfinx_pearl.shapes import chain_centres, chain_distance, chain_length
+    radii, a = [12.0, 7.0, 9.0], 3.0
+    c = chain_centres(radii, 8.0, a)
+    d = chain_distance(c, radii, AXISYMMETRIC)
+    for (z0, R0), (z1, R1) in zip(zip(c, radii), zip(c[1:], radii[1:])):
+        zp = z0 + math.sqrt(R0 ** 2 - a ** 2)
+        assert zp == pytest.approx(z1 - math.sqrt(R1 ** 2 - a ** 2), abs=1e-12)
+        ring = d(np.array([[zp], [a], [0.0]]))[0]
+        inner = d(np.array([[zp], [0.5 * a], [0.0]]))[0]
+        assert abs(ring) < 1e-12 and inner < 0
+    assert c[0] - radii[0] == pytest.approx(-(c[-1] + radii[-1]), abs=1e-12)
+    assert chain_length(radii, 8.0, a) == pytest.approx(c[-1] + radii[-1] - c[0] + radii[0])
+    assert chain_centres(radii, 8.0) == pytest.approx([-24.0, 3.0, 27.0])   # 2*28 + 16 = 72 long
+    assert chain_length(radii, 8.0) == pytest.approx(72.0)
