@@ -36,6 +36,7 @@ RUNS = HERE.parents[1] / "results" / "runs" / "constraints"
 T_END = 4.5e6
 SIGMA = 1.5                  # smoothing of the contour (arc length, eps = 1): below ~1 the P1
 SIGMAS = (1.0, 1.5, 2.0, 3.0)  # contour's cell-by-cell kinks add energy, above ~2 it rounds the necks
+SIGMA_RANGE = (1.5, 2.0, 3.0)  # the spread over these is the contour energy's uncertainty
 DS = 0.1                     # resampling step along the contour
 
 
@@ -190,7 +191,7 @@ def main():
     for name, a, b in regs:
         m = (zs >= a) & (zs < b)
         mv = (zv >= a) & (zv < b)
-        es = {sig: float(curvature_energy(z, r, c0, sig)[4][m].sum() * DS) for sig in SIGMAS}
+        es = {sig: float(curvature_energy(z, r, c0, sig)[4][m].sum() * DS) for sig in SIGMA_RANGE}
         bulge = float(rs[m].max())
         rows.append(dict(region=name, z0=a, z1=min(b, z_tip), length=min(b, z_tip) - a, bulge_radius=bulge,
                          neck_radius_low=float(np.interp(a, zs, rs)) if a > 0 else float(rs[0]),

@@ -94,32 +94,29 @@ def plan(h):
             for name, (radii, neck) in chains().items()]
 
 
-def bulges_and_necks(z, r):
-    """The local maxima (bulges) and minima (necks) of r(z) along the contour's outer branch, and
-    whether the chain is still one piece (no z-gap without membrane)."""
-    order = np.argsort(z)
-    z, r = z[order], r[order]
-    edges = np.linspace(z.min(), z.max(), int(z.max() - z.min()) + 1)
-    idx = np.digitize(z, edges)
-    zb, rb = [], []
-    for k in np.unique(idx):
-        m = idx == k
-        zb.append(z[m].mean())
-        rb.append(r[m].max())
-    zb, rb = np.array(zb), np.array(rb)
-    gaps = np.diff(zb) > 2.0
-    return zb, rb, not gaps.any()
+def binned_profile(z, r):
+    """r(z) of the contour on stations 1 eps apart over the chain's extent: the outermost r in
+    each bin, 0 where a bin has no membrane (a pinched neck)."""
+    inside = r > 0.0
+    z, r = z[inside], r[inside]
+    edges = np.arange(z.min(), z.max() + 1.0, 1.0)
+    idx = np.clip(np.digitize(z, edges) - 1, 0, len(edges) - 1)
+    rb = np.zeros(len(edges))
+    np.maximum.at(rb, idx, r)
+    return edges + 0.5, rb
 
 
-def extrema(zb, rb, window=5):
-    """Bulge radii (maxima) and neck radii (minima) of the binned profile, in z order."""
-    bul, nec = [], []
-    for i in range(len(rb)):
-        lo, hi = max(0, i - window), min(len(rb), i + window + 1)
-        if rb[i] == rb[lo:hi].max() and rb[i] > 3.0:
-            bul.append((zb[i], rb[i]))
-        elif rb[i] == rb[lo:hi].min() and 0 < i < len(rb) - 1:
-            nec.append((zb[i], rb[i]))
+def bulges_and_necks(zb, rb, window=4):
+    """Bulges: local maxima of r(z) over +-window eps (r > 3 eps); necks: the least r between two
+    consecutive bulges (0: pinched).  Returns ([(z, r)] bulges, [(z, r)] necks)."""
+    bul = [(zb[i], rb[i]) for i in range(len(rb))
+           if rb[i] > 3.0 and rb[i] == rb[max(0, i - window):i + window + 1].max()]
+    bul = [b for k, b in enumerate(bul) if k == 0 or b[0] - bul[k - 1][0] > window]
+    nec = []
+    for (z0, _), (z1, _) in zip(bul[:-1], bul[1:]):
+        m = (zb > z0) & (zb < z1)
+        i = np.flatnonzero(m)[np.argmin(rb[m])]
+        nec.append((zb[i], rb[i]))
     return bul, nec
 
 
@@ -129,8 +126,9 @@ def analyse(run):
         hist = {float(x["t"]): x for x in csv.DictReader(f)}
     for frame in runio.RunOutput(run.out).frames("phi"):
         prof = analysis.membrane_profile(frame.points, frame.values, cells=frame.cells)
-        zb, rb, whole = bulges_and_necks(np.asarray(prof.z), np.asarray(prof.r))
-        bul, nec = extrema(zb, rb)
+        zb, rb = binned_profile(np.asarray(prof.z), np.asarray(prof.r))
+        bul, nec = bulges_and_necks(zb, rb)
+        whole = all(n > 0.5 for _, n in nec)
         x = hist.get(frame.t) or min(hist.values(), key=lambda x: abs(float(x["t"]) - frame.t))
         rows.append(dict(run=run.name, t=frame.t, energy=float(x["energy_helfrich"]), area=float(x["area"]),
                          volume=float(x["volume"]), c0_lambda=float(x["c0_lambda"]), connected=whole,
