@@ -138,27 +138,53 @@ def analyse(run):
     return rows
 
 
+def summarise(rows, t_common):
+    """Per run: the end state, when the first neck pinched, and E at the time both runs reached."""
+    out = []
+    for name in dict.fromkeys(r["run"] for r in rows):
+        rr = [r for r in rows if r["run"] == name]
+        with open(RUNS / name / "history.csv") as f:
+            h = [(float(x["t"]), float(x["energy_helfrich"])) for x in csv.DictReader(f)]
+        pinched = [r["t"] for r in rr if not r["connected"]]
+        end = rr[-1]
+        out.append(dict(run=name, t_final=end["t"], energy_initial=h[0][1], energy_final=end["energy"],
+                        t_common=t_common, energy_at_t_common=float(np.interp(t_common, *zip(*h))),
+                        first_pinch_t=pinched[0] if pinched else None, n_bulges_initial=rr[0]["n_bulges"],
+                        bulges_initial=rr[0]["bulges"], n_bulges_final=end["n_bulges"], bulges_final=end["bulges"],
+                        necks_final=end["necks"], ratio_initial=rr[0]["ratio"], ratio_final=end["ratio"],
+                        c0_lambda=end["c0_lambda"], area_drift=abs(end["area"] / rr[0]["area"] - 1),
+                        volume_drift=abs(end["volume"] / rr[0]["volume"] - 1)))
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--h", type=float, nargs="+", default=[1.0])
+    ap.add_argument("--report", action="store_true",
+                    help="analyse the runs' folders as they are (finished or stopped), run nothing")
     a = study.arguments(ap)
     rows, sharp = [], []
     for h in a.h:
         runs = plan(h)
-        study.run_all(runs, ok=None)
+        if not a.report:
+            study.run_all(runs, ok=None)
         for run in runs:
             if (run.out / "history.csv").exists():
                 rows += analyse(run)
                 print(rows[-1], flush=True)
-    c0 = C0
     for name, (radii, neck) in chains().items():
         A, V, energy = necked(radii, neck)
         sharp.append(dict(chain=name, radii=" ".join(f"{R:.4f}" for R in radii), neck=neck, area=A, volume=V,
-                          c0=c0, energy_sharp_necked=energy(c0), c0_lambda_sharp=c0 * V / A,
-                          energy_sharp_spheres=sum(energetics.helfrich_sphere_energy(R, c0) for R in radii)))
+                          c0=C0, energy_sharp_necked=energy(C0), c0_lambda_sharp=C0 * V / A,
+                          energy_sharp_spheres=sum(energetics.helfrich_sphere_energy(R, C0) for R in radii)))
     study.write_csv(HERE / "seeded_sharp.csv", sharp)
     if rows:
         study.write_csv(HERE / "seeded.csv", rows)
+        t_common = min(max(r["t"] for r in rows if r["run"] == n) for n in {r["run"] for r in rows})
+        summary = summarise(rows, t_common)
+        study.write_csv(HERE / "seeded_summary.csv", summary)
+        for x in summary:
+            print(x)
         plot(rows)
 
 
@@ -166,8 +192,12 @@ def plot(rows):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
-    for name in dict.fromkeys(r["run"] for r in rows):
+    from matplotlib.collections import LineCollection
+    names = list(dict.fromkeys(r["run"] for r in rows))
+    fig = plt.figure(figsize=(11, 3.2 + 1.6 * len(names)))
+    gs = fig.add_gridspec(1 + len(names), 2, height_ratios=[2.2] + [1.0] * len(names))
+    ax1, ax2 = fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[0, 1])
+    for name in names:
         rr = [r for r in rows if r["run"] == name and r["t"] > 0]
         t = [r["t"] for r in rr]
         ax1.loglog(t, [r["energy"] for r in rr], label=name)
@@ -179,6 +209,19 @@ def plot(rows):
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
+    for k, name in enumerate(names):
+        ax = fig.add_subplot(gs[1 + k, :])
+        frames = list(runio.RunOutput(RUNS / name).frames("phi"))
+        for frame, colour in ((frames[0], "0.6"), (frames[-1], "k")):
+            prof = analysis.membrane_profile(frame.points, frame.values, cells=frame.cells)
+            ax.add_collection(LineCollection(prof.mirrored_segments(), colors=colour, linewidths=0.7))
+        end = [r for r in rows if r["run"] == name][-1]
+        ax.set_xlim(-140, 140)
+        ax.set_ylim(-24, 24)
+        ax.set_aspect("equal")
+        ax.set_yticks([])
+        ax.set_title(f"{name}: t = 0 (grey) and t = {end['t']:.3g} (black), bulges {end['bulges']}, "
+                     f"necks {end['necks']}", fontsize=7, loc="left")
     fig.tight_layout()
     fig.savefig(HERE / "seeded.png", dpi=110)
 
