@@ -15,7 +15,7 @@ the t = 0 frame (the capped cylinder, sharp energy known in closed form) and the
 The run: phase-0.6 of constraints.py (its calibrated C0 from phase.csv, h = eps), to
 t = T_END (the continued run levels off from 4.3e6: phase-0.6-long).
 
-    ./run.sh py list >/dev/null && .venv/bin/python results/constraints/cap.py [--dry-run]
+    ./run.sh py list >/dev/null && .venv/bin/python results/constraints/cap.py [--h 0.5] [--report] [--dry-run]
 
 Writes cap.csv (per region), cap_check.csv (the contour energy's checks), cap.png.  Runs go to
 results/runs/constraints/ (not committed).
@@ -40,7 +40,17 @@ SIGMA_RANGE = (1.5, 2.0, 3.0)  # the spread over these is the contour energy's u
 DS = 0.1                     # resampling step along the contour
 
 
-def plan():
+def plan(h=1.0):
+    """The run: at h = eps phase-0.6's calibrated C0 from phase.csv; at another h the closed tube
+    calibrated afresh by constraints.py (its V/A at that h), to T_END."""
+    if h != 1.0:
+        import importlib.util
+        spec = importlib.util.spec_from_file_location("constraints", HERE / "constraints.py")
+        constraints = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(constraints)
+        run = constraints.variant_run(f"phase-0.6-h{h:g}", "tip-pearling", "closed", 0.60, 1, True,
+                                      {"mesh.h": h, "time.t_end": T_END})
+        return run, run.sets["model.c0"]
     with open(HERE / "phase.csv") as f:
         c0 = {r["run"]: float(r["c0"]) for r in csv.DictReader(f)}["phase-0.6"]
     sets = {"boundary.base": "closed", "model.area_constraint": "global", "mesh.h": 1.0,
@@ -150,10 +160,14 @@ def exact_capsule(r0, length, step):
 
 
 def main():
-    study.arguments()
-    run, c0 = plan()
-    done = study.run_all([run])[0]
-    s = done.summary
+    import argparse
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--h", type=float, default=1.0, help="mesh.h (1: phase-0.6's mesh; else cap-h<H>.*)")
+    ap.add_argument("--report", action="store_true", help="analyse the run's folder as it is, run nothing")
+    a = study.arguments(ap)
+    run, c0 = plan(a.h)
+    tag = "" if a.h == 1.0 else f"-h{a.h:g}"
+    s = study.read_summary(run.out) if a.report else study.run_all([run], ok=None)[0].summary
     frames = list(runio.RunOutput(run.out).frames("phi"))
     first, last = frames[0], frames[-1]
     with open(run.out / "history.csv") as f:
@@ -209,12 +223,12 @@ def main():
         x["fraction_of_E0"] = x["energy_pde"] / e0
         x["sharp_fraction_of_E0"] = x["energy_sharp"] / e0
         print(x, flush=True)
-    study.write_csv(HERE / "cap.csv", rows, columns=list(rows[-1]) + [k for k in rows[0] if k not in rows[-1]])
-    study.write_csv(HERE / "cap_check.csv", checks)
-    plot(si, zs, rs, two_h, dens, zv, ev, regs, c0, last.t)
+    study.write_csv(HERE / f"cap{tag}.csv", rows, columns=list(rows[-1]) + [k for k in rows[0] if k not in rows[-1]])
+    study.write_csv(HERE / f"cap_check{tag}.csv", checks)
+    plot(si, zs, rs, two_h, dens, zv, ev, regs, c0, last.t, HERE / f"cap{tag}.png", run.name)
 
 
-def plot(si, zs, rs, two_h, dens, zv, ev, regs, c0, t):
+def plot(si, zs, rs, two_h, dens, zv, ev, regs, c0, t, path, name):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -222,7 +236,7 @@ def plot(si, zs, rs, two_h, dens, zv, ev, regs, c0, t):
     a1.plot(zs, rs, "k-")
     a1.set_aspect("equal")
     a1.set_ylabel("r")
-    a1.set_title(f"phase-0.6 at t = {t:.3g}: phi = 0 contour (smoothed, sigma = {SIGMA} eps)", fontsize=9)
+    a1.set_title(f"{name} at t = {t:.3g}: phi = 0 contour (smoothed, sigma = {SIGMA} eps)", fontsize=9)
     a2.plot(zs, two_h, "k-", lw=0.8, label="2H of the contour")
     a2.axhline(c0, color="r", ls=":", label="C0 (zero-energy unduloid: 2H = C0)")
     a2.set_ylim(-0.3, 0.4)
@@ -241,7 +255,7 @@ def plot(si, zs, rs, two_h, dens, zv, ev, regs, c0, t):
     a3.set_ylabel("E up to z")
     a3.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(HERE / "cap.png", dpi=110)
+    fig.savefig(path, dpi=110)
 
 
 if __name__ == "__main__":
