@@ -219,6 +219,11 @@ def main():
                      energy_sharp_max=sum(x["energy_sharp_max"] for x in rows),
                      energy_pde=total_pde, excess=total_pde - sum(x["energy_sharp"] for x in rows),
                      energy_run=e_end, energy_initial=e0, t=last.t))
+    h1 = RUNS / "phase-0.6-4.5e6" / "history.csv"     # the h = eps run at the same t, beside another h
+    if h1.exists():
+        with open(h1) as f:
+            th = [(float(x["t"]), float(x["energy_helfrich"])) for x in csv.DictReader(f)]
+        rows[-1]["E_over_E0_h1_same_t"] = float(np.interp(last.t, *zip(*th))) / th[0][1]
     for x in rows:
         x["fraction_of_E0"] = x["energy_pde"] / e0
         x["sharp_fraction_of_E0"] = x["energy_sharp"] / e0
