@@ -68,6 +68,8 @@ FLOW_FIELDS = ["pressure", "velocity"]
 TENSION_FIELDS = ["tension"]  # model.inextensible: the membrane tension sigma(x), P1
 # the weight (x s / eta) of sigma's extension phi^2 eps^2 |grad sigma|^2 off the membrane (docs/model.md)
 TENSION_EXTENSION = 0.01
+# the tension rows' exact quadrature degree for P1 phi (_tension_dx)
+TENSION_QUADRATURE_DEGREE = 5
 
 
 class MembraneModel:
@@ -268,8 +270,18 @@ class MembraneModel:
         grad_grad = self.eps ** 2 * ufl.inner(ufl.grad(sigma), ufl.grad(q_sigma))
         regularisation = (self.tension_regularisation * (sigma * q_sigma + grad_grad)
                           + self.tension_extension * phi ** 2 * grad_grad)
-        return self._integral(b * sigma * flow.surface_divergence(self.coords, x, v, normal)
-                              + b * q_sigma * strain - regularisation)
+        return ((b * sigma * flow.surface_divergence(self.coords, x, v, normal)
+                 + b * q_sigma * strain - regularisation) * self._w * self._tension_dx(m.degree))
+
+    def _tension_dx(self, degree):
+        """The tension rows' measure.  For P1 phi, grad phi is constant on a cell, so |grad phi|,
+        n and b / (1 - phi^2) are too, and every tension term -- its phi-derivatives included,
+        and with the weight, which cancels the hoop rate's 1/r -- is a polynomial of degree <= 5
+        (b 2, sigma 1, grad u 1, w 1; w u_r/r = 2 pi u_r: 2): degree 5 integrates the rows and
+        their Jacobian exactly.  UFL's estimate (through the sqrt and 1/r) is 22 and 32, and one
+        dx integral takes the largest degree of its terms: 289 points per cell for all of the
+        Jacobian's.  Higher degrees keep the estimate (no cell-constant gradient there)."""
+        return ufl.dx(metadata={"quadrature_degree": TENSION_QUADRATURE_DEGREE}) if degree == 1 else ufl.dx
 
     def _compile(self, residual, Phi, phi, area):
         """The forms: residual, its Jacobian, the functionals reported every step."""

@@ -151,3 +151,35 @@ def test_serial_and_two_ranks_agree_with_tension(sphere_scene, tmp_path):
     for col in ["t", "dt", "newton_its", "energy_helfrich", "area", "volume"]:
         a, b = (np.array([float(r[col]) for r in h]) for h in (h1, h2))
         assert np.max(np.abs(a - b) / np.abs(a).clip(1e-300)) < 1e-8, col
+
+
+def test_tension_quadrature_is_exact():
+    """The tension rows (model._tension_rows) at TENSION_QUADRATURE_DEGREE (model._tension_dx:
+    for P1 phi every term is a polynomial of degree <= 5) against the same rows at UFL's own
+    estimate (22 for the residual, 32 -- 289 points per cell -- for the Jacobian): residual and
+    Jacobian at a random state agree to round-off; degree 2 (too low) does not."""
+    import ufl
+    from dolfinx import fem
+    from dolfinx.fem import petsc as fem_petsc
+
+    model = tiny_tube("stokes", inextensible=True).model
+    model.u.x.array[:] = np.random.default_rng(7).uniform(-1, 1, model.u.x.array.size)
+    fields, tests = ufl.split(model.u), ufl.TestFunctions(model.W)
+    i = model.field_names.index("velocity")
+    x = ufl.SpatialCoordinate(model.mesh)
+
+    def assembled(measure):
+        model._tension_dx = lambda degree: measure  # this instance only
+        rows = model._tension_rows(fields, tests, x, fields[i], tests[i], model.p.model)
+        vec = fem_petsc.assemble_vector(fem.form(rows))
+        mat = fem_petsc.assemble_matrix(fem.form(ufl.derivative(rows, model.u, ufl.TrialFunction(model.W))))
+        mat.assemble()
+        return vec.array.copy(), mat
+    exact_vec, exact_mat = assembled(type(model)._tension_dx(model, 1))  # the model's: degree 5
+    estimate_vec, estimate_mat = assembled(ufl.dx)                       # UFL's estimate
+    low_vec, _ = assembled(ufl.dx(metadata={"quadrature_degree": 2}))
+    scale = np.abs(estimate_vec).max()
+    assert np.abs(exact_vec - estimate_vec).max() < 1e-12 * scale
+    assert np.abs(low_vec - estimate_vec).max() > 1e-6 * scale
+    estimate_mat.axpy(-1.0, exact_mat)
+    assert estimate_mat.norm() < 1e-12 * exact_mat.norm()
