@@ -48,6 +48,14 @@ def scalar_space(mesh, degree):
     return mixed_space(mesh, degree, 1)
 
 
+def vector_space(mesh, degree):
+    """gdim-vectors of Lagrange degree ``degree`` (the P1 velocity the XDMF output writes)."""
+    gdim = mesh.geometry.dim
+    if LEGACY:
+        return dolfinx.fem.VectorFunctionSpace(mesh, ("Lagrange", degree), dim=gdim)
+    return dolfinx.fem.functionspace(mesh, ("Lagrange", degree, (gdim,)))
+
+
 def cellwise_constant_space(mesh):
     """DG0: one value per cell."""
     if LEGACY:

@@ -34,7 +34,9 @@ def published_xdmf(comm, path, mode):
 
 
 class FieldWriter:
-    """XDMF series of the fields the scene asks for, each a P1 function with a stable name.
+    """XDMF series of the fields the scene asks for, each a P1 function with a stable name
+    (the velocity, P2 in the Taylor-Hood pair, interpolated to a P1 vector: XDMF stores a
+    function at the mesh's nodes).
 
     The file is closed after every step and reopened in append mode for the next one, and each
     step is published whole (published_xdmf): h5py (through runio) and ParaView can read a run
@@ -51,6 +53,9 @@ class FieldWriter:
             if name == "rho" and model.rho is not None:  # frozen data, not an unknown
                 self.functions[name] = model.rho
                 continue
+            if name == "velocity":
+                self.functions[name] = fem.Function(compat.vector_space(model.mesh, 1), name=name)
+                continue
             V, _ = model.sub_maps[model.field_index(name)]
             self.functions[name] = fem.Function(V, name=name)
         if new_file:
@@ -63,7 +68,9 @@ class FieldWriter:
     def _write(self, t):
         with published_xdmf(self.comm, self.path, "a") as f:
             for name, fn in self.functions.items():
-                if fn is not self.model.rho:
+                if name == "velocity":  # P2 -> P1: its values at the vertices
+                    fn.interpolate(self.model.u.sub(self.model.field_index(name)).collapse())
+                elif fn is not self.model.rho:
                     fn.x.array[:] = self.model.field(name)
                 f.write_function(fn, t, self.mesh_xpath)
 

@@ -198,7 +198,7 @@ PDE_SCHEMA = {
                                    "true/false)"),
     },
     "output": {
-        "fields": Key(["phi"], list, unique, item=str, doc="fields written to XDMF: phi, Phi, mu, sigma, rho"),
+        "fields": Key(["phi"], list, unique, item=str, doc="fields written to XDMF: phi, Phi, mu, sigma, a_ref, rho, velocity (flow = stokes: a P1 vector)"),
         "every": Key(1, int, positive_int, "write XDMF every N accepted steps"),
         "progress": Key(True, bool, doc="one line per step on rank 0"),
         "pearls": Key(True, bool, doc="tubes: find pearls and necks every step (history, summary, "
@@ -220,7 +220,7 @@ ENERGETICS_SCHEMA = {
     },
 }
 
-OUTPUT_FIELDS = {"phi", "Phi", "mu", "sigma", "a_ref", "rho"}
+OUTPUT_FIELDS = {"phi", "Phi", "mu", "sigma", "a_ref", "rho", "velocity"}
 
 
 def available():
@@ -489,6 +489,8 @@ def _check_pde(p):
                          "Euler's with P1; an error estimate would reject steps for the noise itself)")
     if "rho" in fields and m.density == "uniform":
         raise SceneError("output.fields: 'rho' is a field only with model.density=tip or dynamic")
+    if "velocity" in fields and m.flow != "stokes":
+        raise SceneError("output.fields: 'velocity' is a field only with model.flow=stokes")
     _check_density(p)
     _check_flow(p)
     check_mesh(p)

@@ -89,6 +89,7 @@ CASES = [
     ("fields-not-list", ["run", S, "--set", 'output.fields="phi"']),
     ("fields-sigma-without-local", ["run", S, "--set", 'output.fields=["sigma"]']),
     ("fields-rho-uniform", ["run", S, "--set", 'output.fields=["rho"]']),
+    ("fields-velocity-without-flow", ["run", S, "--set", 'output.fields=["velocity"]']),
     ("output-times-nan", ["run", S, "--set", "time.output_times=[nan]"]),
     ("output-times-inf", ["run", S, "--set", "time.output_times=[inf]"]),
     ("output-times-negative", ["run", S, "--set", "time.output_times=[-1]"]),

@@ -217,3 +217,27 @@ def test_restart_with_flow_continues_the_run(sphere_scene, tmp_path):
     for col in ["t", "energy_helfrich", "area", "volume"]:
         x, y = (np.array([float(r[col]) for r in h]) for h in (a, b))
         assert np.max(np.abs(x - y) / np.abs(x).clip(1e-300)) < 1e-9, col
+
+
+def test_velocity_is_written_as_a_p1_vector(tmp_path):
+    """output.fields "velocity" (flow scenes only; refused otherwise, tests/test_bad_input.py):
+    the P2 velocity interpolated to P1 in fields.h5, each stored node's value the computed
+    velocity evaluated there."""
+    import dataclasses
+
+    import h5py
+
+    from dolfinx_pearl import compat
+    from dolfinx_pearl.fieldio import FieldWriter
+    sim = tiny_tube("stokes")
+    stepper = sim.start_stepping(None, dataclasses.replace(sim.scene.time, t_end=0.2, dt=0.2))
+    stepper.run(lambda info: None)
+    model = sim.model
+    FieldWriter(model.mesh.comm, tmp_path / "fields.xdmf", model, ["phi", "velocity"]).write(0.2)
+    with h5py.File(tmp_path / "fields.h5", "r") as f:
+        nodes = f["Mesh/mesh/geometry"][()]
+        (stored,) = [f["Function/velocity"][k][()] for k in f["Function/velocity"]]
+    computed = compat.evaluate_at_points(model.u.sub(model.field_index("velocity")).collapse(),
+                                         np.column_stack([nodes[:, :2], np.zeros(len(nodes))]))
+    assert stored.shape[0] == len(nodes) and np.abs(computed).max() > 1e-6
+    assert np.abs(stored[:, :2] - computed[:, :2]).max() < 1e-12 * np.abs(computed).max()
