@@ -61,3 +61,38 @@ class MembraneMarkers:
 
     def phi_at(self):
         return compat.evaluate_at_points(self._field("phi"), self._points())[:, 0]
+
+
+class ContourModes:
+    """The phi = 0 contour of a near-sphere centred on the axis at z = 0, r(x) on the rays of an
+    n-point Gauss-Legendre rule in x = cos(theta), and its Legendre amplitudes
+    a_l = (2l+1)/2 int_{-1}^{1} (r(x)/R - 1) P_l(x) dx (r = R (1 + sum a_l P_l)).  The crossing
+    is found on each ray between 0.8 R and 1.2 R at R/2000 and interpolated linearly (phi is P1,
+    so linear along a ray within a cell).  Serial, as the markers."""
+
+    def __init__(self, model, R, n=48, samples=801):
+        if model.mesh.comm.size > 1:
+            raise NotImplementedError("contour modes are serial")
+        self.model, self.R = model, R
+        self.x, self.weights = np.polynomial.legendre.leggauss(n)
+        self.rho = np.linspace(0.8 * R, 1.2 * R, samples)
+        sin = np.sqrt(1 - self.x ** 2)
+        self.points = np.concatenate([np.column_stack([self.rho * c, self.rho * s, 0 * self.rho])
+                                      for c, s in zip(self.x, sin)])
+
+    def radii(self):
+        phi = self.model.u.sub(0).collapse()
+        v = compat.evaluate_at_points(phi, self.points)[:, 0].reshape(len(self.x), len(self.rho))
+        j = np.argmax(v > 0, axis=1)  # the first crossing outwards on each ray
+        k = np.arange(len(self.x))
+        lo, hi = v[k, j - 1], v[k, j]
+        return self.rho[j - 1] + (self.rho[j] - self.rho[j - 1]) * (-lo) / (hi - lo)
+
+    def amplitudes(self, ells):
+        d = self.radii() / self.R - 1.0
+        return {l: (2 * l + 1) / 2 * float(np.sum(self.weights * d * legendre(l, self.x))) for l in ells}
+
+
+def legendre(ell, x):
+    """P_l(x)."""
+    return np.polynomial.legendre.legval(x, [0] * ell + [1])
