@@ -153,6 +153,18 @@ def fit_rate(t, a):
     return (math.exp(k * dt) - 1.0) / dt
 
 
+def write_sphere(path, ell, args, dt, rows):
+    """The unperturbed sphere's history (ell = 0 rows: the schedule's l in the dt column only)."""
+    new = not path.exists()
+    with open(path, "a", newline="") as f:
+        w = csv.writer(f)
+        if new:
+            w.writerow(["R", "h", "dt", "box", "t", "a2", "a3", "a4", "sigma_bar", "energy"])
+        for t, a, sig, e in rows:
+            w.writerow([args.R, args.h, f"{dt:.5g}", args.box, f"{t:.6g}"] + [f"{a[l]:.8g}" for l in (2, 3, 4)]
+                       + [f"{sig:.6g}", f"{e:.10g}"])
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--ell", type=int, nargs="+", default=[2, 3, 4])
@@ -164,6 +176,8 @@ def main():
     ap.add_argument("--dt-scale", type=float, default=1.0, help="dt = dt-scale x 0.03 / sharp rate")
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--sphere", action="store_true", help="also the unperturbed control (l = max)")
+    ap.add_argument("--sphere-only", action="store_true",
+                    help="only the unperturbed control, on the first --ell's schedule (its history)")
     ap.add_argument("--out", default=str(HERE / "modes.csv"))
     ap.add_argument("--history", default=str(HERE / "modes_history.csv"))
     args = ap.parse_args()
@@ -173,6 +187,9 @@ def main():
         rate0 = sharp_rate(ell, 0.0, args.R)
         dt = args.dt_scale * args.decay / rate0 / args.steps
         t_end = args.decay / rate0
+        if args.sphere_only:
+            write_sphere(hist, ell, args, dt, run(ell, args.R, args.h, dt, t_end, args.box, 0.0))
+            return
         rows = run(ell, args.R, args.h, dt, t_end, args.box, args.amplitude)
         sphere = run(ell, args.R, args.h, dt, t_end, args.box, 0.0) if args.sphere else None
         t = np.array([r[0] for r in rows])
