@@ -8,7 +8,8 @@ fit: the least-squares slope k of ln a_l(t), as the backward-Euler rate (exp(k d
 against Milner-Safran at the window's mean tension; ``drift``: the unperturbed sphere's a_l over
 the same window (modes_sphere_history.csv, same R, h, box; interpolated in t), subtracted in the
 ``_less_drift`` columns.  stiffness: the slope of E against a^2 over the bending energy of the
-sharp mode, (kappa/2)(l-1)l(l+1)(l+2) 4 pi/(2l+1).
+sharp mode, (kappa/2)(l-1)l(l+1)(l+2) 4 pi/(2l+1); ``stiffness_quadratic``: the same from a
+quadratic fit E = E* + K (a - a*)^2, as the sphere itself relaxes towards a* != 0 (drift).
 """
 import csv
 import math
@@ -62,11 +63,12 @@ def main():
         energy = np.array([float(r["energy"]) for r in rows])
         T = WINDOW / sharp_rate(ell, 0.0, R)
         sphere = spheres.get((R, h, box))
-        drift = None
+        drift = e_drift = None
         if sphere is not None:
             ts = np.array([float(r["t"]) for r in sphere])
             if ts[-1] >= min(t[-1], T) - 1e-9:
                 drift = np.interp(t, ts, [float(r[f"a{ell}"]) for r in sphere])
+                e_drift = np.interp(t, ts, [float(r["energy"]) for r in sphere])
         for name, window in (("window", t <= T * (1 + 1e-6)), ("run", t <= t[-1])):
             if name == "run" and t[-1] <= T * (1 + 1e-6):
                 continue
@@ -78,12 +80,15 @@ def main():
                        rate=f"{rate:.5g}", sharp=f"{sharp:.5g}", ratio=round(rate / sharp, 4),
                        stiffness=round(float(np.polyfit(a[window] ** 2, energy[window], 1)[0])
                                        / sharp_stiffness(ell), 3))
-            if drift is not None and drift[window][-1] is not None:
+            if drift is not None:
                 less = fit(t[window], (a - drift)[window], dt)
-                row.update(drift=f"{drift[window][-1] - drift[0]:.3g}", ratio_less_drift=round(less / sharp, 4))
+                # the discrete sphere relaxes towards a shape a* != 0: E = E* + K (a - a*)^2
+                k = np.polyfit(a[window], energy[window], 2)[0]
+                row.update(drift=f"{drift[window][-1] - drift[0]:.3g}", ratio_less_drift=round(less / sharp, 4),
+                           stiffness_quadratic=round(float(k) / sharp_stiffness(ell), 3))
             table.append(row)
     fields = ["ell", "R", "eps_over_R", "h", "dt", "box", "fit", "t_end", "steps", "a0", "sigma_bar", "rate",
-              "sharp", "ratio", "stiffness", "drift", "ratio_less_drift"]
+              "sharp", "ratio", "stiffness", "drift", "ratio_less_drift", "stiffness_quadratic"]
     with open(HERE / "modes_table.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields)
         w.writeheader()
