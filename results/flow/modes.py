@@ -14,7 +14,7 @@ box's walls free-slip), its radius perturbed as r = R (1 + a P_l(cos theta)).  T
 l = 2 rate) and the clock starts.
 
 Measured each step: the amplitude a_l(t) = (2l+1)/2 int_{-1}^{1} (r(x)/R - 1) P_l(x) dx of the
-phi = 0 contour r(theta) (found on 48 Gauss-Legendre rays in x = cos theta), and the mean
+phi = 0 contour r(theta) (found on 48 Gauss-Legendre rays in x = cos theta: markers.ContourModes), and the mean
 membrane tension sigma_bar = s int w b sigma / int w b x R^2 / kappa (b the level-set area
 density, s = helfrich_scale: the tension in kappa / length^2).  ``--sphere``: the unperturbed
 sphere on the same mesh as a control (its a_l(t) is the discretisation's drift).
@@ -42,7 +42,6 @@ HERE = pathlib.Path(__file__).resolve().parent
 FIELDS = ["ell", "R", "eps_over_R", "h", "dt", "box", "amplitude", "t_end", "mobility", "steps",
           "a0", "a_end", "rate_fit", "sigma_bar_mean", "sharp_at_sigma", "ratio_fit",
           "sharp_sigma0", "stiffness_ratio", "ratio_to_stiffness", "wall_s"]
-NODES, WEIGHTS = np.polynomial.legendre.leggauss(48)
 
 
 def sharp_rate(ell, sigma_bar=0.0, R=1.0, eta=1.0, kappa=1.0):
@@ -50,10 +49,6 @@ def sharp_rate(ell, sigma_bar=0.0, R=1.0, eta=1.0, kappa=1.0):
     l = ell
     return (kappa / (eta * R ** 3) * (l - 1) * l * (l + 1) * (l + 2) * (l * (l + 1) + sigma_bar)
             / ((2 * l + 1) * (2 * l * l + 2 * l - 1)))
-
-
-def legendre(ell, x):
-    return np.polynomial.legendre.legval(x, [0] * ell + [1])
 
 
 def scene(R, h, dt, t_end, box, mobility=1.0, eta=1.0):
@@ -70,36 +65,13 @@ def scene(R, h, dt, t_end, box, mobility=1.0, eta=1.0):
 
 
 def perturbed_sphere(R, ell, amplitude):
+    from dolfinx_pearl.markers import legendre
+
     def phi0(x):
         rho = np.sqrt(x[0] ** 2 + x[1] ** 2)
         c = x[0] / np.maximum(rho, 1e-12)
         return np.tanh((rho - R * (1.0 + amplitude * legendre(ell, c))) / math.sqrt(2.0))
     return phi0
-
-
-class Contour:
-    """The phi = 0 contour on the Gauss-Legendre rays: r(x_k), and its Legendre amplitudes."""
-
-    def __init__(self, model, R):
-        from dolfinx_pearl import compat
-        self.model, self.R, self._eval = model, R, compat.evaluate_at_points
-        self.rho = np.linspace(0.8 * R, 1.2 * R, 801)
-        sin = np.sqrt(1 - NODES ** 2)
-        self.points = np.concatenate([np.column_stack([self.rho * c, self.rho * s, 0 * self.rho])
-                                      for c, s in zip(NODES, sin)])
-
-    def radii(self):
-        phi = self.model.u.sub(0).collapse()
-        v = self._eval(phi, self.points)[:, 0].reshape(len(NODES), len(self.rho))
-        out = np.empty(len(NODES))
-        for k, row in enumerate(v):
-            j = int(np.argmax(row > 0))  # the first crossing outwards
-            out[k] = self.rho[j - 1] + (self.rho[j] - self.rho[j - 1]) * (-row[j - 1]) / (row[j] - row[j - 1])
-        return out
-
-    def amplitudes(self, ells):
-        d = self.radii() / self.R - 1.0
-        return {l: (2 * l + 1) / 2 * float(np.sum(WEIGHTS * d * legendre(l, NODES))) for l in ells}
 
 
 def run(ell, R, h, dt, t_end, box, amplitude, mobility=1e-2, log=print):
@@ -108,6 +80,7 @@ def run(ell, R, h, dt, t_end, box, amplitude, mobility=1e-2, log=print):
     from dolfinx import fem
     from mpi4py import MPI
 
+    from dolfinx_pearl.markers import ContourModes
     from dolfinx_pearl.shapes import helfrich_scale
     from dolfinx_pearl.simulation import Simulation
     sim = Simulation.from_scene(scene(R, h, dt, t_end, box), MPI.COMM_SELF)
@@ -121,7 +94,7 @@ def run(ell, R, h, dt, t_end, box, amplitude, mobility=1e-2, log=print):
     sigma = fields[model.field_names.index("tension")]
     tension_forms = [fem.form(model._integral(b * sigma)), fem.form(model._integral(b))]
     s = helfrich_scale(1.0)
-    contour = Contour(model, R)
+    contour = ContourModes(model, R)
     ells = (2, 3, 4)
 
     def sample(t):
