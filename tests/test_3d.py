@@ -232,7 +232,7 @@ def test_two_ranks_agree_with_serial_in_3d(tmp_path_factory):
     comm.barrier()
 
 
-def _m2_decay(coordinates, steps=40, dt=2.0, a=0.05, r0=5.0):
+def _m2_decay(coordinates, steps=20, dt=3.0, a=0.05, r0=5.0, h=0.5):
     """ln(a(t_end)/a(t_0)) / t of the m = 2, k = 0 mode r = r0 (1 +- a cos 2 theta) of a straight
     tube (3D quarter slab, z-invariant) or of its cross-section (cartesian2d disk); the odd part
     of the +a and -a runs, which cancels the 3D mesh's own cos 2 theta imprint to first order."""
@@ -241,13 +241,13 @@ def _m2_decay(coordinates, steps=40, dt=2.0, a=0.05, r0=5.0):
     from mpi4py import MPI
 
     from dolfinx_pearl.simulation import Simulation
-    g = (dict(shape="tube", coordinates="3d", cap=False, radius=r0, length=4.0, domain_length=4.0,
+    g = (dict(shape="tube", coordinates="3d", cap=False, radius=r0, length=2.0, domain_length=2.0,
               domain_radius=12.0, fine_radius=9.0) if coordinates == "3d" else
          dict(shape="sphere", coordinates="cartesian2d", radius=r0, domain_length=24.0,
               domain_radius=12.0, fine_margin=4.0))
     scene = scenes.resolve({"scene": {"name": f"m2-{coordinates}"}, "geometry": g,
                             "model": dict(eps=1.0, c0=0.272), "boundary": dict(base="closed"),
-                            "mesh": dict(h=1.0, h_far=2.0), "output": dict(progress=False),
+                            "mesh": dict(h=h, h_far=2.0), "output": dict(progress=False),
                             "time": dict(t_end=steps * dt, dt=dt, dt_max=dt, adaptive="fixed")})
     odd = 0.0
     for sign in (1.0, -1.0):
@@ -262,8 +262,8 @@ def _m2_decay(coordinates, steps=40, dt=2.0, a=0.05, r0=5.0):
         amplitude = lambda: model.assemble(forms[0]) / model.assemble(forms[1])
         seen = []
         sim.start_stepping(None).run(lambda info: seen.append(amplitude()))
-        odd = odd + sign * np.array([seen[9], seen[-1]]) / 2  # after the profile's first 10 steps
-    return math.log(odd[1] / odd[0]) / ((steps - 10) * dt)
+        odd = odd + sign * np.array([seen[4], seen[-1]]) / 2  # after the profile's first 5 steps
+    return math.log(odd[1] / odd[0]) / ((steps - 5) * dt)
 
 
 def test_m2_mode_of_a_tube_decays_in_3d_as_its_cross_section_does_in_2d():
@@ -271,9 +271,12 @@ def test_m2_mode_of_a_tube_decays_in_3d_as_its_cross_section_does_in_2d():
     k = 0 mode of a cylinder (r0 = 5, C0 lambda = 0.68) in the 3D quarter must decay as the same
     disk's in cartesian2d: an independent discretisation (triangles) of the only non-axisymmetric
     dynamics 3D adds (a mirror plane that is not one, or an azimuthal error in the 3D operator,
-    moves it).  Measured here (h = eps, t in [20, 80]): 3D 0.00694, 2D 0.00755 per unit time
-    (-8 %), within h = eps's own error: the 2D rate is 0.0076 / 0.0087 / 0.0089 at h = eps, eps/2,
-    eps/4, and 3D at h = eps/2 is 3.4 % below 2D at every t (results/3d/m2.py, README there)."""
+    moves it).  At h = eps/2, t in [15, 60], measured: 3D 0.00822 (gmsh 4.8, Debian 12) and
+    0.00828 (gmsh 4.13, Debian 13) against 2D 0.00861 on both, per unit time (-4.5 %, -3.8 %);
+    the 3D rate carries its tetrahedral mesh's imprint (a 1-long slab: +2 % on one release, +15 %
+    on the other; at h = eps the 4.13 mesh gave +36 %), hence the 2-long slab and 12 %.  The 2D
+    rate is 0.0076 / 0.0087 / 0.0089 at h = eps, eps/2, eps/4 (results/3d/m2.py, README there).
+    About 40 s of CPU."""
     rate_3d, rate_2d = _m2_decay("3d"), _m2_decay("cartesian2d")
     print("m = 2 decay rates: 3d", rate_3d, "2d", rate_2d)
     assert rate_2d < -0.005  # it decays: m = 2 is stable on a Helfrich tube
