@@ -138,3 +138,43 @@ def tiny_tube_run(tmp_path_factory):
     scene.write_text(TINY_TUBE)
     cli("run", scene, "--out", base / "run")
     return base / "run"
+
+
+# A capped tube in the quarter domain (1 160 vertices, 3 480 unknowns): ~15 s serial.
+TINY_TUBE_3D = """
+[scene]
+name = "tiny-tube-3d"
+[geometry]
+coordinates = "3d"
+symmetry = "quarter"
+shape = "tube"
+radius = 4.0
+length = 16.0
+domain_length = 20.0
+domain_radius = 8.0
+[mesh]
+h = 1.0
+h_far = 2.0
+[model]
+eps = 1.0
+c0 = "0.68/lambda"
+[boundary]
+base = "reservoir"
+[initial]
+perturbation = 0.1
+[time]
+t_end = 100.0
+dt = 1.0
+[output]
+progress = false
+"""
+
+
+@pytest.fixture(scope="session")
+def tiny_tube_3d(tmp_path_factory):
+    """Folder of a finished TINY_TUBE_3D run (serial), shared by the whole session: read only."""
+    base = tmp_path_factory.mktemp("tube3d")
+    scene = base / "tiny-tube-3d.toml"
+    scene.write_text(TINY_TUBE_3D)
+    cli("run", scene, "--out", base / "run")
+    return base / "run"

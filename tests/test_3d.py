@@ -11,39 +11,10 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import cli, history, stored_frames, summary
+from conftest import TINY_TUBE_3D, cli, history, stored_frames, summary
 from dolfinx_pearl import analysis, coordinates, scenes
 
 QUARTER, FULL = coordinates.Cartesian3D("quarter"), coordinates.Cartesian3D("full")
-
-# A capped tube in the quarter domain (1 160 vertices, 3 480 unknowns): ~15 s serial.
-TINY_TUBE_3D = """
-[scene]
-name = "tiny-tube-3d"
-[geometry]
-coordinates = "3d"
-symmetry = "quarter"
-shape = "tube"
-radius = 4.0
-length = 16.0
-domain_length = 20.0
-domain_radius = 8.0
-[mesh]
-h = 1.0
-h_far = 2.0
-[model]
-eps = 1.0
-c0 = "0.68/lambda"
-[boundary]
-base = "reservoir"
-[initial]
-perturbation = 0.1
-[time]
-t_end = 100.0
-dt = 1.0
-[output]
-progress = false
-"""
 
 
 def box_tets(lo, hi, n):
@@ -151,15 +122,6 @@ def test_sphere_energy_against_the_sharp_interface_oracle(tmp_path):
     assert abs(e3 / oracle - 1) < 0.06
     assert abs(e3 / e2 - 1) < 0.02
     assert summary(tmp_path / "3d")["area"] == pytest.approx(4 * math.pi * R ** 2, rel=0.01)
-
-
-@pytest.fixture(scope="module")
-def tiny_tube_3d(tmp_path_factory):
-    base = tmp_path_factory.mktemp("tube3d")
-    scene = base / "tiny-tube-3d.toml"
-    scene.write_text(TINY_TUBE_3D)
-    cli("run", scene, "--out", base / "run")
-    return base / "run"
 
 
 def test_tube_run_writes_tetrahedra_history_and_pearl_columns(tiny_tube_3d):

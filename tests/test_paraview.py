@@ -3,6 +3,7 @@
 Runs when pvpython is installed (`./run.sh test` installs paraview, python3-paraview and xvfb)
 and there is a display or xvfb-run; skipped with the reason otherwise.
 """
+import itertools
 import json
 import os
 import shutil
@@ -17,6 +18,7 @@ from dolfinx_pearl import runio
 SCRIPT = ROOT / "dolfinx_pearl" / "paraview" / "render_pearls.py"
 PVPYTHON = shutil.which("pvpython")
 XVFB = shutil.which("xvfb-run")
+_CALLS = itertools.count()
 
 pytestmark = [
     pytest.mark.skipif(PVPYTHON is None, reason="pvpython not installed (Debian: apt-get install "
@@ -29,12 +31,20 @@ pytestmark = [
 
 def pvpython(*args, timeout=300):
     cmd = [PVPYTHON, str(SCRIPT), *map(str, args)]
-    if not os.environ.get("DISPLAY"):
-        # -a alone starts every caller at display 99: concurrent suites race for it; start the
-        # search at a number of this process's own
-        cmd = [XVFB, "-a", "-n", str(100 + os.getpid() % 800), "-s", "-screen 0 1600x1200x24"] + cmd
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+    if os.environ.get("DISPLAY"):
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+    for attempt in range(3):
+        # -a alone starts every caller at display 99: concurrent suites race for it; start the
+        # search at a number of this process's own and of this call's.  Under load a fresh Xvfb
+        # now and then refuses ParaView ('bad X server connection', SIGABRT: measured at load
+        # ~18, about one call in three): that is the X server's, not the script's, so try again.
+        display = 100 + os.getpid() % 800 + 1000 * next(_CALLS)
+        p = subprocess.run([XVFB, "-a", "-n", str(display), "-s", "-screen 0 1600x1200x24"] + cmd,
+                           capture_output=True, text=True, timeout=timeout, env=env)
+        if "bad X server connection" not in p.stderr:
+            break
+    return p
 
 
 def last_json(stdout):
@@ -114,3 +124,23 @@ def test_not_a_run_folder(tmp_path):
     p = pvpython(tmp_path, tmp_path / "x.png")
     assert p.returncode == 2 and "is not a run folder" in p.stderr
     assert not (tmp_path / "x.png").exists()
+
+
+def test_3d_run_renders_its_membrane_surface_mirrored_into_the_whole_tube(tiny_tube_3d, tmp_path):
+    """A quarter-domain 3D run: ParaView reads its tetrahedra, the phi = 0 surface is mirrored
+    about x = 0 and y = 0 into the whole tube (its bounds symmetric, radius ~4, length ~16, as
+    the run's own averaged profile says), and the picture is not blank."""
+    import matplotlib.image
+    p = pvpython(tiny_tube_3d, tmp_path / "tube3d.png")
+    assert p.returncode == 0, p.stderr[-3000:]
+    rep = last_json(p.stdout)
+    assert rep["coordinates"] == "3d" and rep["symmetry"] == "quarter" and all(rep["checks"].values())
+    x0, x1, y0, y1, z0, z1 = rep["bounds_surface"]
+    assert x0 == pytest.approx(-x1) and y0 == pytest.approx(-y1)
+    assert 3.0 < x1 < 5.5 and 3.0 < y1 < 5.5 and z0 == pytest.approx(0.0, abs=1e-6)
+    assert 15.0 < z1 < 17.0                                  # the cap near z = 16
+    assert rep["contour_points"] > 4 * 300                   # four copies of the quarter's surface
+    img = matplotlib.image.imread(tmp_path / "tube3d.png")[..., :3]
+    assert [img.shape[1], img.shape[0]] == rep["image_size"]
+    coloured = img.max(axis=2) - img.min(axis=2) > 0.2       # the viridis surface, not white/grey
+    assert coloured.mean() > 0.2, coloured.mean()

@@ -15,7 +15,9 @@ What it does:
      output.every, plus the last row: what the run writes) and its point arrays against
      summary.json's output.fields;
   3. renders phi at the last stored time (or --time) reflected about the axis r = 0, with the
-     membrane phi = 0 as a black line, to OUT.png.
+     membrane phi = 0 as a black line, to OUT.png; a 3D run (geometry.coordinates = "3d"):
+     the membrane phi = 0 as a surface, coloured by its distance from the axis, the quarter
+     domain mirrored into the whole tube, seen from the side.
 It prints a JSON report (times, arrays, checks, bounds) as its last line of output, and
 exits 0 when every check passes, 1 when one fails (the picture is still written), 2 on bad
 input.
@@ -100,7 +102,12 @@ def main(argv):
         "phi_range": phi_range, "checks": checks,
     }
 
-    if checks["has_phi"]:
+    geometry = summary.get("parameters", {}).get("geometry", {})
+    report["coordinates"] = geometry.get("coordinates", "axisymmetric")
+    if checks["has_phi"] and report["coordinates"] == "3d":
+        report.update(render_3d(pvs, reader, t_show, args.png, args.size,
+                                geometry.get("symmetry", "quarter")))
+    elif checks["has_phi"]:
         report.update(render(pvs, reader, t_show, args.png, args.size))
     print(json.dumps(report))
     if args.json:
@@ -167,6 +174,64 @@ def render(pvs, reader, t, png, size):
     del view
     return {"png": png, "image_size": list(size), "bounds_reflected": [x0, x1, y0, y1],
             "contour_points": membrane.GetDataInformation().GetNumberOfPoints()}
+
+
+def render_3d(pvs, reader, t, png, size, symmetry):
+    """The phi = 0 surface of a 3D run (axis z), mirrored into the whole tube when the run
+    holds a quarter (the planes x = 0 and y = 0 are mirrors), coloured by r = sqrt(x^2 + y^2)."""
+    whole = reader
+    if symmetry == "quarter":   # mirror the field, then contour: the normals (from grad phi) agree
+        whole = pvs.Reflect(Input=pvs.Reflect(Input=reader, Plane="X", Center=0.0, CopyInput=1),
+                            Plane="Y", Center=0.0, CopyInput=1)
+    whole = pvs.Contour(Input=whole, ContourBy=["POINTS", "phi"], Isosurfaces=[0.0],
+                        ComputeNormals=1)
+    radius = pvs.Calculator(Input=whole, ResultArrayName="r", Function="sqrt(coordsX^2+coordsY^2)")
+    radius.UpdatePipeline(t)
+    x0, x1, y0, y1, z0, z1 = list(radius.GetDataInformation().GetBounds())
+    n_points = radius.GetDataInformation().GetNumberOfPoints()
+    if size is None:
+        size = [1400, int(min(max(1400 * (y1 - y0) / max(z1 - z0, 1e-12), 200), 1000)) + 160]
+    view = pvs.CreateRenderView()
+    view.ViewSize = list(size)
+    view.ViewTime = t
+    view.Background = [1.0, 1.0, 1.0]
+    view.OrientationAxesVisibility = 0
+    if hasattr(view, "UseColorPaletteForBackground"):
+        view.UseColorPaletteForBackground = 0
+    shown = pvs.Show(radius, view)
+    for name, value in (("UseLight", 0), ("LightSwitch", 1)):   # a headlight, no light kit
+        if hasattr(view, name):
+            setattr(view, name, value)
+    pvs.ColorBy(shown, ("POINTS", "r"))
+    lut = pvs.GetColorTransferFunction("r")
+    lut.ApplyPreset("Viridis (matplotlib)", True)
+    r_range = radius.PointData["r"].GetRange() if n_points else (0.0, 1.0)
+    lut.RescaleTransferFunction(0.0, max(r_range[1], 1e-12))
+    bar = pvs.GetScalarBar(lut, view)
+    bar.Title, bar.ComponentTitle = "distance from the axis", ""
+    bar.TitleColor = bar.LabelColor = [0.0, 0.0, 0.0]
+    shown.SetScalarBarVisibility(view, True)
+    label = pvs.Text(Text=f"membrane phi = 0 at t = {t:.4g}"
+                          + (" (the quarter domain mirrored)" if symmetry == "quarter" else ""))
+    text = pvs.Show(label, view)
+    text.WindowLocation = "Upper Left Corner"
+    text.FontSize = 14
+    text.Color = [0.0, 0.0, 0.0]
+    # from the side, a little above: the tube's axis z runs left to right
+    zc, span = 0.5 * (z0 + z1), max(z1 - z0, y1 - y0, 1e-12)
+    view.CameraFocalPoint = [0.0, 0.0, zc]
+    view.CameraPosition = [0.0, -2.0 * span, zc]
+    view.CameraViewUp = [-1.0, 0.0, 0.0]   # x up on the screen, so z (the axis) runs across
+    view.CameraParallelProjection = 1
+    view.GetActiveCamera().Elevation(20.0)   # a little from above: the surface reads as 3D
+    pvs.ResetCamera(view)
+    view.CameraParallelScale = 0.55 * max(y1 - y0, (z1 - z0) * size[1] / size[0])
+    pvs.Render(view)
+    pvs.SaveScreenshot(png, view, ImageResolution=list(size), TransparentBackground=0)
+    pvs.Delete(view)
+    del view
+    return {"png": png, "image_size": list(size), "bounds_surface": [x0, x1, y0, y1, z0, z1],
+            "contour_points": n_points, "symmetry": symmetry}
 
 
 if __name__ == "__main__":
