@@ -319,8 +319,9 @@ def solve(label, x0, n, m, c0, area, volume, run):
     row = dict(start=label, n=n, modes=m, energy=e, E_over_E0=e / run["energy_initial"],
                pde_energy=run["energy_final"], pde_E_over_E0=run["energy_final"] / run["energy_initial"],
                area_err=c.area()[0] / area - 1.0, volume_err=c.volume()[0] / volume - 1.0, tip_r=c.r[-1],
-               length=x[n - 1], iterations=res.nit,
-               message=res.message, **features(c, c0))
+               length=x[n - 1], iterations=res.nit, message=res.message)
+    met = max(abs(row["area_err"]), abs(row["volume_err"])) < 1e-8 and abs(row["tip_r"]) < 1e-6
+    row.update(features(c, c0) if met else dict(message="FAILED, constraints not met: " + res.message))
     print({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()}, flush=True)
     return row, c
 
@@ -329,8 +330,11 @@ def main():
     import argparse
     from dolfinx_pearl import study
     ap = argparse.ArgumentParser()
-    ap.add_argument("--runs", nargs="+", default=["200:40", "400:40", "400:60", "400:80"],
-                    help="N:M (nodes : modes) of the minimisations from the PDE contour")
+    ap.add_argument("--runs", nargs="+", default=["200:40", "400:40", "400:80", "400:120", "800:120", "800:160"],
+                    help="N:M (nodes : modes) of the minimisations from the PDE contour at the run's A, V")
+    ap.add_argument("--contour-av", nargs="+", default=["400:120", "800:120"],
+                    help="N:M of those at the contour's own A, V")
+    ap.add_argument("--starts-at", default="400:120", help="N:M of the minimisations from the unduloid starts")
     a = ap.parse_args()
     z, r, run = pde_state()
     c0, area, volume = run["c0"], run["area"], run["volume"]
@@ -344,17 +348,19 @@ def main():
         n, m = (int(v) for v in nm.split(":"))
         x0 = from_polyline(z, r, n)
         c = Curve(x0, n)                              # the PDE contour itself, as this curve measures it
-        rows.append(dict(start="PDE contour (not minimised)", n=n, modes=None, energy=c.energy(c0)[0],
-                         E_over_E0=c.energy(c0)[0] / run["energy_initial"], pde_energy=run["energy_final"],
+        rows.append(dict(start="PDE contour (not minimised)", n=n, energy=c.energy(c0)[0],
+                         E_over_E0=c.energy(c0)[0] / run["energy_initial"],
                          area_err=c.area()[0] / area - 1.0, volume_err=c.volume()[0] / volume - 1.0,
                          **features(c, c0)))
         row, curves["PDE contour"] = solve("PDE contour, run's diffuse A and V", x0, n, m, c0, area, volume, run)
         rows.append(row)
-    n, m = (int(v) for v in a.runs[-1].split(":"))
-    x0 = from_polyline(z, r, n)
-    ca = Curve(x0, n)      # the contour's own A and V (1 % below the diffuse ones): the target's uncertainty
-    row, _ = solve("PDE contour, the contour's A and V", x0, n, m, c0, ca.area()[0], ca.volume()[0], run)
-    rows.append(row)
+    for nm in a.contour_av:
+        n, m = (int(v) for v in nm.split(":"))
+        x0 = from_polyline(z, r, n)
+        ca = Curve(x0, n)  # the contour's own A and V (1 % below the diffuse ones): the target's uncertainty
+        row, _ = solve("PDE contour, the contour's A and V", x0, n, m, c0, ca.area()[0], ca.volume()[0], run)
+        rows.append(dict(row, area_err=ca.area()[0] / area - 1.0, volume_err=ca.volume()[0] / volume - 1.0))
+    n, m = (int(v) for v in a.starts_at.split(":"))
     # the zero-energy body: the run's count (neck on the plane, 3 bulges above it), then other
     # counts and a bulge on the plane -- the same topology, other local minima?
     for plane, bulges in (("neck", 3), ("neck", 2), ("neck", 4), ("bulge", 2), ("bulge", 3)):
@@ -364,7 +370,7 @@ def main():
         rows.append(row)
         if (plane, bulges) == ("neck", 3):
             curves["unduloid"], curves["unduloid start"] = c, Curve(xu, n)
-    study.write_csv(HERE / "sharp_min.csv", rows)
+    study.write_csv(HERE / "sharp_min.csv", rows, columns=list(rows[1]))
     plot(z, r, curves, c0, run, HERE / "sharp_min.png")
 
 
@@ -372,7 +378,7 @@ def plot(z, r, curves, c0, run, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
     a1.plot(z, r, "k-", lw=2, label=f"PDE phi = 0 contour, t = {run['t']:.3g} (E = {run['energy_final']:.4f})")
     styles = {"PDE contour": "r--", "unduloid": "b:", "unduloid start": "c-"}
     for name, c in curves.items():
@@ -385,9 +391,9 @@ def plot(z, r, curves, c0, run, path):
     cpde = Curve(from_polyline(z, r, 400), 400)
     a2.plot(0.5 * (cpde.z[1:] + cpde.z[:-1]), cpde.two_h, "k-", lw=0.8, label="2H, PDE contour")
     a2.axhline(c0, color="0.5", ls=":", label="C0")
-    a2.set_ylim(-0.1, 0.25)
-    a1.set_aspect("equal")
-    a1.set_ylabel("r")
+    a2.set_ylim(0.06, 0.13)
+    a1.set_ylim(0.0, 27.0)
+    a1.set_ylabel("r (not to the scale of z)")
     a2.set_ylabel("2H")
     a2.set_xlabel("z")
     a1.legend(fontsize=7, loc="upper left")
