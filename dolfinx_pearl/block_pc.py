@@ -295,19 +295,22 @@ class FPrimeSchurPC(BlockSchurPC):
         T.destroy()
         G.setOption(PETSc.Mat.Option.SYMMETRIC, True)  # L M^-1 L, D and sigma a'' all are
         if self.G is None:
-            ksp = PETSc.KSP().create(G.getComm())
-            ksp.setOptionsPrefix(prefix)
-            ksp.setType("preonly")
-            ksp.getPC().setType("cholesky")  # MUMPS LDL^T: G may be indefinite (D)
-            ksp.getPC().setFactorSolverType("mumps")
-            ksp.setFromOptions()
-            self.G, self.g_ksp, self.g_its = G, ksp, 0
+            self.G, self.g_ksp, self.g_its = G, self._new_g_ksp(G.getComm(), prefix), 0
         else:  # into the same matrix: MUMPS keeps its symbolic factorisation
             self.G.zeroEntries()
             self.G.axpy(1.0, G, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
             G.destroy()
         self.g_ksp.setOperators(self.G)
         self.g_ksp.setUp()
+
+    def _new_g_ksp(self, comm, prefix):
+        ksp = PETSc.KSP().create(comm)
+        ksp.setOptionsPrefix(prefix)
+        ksp.setType("preonly")
+        ksp.getPC().setType("cholesky")  # MUMPS LDL^T: G may be indefinite (D)
+        ksp.getPC().setFactorSolverType("mumps")
+        ksp.setFromOptions()
+        return ksp
 
     def schur_solve(self, rhs):
         """S_F^-1 rhs = (1/tau) G^-1 M (K + r M)^-1 rhs."""
@@ -340,3 +343,125 @@ def attach(ksp, model, linear="gmres-block"):
     pc.setType("python")
     pc.setPythonContext(ctx)
     return ctx
+
+
+class AMGSchurPC(FPrimeSchurPC):
+    r"""FPrimeSchurPC with its fourth-order factor split into two second-order ones (AMG only):
+
+        G = L M^-1 L + D + s^2 M  ~  G_A = (L + s M) M^-1 (L + s M),
+
+    L taken from J (A10 / 2 on the free vertices).  G_A - G = 2 s L - D: on an eigenmode of
+    M^-1 L with eigenvalue l >= 0, G_A / G = (l + s)^2 / (l^2 + s^2), in [1, 2] for every s, so
+    the soft modes (l ~ 0) keep their small eigenvalue s^2.  S_A^-1 = (1/tau) (L + sM)^-1 M
+    (L + sM)^-1 M (K + rM)^-1: three AMG V-cycles (options ``blockpc_`` for K + rM,
+    ``blockpc_l_`` for L + sM, BoomerAMG by default)."""
+
+    def __init__(self, model, c=FPRIME_SHIFT):
+        super().__init__(model, c=c)
+        self.l_mat, self.l_ksp = None, None
+        self.sigma_floor = 0.0
+        self.x_mode = "absD"
+        self.inner_rtol = 0.0
+        self.i_phi_rows = phi_rows_at_free_vertices(model)
+
+    def _extract_blocks(self, pc):
+        _, P = pc.getOperators()
+        self.l_mat = P.createSubMatrix(self.i_phi_rows, self.sets[0], submat=self.l_mat)
+        return super()._extract_blocks(pc)
+
+    def _build_g(self, s2, prefix):
+        """L + s M on the free vertices and its AMG (one V-cycle)."""
+        self.l_mat.scale(0.5)
+        self.sigma = max(np.sqrt(s2), self.sigma_floor)
+        shift = self.m02.copy()
+        if self.x_mode == "absD":  # X = M sqrt(|Phi f''| + s^2), Phi f'' = -diag(A00) / (2 M)
+            d = self.blocks["A00"].getDiagonal()
+            d.pointwiseDivide(d, self.m02)
+            d.abs()
+            d.scale(0.5)
+            d.shift(s2)
+            d.sqrtabs()
+            shift.pointwiseMult(shift, d)
+            d.destroy()
+        else:
+            shift.scale(self.sigma)
+        self.l_mat.setDiagonal(shift, addv=PETSc.InsertMode.ADD_VALUES)
+        shift.destroy()
+        if self.l_ksp is None:
+            self.l_ksp = _amg_ksp(self.l_mat.getComm(), prefix.replace(G_PREFIX, AMG_PREFIX + "l_"))
+        self.l_ksp.setOperators(self.l_mat)
+        self.l_ksp.setUp()
+        if self.inner_rtol > 0.0:  # G itself, solved by GMRES preconditioned with G_A
+            super()._build_g(s2, prefix)
+
+    def _new_g_ksp(self, comm, prefix):
+        ksp = PETSc.KSP().create(comm)
+        ksp.setOptionsPrefix(prefix)
+        ksp.setType("gmres")
+        ksp.setPCSide(PETSc.PC.Side.RIGHT)
+        ksp.setTolerances(rtol=self.inner_rtol, max_it=100)
+        ksp.getPC().setType("python")
+        ksp.getPC().setPythonContext(_GAFactor(self))
+        ksp.setFromOptions()
+        return ksp
+
+    def schur_solve(self, rhs):
+        """S_A^-1 rhs = (1/tau) (L + sM)^-1 M (L + sM)^-1 M (K + rM)^-1 rhs."""
+        if self.y0 is None:
+            self.y0, self.v0 = rhs.duplicate(), rhs.duplicate()
+        y, v = self.y0, self.v0
+        if self.inner_rtol > 0.0:
+            return super().schur_solve(rhs)
+        if self.r is None:
+            y.pointwiseDivide(rhs, self.m02)
+        else:
+            self.factors[0][1].solve(rhs, v)
+            v.pointwiseMult(v, self.m02)
+            self.apply_g_model(v, y)
+        y.scale(1.0 / self.scale)
+        return y
+
+    def apply_g_model(self, x, y):
+        """y = G_A^-1 x = (L + X)^-1 M (L + X)^-1 x."""
+        if getattr(self, "g_work", None) is None:
+            self.g_work = x.duplicate()
+        self.l_ksp.solve(x, self.g_work)
+        self.g_work.pointwiseMult(self.g_work, self.m02)
+        self.l_ksp.solve(self.g_work, y)
+
+
+class _GAFactor:
+    """python PC context: G_A^-1 of an AMGSchurPC (the inner solve's preconditioner)."""
+
+    def __init__(self, owner):
+        self.owner = owner
+
+    def apply(self, pc, x, y):
+        self.owner.apply_g_model(x, y)
+
+
+def _amg_ksp(comm, prefix):
+    ksp = PETSc.KSP().create(comm)
+    ksp.setOptionsPrefix(prefix)
+    ksp.setType("preonly")
+    ksp.getPC().setType("hypre")
+    ksp.getPC().setHYPREType("boomeramg")
+    ksp.setFromOptions()
+    return ksp
+
+
+def phi_rows_at_free_vertices(model):
+    """Global index set of the owned Phi dofs at the free vertices, in the order of the phi free
+    set of field_index_sets (the collapsed sub-spaces share one vertex layout)."""
+    W = model.W
+    imap, bs = W.dofmap.index_map, W.dofmap.index_map_bs
+    n_own = imap.size_local * bs
+    start = imap.local_range[0] * bs
+    bc = np.zeros(n_own, dtype=bool)
+    for b in model.bcs:
+        dofs, first_ghost = b.dof_indices()
+        bc[np.asarray(dofs)[:first_ghost]] = True
+    d0, d1 = (np.asarray(model.sub_maps[i][1]) for i in (0, 1))
+    own = d0 < n_own
+    rows = d1[own][~bc[d0[own]]]
+    return PETSc.IS().createGeneral((start + rows).astype(PETSc.IntType), comm=model.mesh.comm)
