@@ -66,6 +66,12 @@ FPRIME_PETSC = {**DEFAULT_PETSC, "ksp_type": "fgmres"}
 # iterations at dt = 1e5 and 25, 20, 17, 17, 21 at dt = 1 (results/scaling/README.md).
 FPRIME_SHIFT = 8.0
 G_PREFIX = "blockpc_g_"   # the fourth-order factor's solver (MUMPS LDL^T unless the options say)
+# solver.linear = "gmres-amg" (AMGSchurPC): the G-solve is GMRES to this tolerance, preconditioned by
+# two AMG V-cycles on L + sM (options blockpc_l_).  Measured on the small tube's initial state,
+# h = 1: 1e-1 / 1e-2 took 34 / 25 outer iterations at dt = 1e5 (results/scaling/README.md)
+AMG_INNER_RTOL = 1e-2
+AMG_INNER_MAX_IT = 100
+L_PREFIX = "blockpc_l_"
 
 
 class UnsupportedSystem(ValueError):
@@ -90,14 +96,7 @@ def field_index_sets(model):
     if model.field_names != ["phi", "Phi", "mu"]:
         raise UnsupportedSystem("the block preconditioners (solver.linear = gmres-*) support the "
                                 "fields (phi, Phi, mu) only (area_constraint none or global, not local)")
-    W = model.W
-    imap, bs = W.dofmap.index_map, W.dofmap.index_map_bs
-    n_own = imap.size_local * bs
-    start = imap.local_range[0] * bs
-    bc = np.zeros(n_own, dtype=bool)
-    for b in model.bcs:
-        dofs, first_ghost = b.dof_indices()
-        bc[np.asarray(dofs)[:first_ghost]] = True
+    n_own, start, bc = _owned_dirichlet(model)
     (V0, d0), (_, d1), (V2, d2) = model.sub_maps[:3]
     d0, d1, d2 = (np.asarray(d) for d in (d0, d1, d2))
     # the collapsed phi and mu spaces come from identical sub-elements: dof k is one vertex
@@ -114,6 +113,17 @@ def field_index_sets(model):
     def gis(local):
         return PETSc.IS().createGeneral((start + local).astype(PETSc.IntType), comm=comm)
     return gis(p0[free]), gis(d1[d1 < n_own]), gis(p2[free]), gis(np.flatnonzero(bc))
+
+
+def _owned_dirichlet(model):
+    """(owned dofs of W on this rank, the first one's global index, mask of the Dirichlet ones)."""
+    imap, bs = model.W.dofmap.index_map, model.W.dofmap.index_map_bs
+    n_own = imap.size_local * bs
+    bc = np.zeros(n_own, dtype=bool)
+    for b in model.bcs:
+        dofs, first_ghost = b.dof_indices()
+        bc[np.asarray(dofs)[:first_ghost]] = True
+    return n_own, imap.local_range[0] * bs, bc
 
 
 class BlockSchurPC:
@@ -173,13 +183,7 @@ class BlockSchurPC:
         """F_i = K + r_i M with K = A22 / (dt Mob), each with an AMG preconditioner whose options
         are under ``prefix`` (the owning solver's + blockpc_)."""
         while len(self.factors) < len(self.r):
-            ksp = PETSc.KSP().create(A22.getComm())
-            ksp.setOptionsPrefix(prefix)
-            ksp.setType("preonly")
-            ksp.getPC().setType("hypre")
-            ksp.getPC().setHYPREType("boomeramg")
-            ksp.setFromOptions()
-            self.factors.append([None, ksp])
+            self.factors.append([None, _amg_ksp(A22.getComm(), prefix)])
         for f, r in zip(self.factors, self.r):
             if f[0] is None:
                 f[0] = A22.copy()
@@ -332,36 +336,24 @@ class FPrimeSchurPC(BlockSchurPC):
                            f"tau = {self.tau}\n")
 
 
-PRECONDITIONERS = {"gmres-block": BlockSchurPC, "gmres-fprime": FPrimeSchurPC}
-PETSC_DEFAULTS = {"gmres-block": DEFAULT_PETSC, "gmres-fprime": FPRIME_PETSC}
-
-
-def attach(ksp, model, linear="gmres-block"):
-    """Make ``ksp``'s preconditioner the block PC ``linear`` of ``model``; returns the context."""
-    ctx = PRECONDITIONERS[linear](model)
-    pc = ksp.getPC()
-    pc.setType("python")
-    pc.setPythonContext(ctx)
-    return ctx
-
-
 class AMGSchurPC(FPrimeSchurPC):
-    r"""FPrimeSchurPC with its fourth-order factor split into two second-order ones (AMG only):
+    r"""FPrimeSchurPC with AMG only: the solve with the fourth-order G = L M^-1 L + D + s^2 M is
+    GMRES to AMG_INNER_RTOL (options ``blockpc_g_``) on G itself (a sparse product of J's
+    blocks), right-preconditioned by its split into two second-order factors
 
-        G = L M^-1 L + D + s^2 M  ~  G_A = (L + s M) M^-1 (L + s M),
+        G_A = (L + s M) M^-1 (L + s M),   L = A10 / 2 on the free vertices (from J),
 
-    L taken from J (A10 / 2 on the free vertices).  G_A - G = 2 s L - D: on an eigenmode of
-    M^-1 L with eigenvalue l >= 0, G_A / G = (l + s)^2 / (l^2 + s^2), in [1, 2] for every s, so
-    the soft modes (l ~ 0) keep their small eigenvalue s^2.  S_A^-1 = (1/tau) (L + sM)^-1 M
-    (L + sM)^-1 M (K + rM)^-1: three AMG V-cycles (options ``blockpc_`` for K + rM,
-    ``blockpc_l_`` for L + sM, BoomerAMG by default)."""
+    each applied by one BoomerAMG V-cycle (options ``blockpc_l_``).  G_A - G = 2 s L - D: on an
+    eigenmode of M^-1 L with eigenvalue l >= 0, (l + s)^2 / (l^2 + s^2) is in [1, 2] for every s,
+    so the membrane's soft modes (l ~ 0) keep their small eigenvalue s^2.  G_A misses D = M Phi
+    f''(phi) and L's few negative modes (l ~ -0.04 on the small tube); G_A alone in place of G
+    fails at dt >= 1e4 (also with exact factor solves), because S's small eigenvalues at large
+    dt are those of B = L M^-1 L + D, so the inner GMRES puts G back (results/scaling/README.md).
+    The outer solve is FGMRES (FPRIME_PETSC): the inner GMRES is not a fixed linear map."""
 
     def __init__(self, model, c=FPRIME_SHIFT):
         super().__init__(model, c=c)
         self.l_mat, self.l_ksp = None, None
-        self.sigma_floor = 0.0
-        self.x_mode = "absD"
-        self.inner_rtol = 0.0
         self.i_phi_rows = phi_rows_at_free_vertices(model)
 
     def _extract_blocks(self, pc):
@@ -370,77 +362,48 @@ class AMGSchurPC(FPrimeSchurPC):
         return super()._extract_blocks(pc)
 
     def _build_g(self, s2, prefix):
-        """L + s M on the free vertices and its AMG (one V-cycle)."""
+        """L + s M on the free vertices with its AMG, then G and its inner GMRES."""
         self.l_mat.scale(0.5)
-        self.sigma = max(np.sqrt(s2), self.sigma_floor)
-        shift = self.m02.copy()
-        if self.x_mode == "absD":  # X = M sqrt(|Phi f''| + s^2), Phi f'' = -diag(A00) / (2 M)
-            d = self.blocks["A00"].getDiagonal()
-            d.pointwiseDivide(d, self.m02)
-            d.abs()
-            d.scale(0.5)
-            d.shift(s2)
-            d.sqrtabs()
-            shift.pointwiseMult(shift, d)
-            d.destroy()
-        else:
-            shift.scale(self.sigma)
-        self.l_mat.setDiagonal(shift, addv=PETSc.InsertMode.ADD_VALUES)
-        shift.destroy()
+        self.l_mat.setDiagonal(self.m02 * np.sqrt(s2), addv=PETSc.InsertMode.ADD_VALUES)
         if self.l_ksp is None:
-            self.l_ksp = _amg_ksp(self.l_mat.getComm(), prefix.replace(G_PREFIX, AMG_PREFIX + "l_"))
+            self.l_ksp = _amg_ksp(self.l_mat.getComm(), prefix[:-len(G_PREFIX)] + L_PREFIX)
         self.l_ksp.setOperators(self.l_mat)
         self.l_ksp.setUp()
-        if self.inner_rtol > 0.0:  # G itself, solved by GMRES preconditioned with G_A
-            super()._build_g(s2, prefix)
+        super()._build_g(s2, prefix)
 
     def _new_g_ksp(self, comm, prefix):
         ksp = PETSc.KSP().create(comm)
         ksp.setOptionsPrefix(prefix)
         ksp.setType("gmres")
         ksp.setPCSide(PETSc.PC.Side.RIGHT)
-        ksp.setTolerances(rtol=self.inner_rtol, max_it=100)
+        ksp.setTolerances(rtol=AMG_INNER_RTOL, max_it=AMG_INNER_MAX_IT)
         ksp.getPC().setType("python")
-        ksp.getPC().setPythonContext(_GAFactor(self))
+        ksp.getPC().setPythonContext(_SplitG(self))
         ksp.setFromOptions()
         return ksp
 
-    def schur_solve(self, rhs):
-        """S_A^-1 rhs = (1/tau) (L + sM)^-1 M (L + sM)^-1 M (K + rM)^-1 rhs."""
-        if self.y0 is None:
-            self.y0, self.v0 = rhs.duplicate(), rhs.duplicate()
-        y, v = self.y0, self.v0
-        if self.inner_rtol > 0.0:
-            return super().schur_solve(rhs)
-        if self.r is None:
-            y.pointwiseDivide(rhs, self.m02)
-        else:
-            self.factors[0][1].solve(rhs, v)
-            v.pointwiseMult(v, self.m02)
-            self.apply_g_model(v, y)
-        y.scale(1.0 / self.scale)
-        return y
-
-    def apply_g_model(self, x, y):
-        """y = G_A^-1 x = (L + X)^-1 M (L + X)^-1 x."""
-        if getattr(self, "g_work", None) is None:
-            self.g_work = x.duplicate()
-        self.l_ksp.solve(x, self.g_work)
-        self.g_work.pointwiseMult(self.g_work, self.m02)
-        self.l_ksp.solve(self.g_work, y)
+    def view(self, pc, viewer):
+        viewer.printfASCII(f"AMG f'-Schur block PC (phi | Phi, mu eliminated), c = {self.c}, "
+                           f"tau = {self.tau}, G by GMRES with (L + sM) M^-1 (L + sM)\n")
 
 
-class _GAFactor:
-    """python PC context: G_A^-1 of an AMGSchurPC (the inner solve's preconditioner)."""
+class _SplitG:
+    """python PC context of the inner solve: y = G_A^-1 x = (L + sM)^-1 M (L + sM)^-1 x."""
 
     def __init__(self, owner):
-        self.owner = owner
+        self.owner, self.work = owner, None
 
     def apply(self, pc, x, y):
-        self.owner.apply_g_model(x, y)
+        o = self.owner
+        if self.work is None:
+            self.work = x.duplicate()
+        o.l_ksp.solve(x, self.work)
+        self.work.pointwiseMult(self.work, o.m02)
+        o.l_ksp.solve(self.work, y)
 
 
 def _amg_ksp(comm, prefix):
+    """One BoomerAMG V-cycle (KSP preonly), options under ``prefix``."""
     ksp = PETSc.KSP().create(comm)
     ksp.setOptionsPrefix(prefix)
     ksp.setType("preonly")
@@ -453,15 +416,21 @@ def _amg_ksp(comm, prefix):
 def phi_rows_at_free_vertices(model):
     """Global index set of the owned Phi dofs at the free vertices, in the order of the phi free
     set of field_index_sets (the collapsed sub-spaces share one vertex layout)."""
-    W = model.W
-    imap, bs = W.dofmap.index_map, W.dofmap.index_map_bs
-    n_own = imap.size_local * bs
-    start = imap.local_range[0] * bs
-    bc = np.zeros(n_own, dtype=bool)
-    for b in model.bcs:
-        dofs, first_ghost = b.dof_indices()
-        bc[np.asarray(dofs)[:first_ghost]] = True
+    n_own, start, bc = _owned_dirichlet(model)
     d0, d1 = (np.asarray(model.sub_maps[i][1]) for i in (0, 1))
     own = d0 < n_own
     rows = d1[own][~bc[d0[own]]]
     return PETSc.IS().createGeneral((start + rows).astype(PETSc.IntType), comm=model.mesh.comm)
+
+
+PRECONDITIONERS = {"gmres-block": BlockSchurPC, "gmres-fprime": FPrimeSchurPC, "gmres-amg": AMGSchurPC}
+PETSC_DEFAULTS = {"gmres-block": DEFAULT_PETSC, "gmres-fprime": FPRIME_PETSC, "gmres-amg": FPRIME_PETSC}
+
+
+def attach(ksp, model, linear="gmres-block"):
+    """Make ``ksp``'s preconditioner the block PC ``linear`` of ``model``; returns the context."""
+    ctx = PRECONDITIONERS[linear](model)
+    pc = ksp.getPC()
+    pc.setType("python")
+    pc.setPythonContext(ctx)
+    return ctx

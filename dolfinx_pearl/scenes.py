@@ -189,12 +189,14 @@ PDE_SCHEMA = {
                                  "rebuild a reused J when ||F|| falls by less than this factor"),
         "reuse_dt_ratio": Key(1.0, float, (lambda v: v >= 1, "must be >= 1"),
                               "jacobian_reuse=dt: a J built at dt_J serves dt in [dt_J/r, r dt_J] (1: equal dt only)"),
-        "linear": Key("lu", str, choices=["lu", "gmres-block", "gmres-fprime"],
+        "linear": Key("lu", str, choices=["lu", "gmres-block", "gmres-fprime", "gmres-amg"],
                       doc="Newton's linear solver: MUMPS LU; GMRES with the block preconditioner "
                           "of block_pc.py whose phi Schur model freezes f' (gmres-block: three AMG "
                           "V-cycles, dt <~ 10-100 only) or keeps f'(phi) (gmres-fprime: one AMG "
                           "V-cycle and one MUMPS LDL^T of the fourth-order phi block, options "
-                          "blockpc_g_; counts grow at dt >= 1e4 on the default scene; fields phi, "
+                          "blockpc_g_; counts grow at dt >= 1e4 on the default scene; gmres-amg: "
+                          "the same with that block solved by inner GMRES over two AMG V-cycles "
+                          "on L + sM, options blockpc_g_ and blockpc_l_, AMG only; fields phi, "
                           "Phi, mu with P1)"),
         "petsc": Key({}, dict, doc="PETSc options without the leading '-' (values: strings, numbers, "
                                    "true/false)"),

@@ -185,12 +185,14 @@ def test_tube_run_writes_tetrahedra_history_and_pearl_columns(tiny_tube_3d):
     assert prof.r[prof.z > 16.0 + spacing].max() == 0.0
 
 
-def test_block_solver_reproduces_lu_in_3d(tiny_tube_3d, tmp_path):
-    """solver.linear = "gmres-fprime" on tetrahedra: the same steps and energies as LU
-    (measured: ~20 GMRES iterations per Newton step, energies equal to round-off)."""
+@pytest.mark.parametrize("linear", ["gmres-fprime", "gmres-amg"])
+def test_block_solver_reproduces_lu_in_3d(tiny_tube_3d, tmp_path, linear):
+    """solver.linear = "gmres-fprime" and its AMG-only variant "gmres-amg" on tetrahedra: the
+    same steps and energies as LU (measured: ~20 GMRES iterations per Newton step, energies
+    equal to round-off)."""
     scene = tmp_path / "tiny-tube-3d.toml"
     scene.write_text(TINY_TUBE_3D)
-    cli("run", scene, "--out", tmp_path / "gmres", "--set", 'solver.linear="gmres-fprime"')
+    cli("run", scene, "--out", tmp_path / "gmres", "--set", f'solver.linear="{linear}"')
     lu, gm = history(tiny_tube_3d), history(tmp_path / "gmres")
     assert len(lu) == len(gm)
     assert max(int(r["linear_its"]) / max(int(r["newton_its"]), 1) for r in gm[1:]) < 40

@@ -162,6 +162,7 @@ CASES = [
     ("spheres-with-reservoir", ["run", "chain-static", "--set", "boundary.base=reservoir"]),
     ("gmres-block-with-local", ["run", S, "--set", "solver.linear=gmres-block",
                                 "--set", "model.area_constraint=local"]),
+    ("gmres-amg-with-degree-2", ["run", S, "--set", "solver.linear=gmres-amg", "--set", "model.degree=2"]),
     # mesh sizes that cannot work
     ("h-negative", ["run", S, "--set", "mesh.h=-1"]),
     ("h-zero", ["run", S, "--set", "mesh.h=0"]),

@@ -1,7 +1,8 @@
-"""solver.linear = "gmres-fprime": GMRES with the block preconditioner whose phi Schur model
-keeps f'(phi) (block_pc.FPrimeSchurPC).  Promises: the LU run's energies at fixed dt (with and
-without the global multiplier), and a bounded number of Krylov iterations per linear solve at
-two mesh sizes and dt from 1 to 1e5, where the frozen-f' model (gmres-block) does not converge."""
+"""solver.linear = "gmres-fprime" and "gmres-amg": GMRES with the block preconditioner whose phi
+Schur model keeps f'(phi) (block_pc.FPrimeSchurPC; AMGSchurPC, its AMG-only variant).
+Promises: the LU run's energies at fixed dt (with and without the global multiplier), and a
+bounded number of Krylov iterations per linear solve at two mesh sizes and dt from 1 to 1e5,
+where the frozen-f' model (gmres-block) does not converge."""
 import dataclasses
 
 import pytest
@@ -20,18 +21,19 @@ adaptive = "fixed"
 MAX_ITS = 30
 
 
+@pytest.mark.parametrize("linear", ["gmres-fprime", "gmres-amg"])
 @pytest.mark.parametrize("constraint", ["none", "global"])
-def test_fprime_run_matches_lu_at_fixed_dt(tmp_path, constraint):
+def test_fprime_run_matches_lu_at_fixed_dt(tmp_path, constraint, linear):
     scene = tmp_path / "tube.toml"
     scene.write_text(TUBE)
     runs = {}
-    for linear in ("lu", "gmres-fprime"):
+    for linear in ("lu", linear):
         out = tmp_path / linear
         cli("run", scene, "--set", f"solver.linear={linear}", "--set",
             f"model.area_constraint={constraint}", "--out", out)
         runs[linear] = history(out)
         assert summary(out)["status"] == "completed"
-    lu, it = runs["lu"], runs["gmres-fprime"]
+    lu, it = runs["lu"], runs[linear]
     assert [r["dt"] for r in it] == [r["dt"] for r in lu]
     assert [r["newton_its"] for r in it] == [r["newton_its"] for r in lu]
     assert float(lu[-1]["energy_helfrich"]) < 0.9 * float(lu[0]["energy_helfrich"])  # it moved
@@ -68,14 +70,20 @@ def krylov_iterations(scene_file, h, linear, dts):
     if linear == "gmres-fprime":
         assert pc.g_ksp.getOptionsPrefix() == prefix + "blockpc_g_"
         assert pc.g_ksp.getPC().getFactorSolverType() == "mumps"
+    if linear == "gmres-amg":  # no factorisation anywhere: inner GMRES over AMG V-cycles
+        assert pc.g_ksp.getOptionsPrefix() == prefix + "blockpc_g_"
+        assert (pc.g_ksp.getType(), pc.g_ksp.getPC().getType()) == ("gmres", "python")
+        assert pc.l_ksp.getOptionsPrefix() == prefix + "blockpc_l_"
+        assert pc.l_ksp.getPC().getType() == "hypre"
     return out
 
 
-@pytest.mark.parametrize("h", [1.0, 0.5])
-def test_fprime_iterations_bounded_in_dt(tmp_path, h):
+@pytest.mark.parametrize("linear,h", [("gmres-fprime", 1.0), ("gmres-fprime", 0.5),
+                                     ("gmres-amg", 1.0), ("gmres-amg", 0.5)])
+def test_fprime_iterations_bounded_in_dt(tmp_path, linear, h):
     scene = tmp_path / "tube.toml"
     scene.write_text(TUBE)
-    for dt, (its, rel) in krylov_iterations(scene, h, "gmres-fprime", [1.0, 1e2, 1e4, 1e5]).items():
+    for dt, (its, rel) in krylov_iterations(scene, h, linear, [1.0, 1e2, 1e4, 1e5]).items():
         assert its <= MAX_ITS and rel <= 1e-8, (h, dt, its, rel)
 
 

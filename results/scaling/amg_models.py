@@ -5,9 +5,12 @@ of M^-1 L (its smallest eigenvalues: the membrane's soft modes) when --eig is gi
 small meshes only).  One line per (h, dt, configuration).
 
 Usage: python amg_models.py SCENE.toml H1,H2 DT1,DT2 NAME=OPT:VAL+OPT:VAL;NAME2=... [--eig]
-  OPT without the leading dash, e.g. "lu=blockpc_l_pc_type:lu+blockpc_pc_type:lu;amg="
-  special keys: c:VALUE (the shift constant of FPrimeSchurPC), floor:VALUE (sigma floor),
-  pc:gmres-fprime (the shipped model instead of AMGSchurPC)
+  OPT without the leading dash, e.g. "amg=;in1=blockpc_g_ksp_rtol:0.1;split=pc:split"
+  special keys: c:VALUE (the shift constant), pc:amg (default, block_pc.AMGSchurPC, the shipped
+  gmres-amg) | fprime (FPrimeSchurPC, MUMPS on G) | nod (fprime with D left out of G) |
+  split (G_A, two V-cycles, in place of G: no inner GMRES; with blockpc_l_pc_type:lu exact)
+  (the runs with the shift X = M sqrt(|Phi f''| + s^2) or max(s, floor) M quoted in the README
+  are of this script at commit e674ef3)
 """
 import sys, time
 import numpy as np
@@ -16,6 +19,20 @@ from petsc4py import PETSc
 from mpi4py import MPI
 from dolfinx_pearl import block_pc, scenes
 from dolfinx_pearl.simulation import Simulation
+
+
+class SplitOnly(block_pc.AMGSchurPC):
+    """G_A = (L + sM) M^-1 (L + sM) (two V-cycles) in place of G, without the inner GMRES"""
+    def schur_solve(self, rhs):
+        if self.r is None:
+            return super().schur_solve(rhs)
+        if self.y0 is None:
+            self.y0, self.v0, self.split = rhs.duplicate(), rhs.duplicate(), block_pc._SplitG(self)
+        self.factors[0][1].solve(rhs, self.v0)
+        self.v0.pointwiseMult(self.v0, self.m02)
+        self.split.apply(None, self.v0, self.y0)
+        self.y0.scale(1.0 / self.scale)
+        return self.y0
 
 
 class FPrimeNoD(block_pc.FPrimeSchurPC):
@@ -39,18 +56,15 @@ def parse(spec):
 def solve(comm, A, b, model, opts):
     opts = dict(opts)
     c = float(opts.pop("c", block_pc.FPRIME_SHIFT))
-    floor = float(opts.pop("floor", 0.0))
     kind = opts.pop("pc", "amg")
-    x_mode = opts.pop("x", "absD")
-    inner = float(opts.pop("inner", 0.0))
     db = PETSc.Options()
     for k, v in opts.items():
         db[k] = v
     ksp = PETSc.KSP().create(comm); ksp.setOperators(A)
     ksp.setType("fgmres"); ksp.setPCSide(PETSc.PC.Side.RIGHT)
     ksp.setTolerances(rtol=1e-8, atol=0.0, max_it=300); ksp.setGMRESRestart(300)
-    ctx = {"amg": block_pc.AMGSchurPC, "fprime": block_pc.FPrimeSchurPC, "nod": FPrimeNoD}[kind](model, c=c)
-    ctx.sigma_floor, ctx.x_mode, ctx.inner_rtol = floor, x_mode, inner
+    ctx = {"amg": block_pc.AMGSchurPC, "fprime": block_pc.FPrimeSchurPC, "nod": FPrimeNoD,
+           "split": SplitOnly}[kind](model, c=c)
     pc = ksp.getPC(); pc.setType("python"); pc.setPythonContext(ctx)
     t0 = time.perf_counter(); ksp.setUp(); t1 = time.perf_counter()
     x = b.duplicate(); ksp.solve(b, x); t2 = time.perf_counter()
@@ -88,6 +102,6 @@ for h in hs:
             asym, w, neg, n = soft_spectrum(model, problem.A)
             print(f"h={h} L asym={asym:.1e} n={n} negative={neg} smallest eig(M^-1 L)={np.array2string(w, precision=4)}", flush=True)
         for name, opts in cfgs:
-            its, reason, rel, tset, tsol, sigma = solve(comm, problem.A, problem.b, model, opts)
+            its, reason, rel, tset, tsol, g_its = solve(comm, problem.A, problem.b, model, opts)
             print(f"h={h} N={problem.A.getSize()[0]} dt={dt:g} {name}: its={its} reason={reason} "
-                  f"relres={rel:.1e} g_its={sigma} setup={tset:.2f} solve={tsol:.2f}", flush=True)
+                  f"relres={rel:.1e} g_its={g_its} setup={tset:.2f} solve={tsol:.2f}", flush=True)

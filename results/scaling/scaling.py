@@ -16,7 +16,8 @@ scene's mesh (issue 15, section 1).
 
 Writes scaling.csv (one row per h and dt decade), default_scene.csv and scaling.png next to
 this file (run folders under runs/, not committed).
-Usage: python scaling.py [--dry-run] [--only grid|default] [--plot]
+Usage: python scaling.py [--dry-run] [--only grid|default] [--plot] [--linear gmres-amg]
+(--linear gmres-amg --only grid: the same grid with the AMG-only solver, into scaling-amg.csv)
 """
 import argparse
 import csv
@@ -31,6 +32,7 @@ HERE = pathlib.Path(__file__).resolve().parent
 RUNS = HERE / "runs"
 SMALL_TUBE = HERE.parent / "iterative" / "small-tube.toml"
 HS = [1.0, 0.5, 0.25]
+GRID_CSV = {"gmres-fprime": "scaling.csv", "gmres-amg": "scaling-amg.csv"}
 T_END = 1e6
 DEFAULT_T = 3e5
 QUIET = {"output.pearls": False, "checkpoint.every": 0}
@@ -58,10 +60,11 @@ def solves_by_dt(stdout):
     return out
 
 
-def grid_runs():
-    return [study.Run(f"h{h:g}", str(SMALL_TUBE),
-                      {"mesh.h": h, "time.t_end": T_END, "solver.linear": "gmres-fprime", **QUIET},
-                      RUNS / f"h{h:g}", options=("-ksp_converged_reason",)) for h in HS]
+def grid_runs(linear="gmres-fprime", hs=HS):
+    tag = "" if linear == "gmres-fprime" else f"{linear}-"  # gmres-fprime's folders as before
+    return [study.Run(f"{tag}h{h:g}", str(SMALL_TUBE),
+                      {"mesh.h": h, "time.t_end": T_END, "solver.linear": linear, **QUIET},
+                      RUNS / f"{tag}h{h:g}", options=("-ksp_converged_reason",)) for h in hs]
 
 
 def default_runs():
@@ -83,9 +86,9 @@ def decade(dt):
     return "relax" if dt is None else f"{10 ** math.floor(math.log10(dt) + 1e-9):g}"
 
 
-def grid():
+def grid(linear="gmres-fprime", hs=HS):
     rows = []
-    for done, h in zip(study.run_all(grid_runs(), ok=None), HS):
+    for done, h in zip(study.run_all(grid_runs(linear, hs), ok=None), hs):
         s, solves = done.summary or {}, solves_by_dt(done.stdout)
         common = dict(h=h, unknowns=s.get("unknowns_total", ""), status=s.get("status", ""),
                       steps=s.get("steps", ""), rejected_steps=s.get("rejected_steps", ""),
@@ -96,7 +99,7 @@ def grid():
             if sel:
                 rows.append(dict(common, dt_decade=b, **its_stats(sel)))
                 print(rows[-1], flush=True)
-    study.write_csv(HERE / "scaling.csv", rows)
+    study.write_csv(HERE / GRID_CSV[linear], rows)
 
 
 def history(run_dir):
@@ -174,13 +177,17 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--only", choices=["grid", "default"])
     ap.add_argument("--plot", action="store_true", help="only redraw scaling.png from scaling.csv")
+    ap.add_argument("--linear", choices=sorted(GRID_CSV), default="gmres-fprime",
+                    help="the solver of the grid (gmres-amg: scaling-amg.csv; no plot)")
+    ap.add_argument("--h", type=float, nargs="+", default=HS, help="the grid's mesh sizes")
     a = study.arguments(ap)
     if not a.plot:
         if a.only in (None, "grid"):
-            grid()
-        if a.only in (None, "default"):
+            grid(a.linear, a.h)
+        if a.only in (None, "default") and a.linear == "gmres-fprime":
             default()
-    plot()
+    if a.linear == "gmres-fprime":
+        plot()
 
 
 if __name__ == "__main__":
