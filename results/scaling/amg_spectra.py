@@ -1,3 +1,10 @@
+"""Dense spectra behind block_pc.AMGSchurPC (results/scaling/README.md): on the small tube's
+relaxed initial state at one h, for each dt: the inertia of B = L M^-1 L + D and of S, and the
+eigenvalues of P^-1 S for three Schur models P = tau (K + rM) M^-1 G_P: G_P = B + s^2 M (exact,
+gmres-fprime), (L + X) M^-1 (L + X) with X = M sqrt(|Phi f''| + s^2) ("absD") and with X = s M.
+Dense (scipy): h = 1 only (886 free vertices).
+Usage: python amg_spectra.py H DT1,DT2,...   e.g. python amg_spectra.py 1 1,1e2,1e4,1e5
+"""
 import sys
 import numpy as np, scipy.linalg as sl
 import petsc4py; petsc4py.init([sys.argv[0]])
