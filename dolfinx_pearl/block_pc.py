@@ -5,6 +5,9 @@ solves are AMG V-cycles on (K + r M)-type operators; converges for dt <~ 10-100 
 AMG V-cycle and one MUMPS solve with the fourth-order phi block per application; over whole
 runs of the small tube a mean of 21-30 GMRES iterations per solve at h = eps ... eps/4 and
 dt = 1 ... 1e5; on the default scene ~150 at dt >= 1e4 (results/scaling/).
+``solver.linear = "gmres-amg"`` (AMGSchurPC, last): the same model with no factorisation: the
+fourth-order block by inner GMRES over two AMG V-cycles on second-order factors; over the whole
+small-tube run at h = eps a mean of 26.5 outer iterations per solve (largest 36).
 
 The Newton matrix (rows = test functions, columns = unknowns, fields phi, Phi, mu; P1,
 mass-lumped, so M is diagonal; K the stiffness; both carry the 2 pi r weight):
