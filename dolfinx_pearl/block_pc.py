@@ -7,7 +7,8 @@ runs of the small tube a mean of 21-30 GMRES iterations per solve at h = eps ...
 dt = 1 ... 1e5; on the default scene ~150 at dt >= 1e4 (results/scaling/).
 ``solver.linear = "gmres-amg"`` (AMGSchurPC, last): the same model with no factorisation: the
 fourth-order block by inner GMRES over two AMG V-cycles on second-order factors; over the whole
-small-tube run at h = eps a mean of 26.5 outer iterations per solve (largest 36).
+small-tube run at h = eps a mean of 26.5 outer iterations per solve (largest 36); at h = eps/2
+~135 at dt >= 1e5 near equilibrium (the inexact inner solve), results/scaling/README.md.
 
 The Newton matrix (rows = test functions, columns = unknowns, fields phi, Phi, mu; P1,
 mass-lumped, so M is diagonal; K the stiffness; both carry the 2 pi r weight):
