@@ -5,6 +5,10 @@ solves are AMG V-cycles on (K + r M)-type operators; converges for dt <~ 10-100 
 AMG V-cycle and one MUMPS solve with the fourth-order phi block per application; over whole
 runs of the small tube a mean of 21-30 GMRES iterations per solve at h = eps ... eps/4 and
 dt = 1 ... 1e5; on the default scene ~150 at dt >= 1e4 (results/scaling/).
+``solver.linear = "gmres-amg"`` (AMGSchurPC, last): the same model with no factorisation: the
+fourth-order block by inner GMRES over two AMG V-cycles on second-order factors; over the whole
+small-tube run at h = eps a mean of 26.5 outer iterations per solve (largest 36); at h = eps/2
+~135 at dt >= 1e5 near equilibrium (the inexact inner solve), results/scaling/README.md.
 
 The Newton matrix (rows = test functions, columns = unknowns, fields phi, Phi, mu; P1,
 mass-lumped, so M is diagonal; K the stiffness; both carry the 2 pi r weight):
@@ -66,6 +70,12 @@ FPRIME_PETSC = {**DEFAULT_PETSC, "ksp_type": "fgmres"}
 # iterations at dt = 1e5 and 25, 20, 17, 17, 21 at dt = 1 (results/scaling/README.md).
 FPRIME_SHIFT = 8.0
 G_PREFIX = "blockpc_g_"   # the fourth-order factor's solver (MUMPS LDL^T unless the options say)
+# solver.linear = "gmres-amg" (AMGSchurPC): the G-solve is GMRES to this tolerance, preconditioned by
+# two AMG V-cycles on L + sM (options blockpc_l_).  Measured on the small tube's initial state,
+# h = 1: 1e-1 / 1e-2 took 34 / 25 outer iterations at dt = 1e5 (results/scaling/README.md)
+AMG_INNER_RTOL = 1e-2
+AMG_INNER_MAX_IT = 100
+L_PREFIX = "blockpc_l_"
 
 
 class UnsupportedSystem(ValueError):
@@ -90,14 +100,7 @@ def field_index_sets(model):
     if model.field_names != ["phi", "Phi", "mu"]:
         raise UnsupportedSystem("the block preconditioners (solver.linear = gmres-*) support the "
                                 "fields (phi, Phi, mu) only (area_constraint none or global, not local)")
-    W = model.W
-    imap, bs = W.dofmap.index_map, W.dofmap.index_map_bs
-    n_own = imap.size_local * bs
-    start = imap.local_range[0] * bs
-    bc = np.zeros(n_own, dtype=bool)
-    for b in model.bcs:
-        dofs, first_ghost = b.dof_indices()
-        bc[np.asarray(dofs)[:first_ghost]] = True
+    n_own, start, bc = _owned_dirichlet(model)
     (V0, d0), (_, d1), (V2, d2) = model.sub_maps[:3]
     d0, d1, d2 = (np.asarray(d) for d in (d0, d1, d2))
     # the collapsed phi and mu spaces come from identical sub-elements: dof k is one vertex
@@ -114,6 +117,17 @@ def field_index_sets(model):
     def gis(local):
         return PETSc.IS().createGeneral((start + local).astype(PETSc.IntType), comm=comm)
     return gis(p0[free]), gis(d1[d1 < n_own]), gis(p2[free]), gis(np.flatnonzero(bc))
+
+
+def _owned_dirichlet(model):
+    """(owned dofs of W on this rank, the first one's global index, mask of the Dirichlet ones)."""
+    imap, bs = model.W.dofmap.index_map, model.W.dofmap.index_map_bs
+    n_own = imap.size_local * bs
+    bc = np.zeros(n_own, dtype=bool)
+    for b in model.bcs:
+        dofs, first_ghost = b.dof_indices()
+        bc[np.asarray(dofs)[:first_ghost]] = True
+    return n_own, imap.local_range[0] * bs, bc
 
 
 class BlockSchurPC:
@@ -173,13 +187,7 @@ class BlockSchurPC:
         """F_i = K + r_i M with K = A22 / (dt Mob), each with an AMG preconditioner whose options
         are under ``prefix`` (the owning solver's + blockpc_)."""
         while len(self.factors) < len(self.r):
-            ksp = PETSc.KSP().create(A22.getComm())
-            ksp.setOptionsPrefix(prefix)
-            ksp.setType("preonly")
-            ksp.getPC().setType("hypre")
-            ksp.getPC().setHYPREType("boomeramg")
-            ksp.setFromOptions()
-            self.factors.append([None, ksp])
+            self.factors.append([None, _amg_ksp(A22.getComm(), prefix)])
         for f, r in zip(self.factors, self.r):
             if f[0] is None:
                 f[0] = A22.copy()
@@ -295,19 +303,22 @@ class FPrimeSchurPC(BlockSchurPC):
         T.destroy()
         G.setOption(PETSc.Mat.Option.SYMMETRIC, True)  # L M^-1 L, D and sigma a'' all are
         if self.G is None:
-            ksp = PETSc.KSP().create(G.getComm())
-            ksp.setOptionsPrefix(prefix)
-            ksp.setType("preonly")
-            ksp.getPC().setType("cholesky")  # MUMPS LDL^T: G may be indefinite (D)
-            ksp.getPC().setFactorSolverType("mumps")
-            ksp.setFromOptions()
-            self.G, self.g_ksp, self.g_its = G, ksp, 0
+            self.G, self.g_ksp, self.g_its = G, self._new_g_ksp(G.getComm(), prefix), 0
         else:  # into the same matrix: MUMPS keeps its symbolic factorisation
             self.G.zeroEntries()
             self.G.axpy(1.0, G, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
             G.destroy()
         self.g_ksp.setOperators(self.G)
         self.g_ksp.setUp()
+
+    def _new_g_ksp(self, comm, prefix):
+        ksp = PETSc.KSP().create(comm)
+        ksp.setOptionsPrefix(prefix)
+        ksp.setType("preonly")
+        ksp.getPC().setType("cholesky")  # MUMPS LDL^T: G may be indefinite (D)
+        ksp.getPC().setFactorSolverType("mumps")
+        ksp.setFromOptions()
+        return ksp
 
     def schur_solve(self, rhs):
         """S_F^-1 rhs = (1/tau) G^-1 M (K + r M)^-1 rhs."""
@@ -329,8 +340,95 @@ class FPrimeSchurPC(BlockSchurPC):
                            f"tau = {self.tau}\n")
 
 
-PRECONDITIONERS = {"gmres-block": BlockSchurPC, "gmres-fprime": FPrimeSchurPC}
-PETSC_DEFAULTS = {"gmres-block": DEFAULT_PETSC, "gmres-fprime": FPRIME_PETSC}
+class AMGSchurPC(FPrimeSchurPC):
+    r"""FPrimeSchurPC with AMG only: the solve with the fourth-order G = L M^-1 L + D + s^2 M is
+    GMRES to AMG_INNER_RTOL (options ``blockpc_g_``) on G itself (a sparse product of J's
+    blocks), right-preconditioned by its split into two second-order factors
+
+        G_A = (L + s M) M^-1 (L + s M),   L = A10 / 2 on the free vertices (from J),
+
+    each applied by one BoomerAMG V-cycle (options ``blockpc_l_``).  G_A - G = 2 s L - D: on an
+    eigenmode of M^-1 L with eigenvalue l >= 0, (l + s)^2 / (l^2 + s^2) is in [1, 2] for every s,
+    so the membrane's soft modes (l ~ 0) keep their small eigenvalue s^2.  G_A misses D = M Phi
+    f''(phi) and L's few negative modes (l ~ -0.04 on the small tube); G_A alone in place of G
+    fails at dt >= 1e4 (also with exact factor solves), because S's small eigenvalues at large
+    dt are those of B = L M^-1 L + D, so the inner GMRES puts G back (results/scaling/README.md).
+    The outer solve is FGMRES (FPRIME_PETSC): the inner GMRES is not a fixed linear map."""
+
+    def __init__(self, model, c=FPRIME_SHIFT):
+        super().__init__(model, c=c)
+        self.l_mat, self.l_ksp = None, None
+        self.i_phi_rows = phi_rows_at_free_vertices(model)
+
+    def _extract_blocks(self, pc):
+        _, P = pc.getOperators()
+        self.l_mat = P.createSubMatrix(self.i_phi_rows, self.sets[0], submat=self.l_mat)
+        return super()._extract_blocks(pc)
+
+    def _build_g(self, s2, prefix):
+        """L + s M on the free vertices with its AMG, then G and its inner GMRES."""
+        self.l_mat.scale(0.5)
+        self.l_mat.setDiagonal(self.m02 * np.sqrt(s2), addv=PETSc.InsertMode.ADD_VALUES)
+        if self.l_ksp is None:
+            self.l_ksp = _amg_ksp(self.l_mat.getComm(), prefix[:-len(G_PREFIX)] + L_PREFIX)
+        self.l_ksp.setOperators(self.l_mat)
+        self.l_ksp.setUp()
+        super()._build_g(s2, prefix)
+
+    def _new_g_ksp(self, comm, prefix):
+        ksp = PETSc.KSP().create(comm)
+        ksp.setOptionsPrefix(prefix)
+        ksp.setType("gmres")
+        ksp.setPCSide(PETSc.PC.Side.RIGHT)
+        ksp.setTolerances(rtol=AMG_INNER_RTOL, max_it=AMG_INNER_MAX_IT)
+        ksp.getPC().setType("python")
+        ksp.getPC().setPythonContext(_SplitG(self))
+        ksp.setFromOptions()
+        return ksp
+
+    def view(self, pc, viewer):
+        viewer.printfASCII(f"AMG f'-Schur block PC (phi | Phi, mu eliminated), c = {self.c}, "
+                           f"tau = {self.tau}, G by GMRES with (L + sM) M^-1 (L + sM)\n")
+
+
+class _SplitG:
+    """python PC context of the inner solve: y = G_A^-1 x = (L + sM)^-1 M (L + sM)^-1 x."""
+
+    def __init__(self, owner):
+        self.owner, self.work = owner, None
+
+    def apply(self, pc, x, y):
+        o = self.owner
+        if self.work is None:
+            self.work = x.duplicate()
+        o.l_ksp.solve(x, self.work)
+        self.work.pointwiseMult(self.work, o.m02)
+        o.l_ksp.solve(self.work, y)
+
+
+def _amg_ksp(comm, prefix):
+    """One BoomerAMG V-cycle (KSP preonly), options under ``prefix``."""
+    ksp = PETSc.KSP().create(comm)
+    ksp.setOptionsPrefix(prefix)
+    ksp.setType("preonly")
+    ksp.getPC().setType("hypre")
+    ksp.getPC().setHYPREType("boomeramg")
+    ksp.setFromOptions()
+    return ksp
+
+
+def phi_rows_at_free_vertices(model):
+    """Global index set of the owned Phi dofs at the free vertices, in the order of the phi free
+    set of field_index_sets (the collapsed sub-spaces share one vertex layout)."""
+    n_own, start, bc = _owned_dirichlet(model)
+    d0, d1 = (np.asarray(model.sub_maps[i][1]) for i in (0, 1))
+    own = d0 < n_own
+    rows = d1[own][~bc[d0[own]]]
+    return PETSc.IS().createGeneral((start + rows).astype(PETSc.IntType), comm=model.mesh.comm)
+
+
+PRECONDITIONERS = {"gmres-block": BlockSchurPC, "gmres-fprime": FPrimeSchurPC, "gmres-amg": AMGSchurPC}
+PETSC_DEFAULTS = {"gmres-block": DEFAULT_PETSC, "gmres-fprime": FPRIME_PETSC, "gmres-amg": FPRIME_PETSC}
 
 
 def attach(ksp, model, linear="gmres-block"):
