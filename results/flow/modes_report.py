@@ -10,6 +10,10 @@ the same window (modes_sphere_history.csv, same R, h, box; interpolated in t), s
 ``_less_drift`` columns.  stiffness: the slope of E against a^2 over the bending energy of the
 sharp mode, (kappa/2)(l-1)l(l+1)(l+2) 4 pi/(2l+1); ``stiffness_quadratic``: the same from a
 quadratic fit E = E* + K (a - a*)^2, as the sphere itself relaxes towards a* != 0 (drift).
+Runs with the dissipation budget (modes.py's viscous, regularisation, diffusive columns):
+``friction``, the viscous dissipation over (da_l/dt)^2 against the sharp mode's 2 K_eff/Gamma_l
+= 4 pi R^3 (2l^2+2l-1)/(l(l+1)) eta (independent of the tension: 1 = the sharp mobility), and the
+regularisation's and the diffusion's shares of the whole dissipation, averaged over the window.
 """
 import csv
 import math
@@ -37,12 +41,35 @@ def read(path):
         return list(csv.DictReader(f))
 
 
+OPTIONS = (("eta_d", 1e6), ("zeta", 1e-2), ("mobility", 1e-2))  # the model's, where a file has no column
+
+
 def runs(rows):
     out = {}
     for r in rows:
-        key = (int(r["ell"]), float(r["R"]), float(r["h"]), float(r["dt"]), float(r["box"]))
+        key = (int(r["ell"]), float(r["R"]), float(r["h"]), float(r["dt"]), float(r["box"]),
+               *(float(r.get(k) or v) for k, v in OPTIONS))
         out.setdefault(key, []).append(r)
     return out
+
+
+def sharp_friction(ell, R):
+    """The sharp mode's viscous dissipation per (da/dt)^2 (eta = kappa = 1): 2 K_eff / Gamma_l,
+    independent of the tension, = (4 pi / (2l+1)) R^3 (2l+1)(2l^2+2l-1) / (l(l+1))."""
+    return 4 * math.pi * R ** 3 * (2 * ell * ell + 2 * ell - 1) / (ell * (ell + 1))
+
+
+def friction(t, a, rows, ell, R):
+    """The model's viscous dissipation over (da/dt)^2, step by step (backward Euler: the step's
+    velocity, at its end, moves a by a_{n+1} - a_n), over the sharp friction; and the shares of
+    the regularisation and the diffusion in the whole dissipation.  None: no budget columns."""
+    if not rows[0].get("viscous"):
+        return None
+    budget = {k: np.array([float(r[k]) for r in rows[1:]]) for k in ("viscous", "regularisation", "diffusive")}
+    rate = np.diff(a) / np.diff(t)
+    total = sum(budget.values())
+    return (budget["viscous"] / rate ** 2 / sharp_friction(ell, R), budget["regularisation"] / total,
+            budget["diffusive"] / total)
 
 
 def fit(t, a, dt):
@@ -56,11 +83,12 @@ def main():
     for r in read(HERE / "modes_sphere_history.csv"):
         spheres.setdefault((float(r["R"]), float(r["h"]), float(r["box"])), []).append(r)
     table = []
-    for (ell, R, h, dt, box), rows in sorted(histories.items()):
+    for (ell, R, h, dt, box, eta_d, zeta, mobility), rows in sorted(histories.items()):
         t = np.array([float(r["t"]) for r in rows])
         a = np.array([float(r[f"a{ell}"]) for r in rows])
         sig = np.array([float(r["sigma_bar"]) for r in rows])
         energy = np.array([float(r["energy"]) for r in rows])
+        budget = friction(t, a, rows, ell, R)
         T = WINDOW / sharp_rate(ell, 0.0, R)
         sphere = spheres.get((R, h, box))
         drift = e_drift = None
@@ -74,12 +102,18 @@ def main():
                 continue
             sharp = sharp_rate(ell, sig[window].mean(), R)
             rate = fit(t[window], a[window], dt)
-            row = dict(ell=ell, R=R, eps_over_R=round(1 / R, 4), h=h, dt=dt, box=box, fit=name,
+            row = dict(ell=ell, R=R, eps_over_R=round(1 / R, 4), h=h, dt=dt, box=box, eta_d=f"{eta_d:g}",
+                       zeta=f"{zeta:g}", mobility=f"{mobility:g}", fit=name,
                        t_end=round(float(t[window][-1]), 4), steps=int(window.sum()) - 1,
                        a0=round(float(a[0]), 6), sigma_bar=round(float(sig[window].mean()), 3),
                        rate=f"{rate:.5g}", sharp=f"{sharp:.5g}", ratio=round(rate / sharp, 4),
                        stiffness=round(float(np.polyfit(a[window] ** 2, energy[window], 1)[0])
                                        / sharp_stiffness(ell), 3))
+            if budget is not None:  # the steps ending in the window
+                steps = window[1:]
+                row.update(friction=round(float(budget[0][steps].mean()), 3),
+                           regularisation_share=round(float(budget[1][steps].mean()), 4),
+                           diffusive_share=round(float(budget[2][steps].mean()), 4))
             if drift is not None:
                 less = fit(t[window], (a - drift)[window], dt)
                 # the discrete sphere relaxes towards a shape a* != 0: E = E* + K (a - a*)^2
@@ -87,8 +121,9 @@ def main():
                 row.update(drift=f"{drift[window][-1] - drift[0]:.3g}", ratio_less_drift=round(less / sharp, 4),
                            stiffness_quadratic=round(float(k) / sharp_stiffness(ell), 3))
             table.append(row)
-    fields = ["ell", "R", "eps_over_R", "h", "dt", "box", "fit", "t_end", "steps", "a0", "sigma_bar", "rate",
-              "sharp", "ratio", "stiffness", "drift", "ratio_less_drift", "stiffness_quadratic"]
+    fields = ["ell", "R", "eps_over_R", "h", "dt", "box", "eta_d", "zeta", "mobility", "fit", "t_end", "steps",
+              "a0", "sigma_bar", "rate", "sharp", "ratio", "stiffness", "friction", "regularisation_share",
+              "diffusive_share", "drift", "ratio_less_drift", "stiffness_quadratic"]
     with open(HERE / "modes_table.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields)
         w.writeheader()
@@ -105,12 +140,15 @@ def plot(histories):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    for (ell, R, h, dt, box), rows in sorted(histories.items()):
+    defaults = tuple(v for _, v in OPTIONS)
+    for (ell, R, h, dt, box, *options), rows in sorted(histories.items()):
+        if tuple(options) != defaults or box != 3:
+            continue  # the checks of one option at a time: in the table only
         t = np.array([float(r["t"]) for r in rows])
         a = np.array([float(r[f"a{ell}"]) for r in rows])
         sig = np.array([float(r["sigma_bar"]) for r in rows])
         scale = sharp_rate(ell, 0.0, R)
-        label = f"l={ell} eps/R={1 / R:g} h={h:g}" + (f" dt={dt:g}" if dt else "") + (f" box={box:g}" if box != 3 else "")
+        label = f"l={ell} eps/R={1 / R:g} h={h:g} dt={dt:g}"
         ax[0].plot(t * scale, np.log(a / a[0]), label=label)
         rates = (a[:-1] / a[1:] - 1) / np.diff(t)
         sharp = sharp_rate(ell, 0.5 * (sig[1:] + sig[:-1]), R)
