@@ -139,6 +139,21 @@ def diagnostics(model):
     return tension, {k: fem.form(f) for k, f in budget.items()}
 
 
+def use_radial_normal():
+    """Diagnostic: the tension rows with the unperturbed sphere's normal x/|x| in place of the
+    P1 field's grad phi/|grad phi| (whose direction errs by O(h/eps) off the profile's
+    inflection).  To linear order in the amplitude the constraint is the same (u is O(a)); the
+    mean tension's normal force on the mode (O(sigma_bar a)) is not."""
+    import ufl
+
+    from dolfinx_pearl import flow
+    exact = flow.surface_divergence
+
+    def radial(coords, x, u, n):
+        return exact(coords, x, u, x / ufl.sqrt(ufl.inner(x, x)))
+    flow.surface_divergence = radial
+
+
 def be_rates(t, a):
     """Step-by-step backward-Euler rates (a_n / a_{n+1} - 1) / dt."""
     return (a[:-1] / a[1:] - 1.0) / np.diff(t)
@@ -185,10 +200,14 @@ def main():
     ap.add_argument("--eta-d", type=float, default=1e6, help="model.dilational_viscosity")
     ap.add_argument("--zeta", type=float, default=None, help="the tension's extension weight (model: 1e-2)")
     ap.add_argument("--mobility", type=float, default=1e-2, help="M once the clock starts")
+    ap.add_argument("--radial-normal", action="store_true",
+                    help="diagnostic: the tension rows' n = x/|x| (the sphere's) instead of grad phi/|grad phi|")
     ap.add_argument("--out", default=str(HERE / "modes.csv"))
     ap.add_argument("--history", default=str(HERE / "modes_history.csv"))
     args = ap.parse_args()
     out, hist = pathlib.Path(args.out), pathlib.Path(args.history)
+    if args.radial_normal:
+        use_radial_normal()
     for ell in args.ell:
         start = time.time()
         rate0 = sharp_rate(ell, 0.0, args.R)

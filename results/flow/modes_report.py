@@ -2,8 +2,9 @@
 
     .venv/bin/python results/flow/modes_report.py     # -> modes_table.csv, modes.png, a Markdown table
 
-Each run (l, R, h, dt, box) is fitted over the window t <= 0.3 / Gamma_l(sigma_bar = 0) (what
-every run covers: the shorter checks run that long) and, where longer, over the whole run.  The
+Each run (l, R, h, dt, box, eta_d, zeta, M, file) is fitted over t <= 0.15 / Gamma_l(sigma_bar = 0)
+("half": what every run covers, the h = 0.35 check runs that long), over the window
+t <= 0.3 / Gamma_l(0) and, where longer, over the whole run.  The
 fit: the least-squares slope k of ln a_l(t), as the backward-Euler rate (exp(k dt) - 1) / dt,
 against Milner-Safran at the window's mean tension; ``drift``: the unperturbed sphere's a_l over
 the same window (modes_sphere_history.csv, same R, h, box; interpolated in t), subtracted in the
@@ -44,12 +45,15 @@ def read(path):
 OPTIONS = (("eta_d", 1e6), ("zeta", 1e-2), ("mobility", 1e-2))  # the model's, where a file has no column
 
 
-def runs(rows):
+def runs(files):
+    """{(l, R, h, dt, box, eta_d, zeta, M, file): rows}: a file's run per key (the checks repeat
+    some of the study's, on another window)."""
     out = {}
-    for r in rows:
-        key = (int(r["ell"]), float(r["R"]), float(r["h"]), float(r["dt"]), float(r["box"]),
-               *(float(r.get(k) or v) for k, v in OPTIONS))
-        out.setdefault(key, []).append(r)
+    for name in files:
+        for r in read(HERE / name):
+            key = (int(r["ell"]), float(r["R"]), float(r["h"]), float(r["dt"]), float(r["box"]),
+                   *(float(r.get(k) or v) for k, v in OPTIONS), name)
+            out.setdefault(key, []).append(r)
     return out
 
 
@@ -78,12 +82,12 @@ def fit(t, a, dt):
 
 
 def main():
-    histories = runs(read(HERE / "modes_history.csv") + read(HERE / "modes_checks_history.csv"))
+    histories = runs(["modes_history.csv", "modes_checks_history.csv"])
     spheres = {}
     for r in read(HERE / "modes_sphere_history.csv"):
         spheres.setdefault((float(r["R"]), float(r["h"]), float(r["box"])), []).append(r)
     table = []
-    for (ell, R, h, dt, box, eta_d, zeta, mobility), rows in sorted(histories.items()):
+    for (ell, R, h, dt, box, eta_d, zeta, mobility, name), rows in sorted(histories.items()):
         t = np.array([float(r["t"]) for r in rows])
         a = np.array([float(r[f"a{ell}"]) for r in rows])
         sig = np.array([float(r["sigma_bar"]) for r in rows])
@@ -97,13 +101,15 @@ def main():
             if ts[-1] >= min(t[-1], T) - 1e-9:
                 drift = np.interp(t, ts, [float(r[f"a{ell}"]) for r in sphere])
                 e_drift = np.interp(t, ts, [float(r["energy"]) for r in sphere])
-        for name, window in (("window", t <= T * (1 + 1e-6)), ("run", t <= t[-1])):
-            if name == "run" and t[-1] <= T * (1 + 1e-6):
-                continue
+        spans = (("half", T / 2), ("window", T), ("run", t[-1]))
+        for k, (span, end) in enumerate(spans):
+            if k and t[-1] <= spans[k - 1][1] * (1 + 1e-6):
+                continue  # the run is no longer than the previous span
+            window = t <= end * (1 + 1e-6)
             sharp = sharp_rate(ell, sig[window].mean(), R)
             rate = fit(t[window], a[window], dt)
             row = dict(ell=ell, R=R, eps_over_R=round(1 / R, 4), h=h, dt=dt, box=box, eta_d=f"{eta_d:g}",
-                       zeta=f"{zeta:g}", mobility=f"{mobility:g}", fit=name,
+                       zeta=f"{zeta:g}", mobility=f"{mobility:g}", file="checks" if "checks" in name else "study", fit=span,
                        t_end=round(float(t[window][-1]), 4), steps=int(window.sum()) - 1,
                        a0=round(float(a[0]), 6), sigma_bar=round(float(sig[window].mean()), 3),
                        rate=f"{rate:.5g}", sharp=f"{sharp:.5g}", ratio=round(rate / sharp, 4),
@@ -121,7 +127,7 @@ def main():
                 row.update(drift=f"{drift[window][-1] - drift[0]:.3g}", ratio_less_drift=round(less / sharp, 4),
                            stiffness_quadratic=round(float(k) / sharp_stiffness(ell), 3))
             table.append(row)
-    fields = ["ell", "R", "eps_over_R", "h", "dt", "box", "eta_d", "zeta", "mobility", "fit", "t_end", "steps",
+    fields = ["ell", "R", "eps_over_R", "h", "dt", "box", "eta_d", "zeta", "mobility", "file", "fit", "t_end", "steps",
               "a0", "sigma_bar", "rate", "sharp", "ratio", "stiffness", "friction", "regularisation_share",
               "diffusive_share", "drift", "ratio_less_drift", "stiffness_quadratic"]
     with open(HERE / "modes_table.csv", "w", newline="") as f:
@@ -142,7 +148,7 @@ def plot(histories):
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     defaults = tuple(v for _, v in OPTIONS)
     for (ell, R, h, dt, box, *options), rows in sorted(histories.items()):
-        if tuple(options) != defaults or box != 3:
+        if tuple(options[:-1]) != defaults or box != 3 or options[-1] != "modes_history.csv":
             continue  # the checks of one option at a time: in the table only
         t = np.array([float(r["t"]) for r in rows])
         a = np.array([float(r[f"a{ell}"]) for r in rows])
