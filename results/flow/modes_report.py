@@ -42,6 +42,8 @@ def read(path):
         return list(csv.DictReader(f))
 
 
+# the study (l = 2, 3, 4 at h = 0.5), the checks of one option at a time, the radial-normal check
+FILES = {"modes_history.csv": "study", "modes_checks_history.csv": "checks", "modes_radial_history.csv": "radial"}
 OPTIONS = (("eta_d", 1e6), ("zeta", 1e-2), ("mobility", 1e-2))  # the model's, where a file has no column
 
 
@@ -82,7 +84,7 @@ def fit(t, a, dt):
 
 
 def main():
-    histories = runs(["modes_history.csv", "modes_checks_history.csv"])
+    histories = runs(FILES)
     spheres = {}
     for r in read(HERE / "modes_sphere_history.csv"):
         spheres.setdefault((float(r["R"]), float(r["h"]), float(r["box"])), []).append(r)
@@ -95,12 +97,13 @@ def main():
         budget = friction(t, a, rows, ell, R)
         T = WINDOW / sharp_rate(ell, 0.0, R)
         sphere = spheres.get((R, h, box))
-        drift = e_drift = None
+        drift = None
         if sphere is not None:
             ts = np.array([float(r["t"]) for r in sphere])
             if ts[-1] >= min(t[-1], T) - 1e-9:
                 drift = np.interp(t, ts, [float(r[f"a{ell}"]) for r in sphere])
-                e_drift = np.interp(t, ts, [float(r["energy"]) for r in sphere])
+        if rows[0].get("a_ell_sphere"):  # the run's own control (modes.py --sphere)
+            drift = np.array([float(r["a_ell_sphere"]) for r in rows])
         spans = (("half", T / 2), ("window", T), ("run", t[-1]))
         for k, (span, end) in enumerate(spans):
             if k and t[-1] <= spans[k - 1][1] * (1 + 1e-6):
@@ -109,7 +112,7 @@ def main():
             sharp = sharp_rate(ell, sig[window].mean(), R)
             rate = fit(t[window], a[window], dt)
             row = dict(ell=ell, R=R, eps_over_R=round(1 / R, 4), h=h, dt=dt, box=box, eta_d=f"{eta_d:g}",
-                       zeta=f"{zeta:g}", mobility=f"{mobility:g}", file="checks" if "checks" in name else "study", fit=span,
+                       zeta=f"{zeta:g}", mobility=f"{mobility:g}", file=FILES[name], fit=span,
                        t_end=round(float(t[window][-1]), 4), steps=int(window.sum()) - 1,
                        a0=round(float(a[0]), 6), sigma_bar=round(float(sig[window].mean()), 3),
                        rate=f"{rate:.5g}", sharp=f"{sharp:.5g}", ratio=round(rate / sharp, 4),
