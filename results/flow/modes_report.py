@@ -151,17 +151,20 @@ def plot(histories):
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     defaults = tuple(v for _, v in OPTIONS)
     for (ell, R, h, dt, box, *options), rows in sorted(histories.items()):
-        if tuple(options[:-1]) != defaults or box != 3 or options[-1] != "modes_history.csv":
-            continue  # the checks of one option at a time: in the table only
+        study = options[-1] == "modes_history.csv"
+        h_series = options[-1] == "modes_checks_history.csv" and ell == 4 and h in (1.0, 0.35)
+        if tuple(options[:-1]) != defaults or box != 3 or not (study or h_series):
+            continue  # the other checks (one option at a time): in the table only
         t = np.array([float(r["t"]) for r in rows])
         a = np.array([float(r[f"a{ell}"]) for r in rows])
         sig = np.array([float(r["sigma_bar"]) for r in rows])
         scale = sharp_rate(ell, 0.0, R)
         label = f"l={ell} eps/R={1 / R:g} h={h:g} dt={dt:g}"
-        ax[0].plot(t * scale, np.log(a / a[0]), label=label)
+        style = "-" if study else "--"
+        ax[0].plot(t * scale, np.log(a / a[0]), style, label=label)
         rates = (a[:-1] / a[1:] - 1) / np.diff(t)
         sharp = sharp_rate(ell, 0.5 * (sig[1:] + sig[:-1]), R)
-        ax[1].plot(t[1:] * scale, rates / sharp, label=label)
+        ax[1].plot(t[1:] * scale, rates / sharp, style, label=label)
     ax[0].set_xlabel("t Gamma_l(0)")
     ax[0].set_ylabel("ln a_l / a_l(0)")
     ax[1].set_xlabel("t Gamma_l(0)")
