@@ -1,18 +1,18 @@
 """Noise with the dynamic polymer density on a real scene (issue 14 section 2 with section 1):
 tip-application as shipped but at h = eps, under mpirun -n 2, at kT = 1e-3 and 1e-2
 (time.adaptive = newton, the scene's default), against the deterministic run of
-results/density/gradflow.py (the same scene at h = eps, serial, to t = 4e4).
+results/density/gradflow.py (the same scene at h = eps, serial, kT = 0; its committed
+gradflow_history.csv).
 
     ./run.sh exec python results/noise/density_tip.py [--dry-run]
 
-The runs go into results/runs/noise-density/ and results/runs/density-gradflow/ (not
-committed); a folder whose summary says completed, interrupted (stopped by hand at a time stated
-in the README) or failed is kept, so a second call only redoes the tables.  Writes
+The runs go into results/runs/noise-density/ (not committed); a folder whose summary says
+completed, interrupted (stopped by hand at a time stated in the README) or failed is kept, so a second call only redoes the tables.  Writes
   density_tip_runs.csv    one row per run: status, reason, t, steps, rejected, Newton, dt, the
                           share of N and of the membrane under rho's noise, the polymer drift,
                           the pearls at the end and when each was first seen
-  density_tip_common.csv  each run's pearls (z, r) and energy at the stored times up to the
-                          shortest run's end (the runs compared at equal t)
+  density_tip_steps.csv   every step of each noisy run: t, dt, Newton, energy beside the
+                          deterministic run's at the same t, pearls, the noise shares
 """
 import csv
 import pathlib
@@ -24,7 +24,7 @@ HERE = pathlib.Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
 sys.path.insert(0, str(ROOT / "results" / "density"))
 import full_scenes  # noqa: E402  (its analyze call)
-import gradflow  # noqa: E402  (its deterministic run)
+import gradflow  # noqa: E402  (its history reader)
 
 from dolfinx_pearl import study  # noqa: E402
 
@@ -32,12 +32,19 @@ RUNS = ROOT / "results" / "runs" / "noise-density"
 KT = (1e-3, 1e-2)
 T_END = 1.0e5   # the runs are stopped by hand before (README); the deterministic one ends at 4e4
 KEPT = ("completed", "interrupted", "failed")
+DETERMINISTIC = "gradient flow (this code)"   # gradflow_history.csv's fixed run (4e4, continued to 3e6)
 
 
 def runs():
-    noisy = [study.Run(f"kT={kT:g}", "tip-application", {"mesh.h": 1.0, "model.kT": kT, "time.t_end": T_END},
-                       RUNS / f"tip-application-h1-kT{kT:g}", ranks=2) for kT in KT]
-    return [study.Run("kT=0", "tip-application", dict(gradflow.SETS), gradflow.RUNS / "tip-application-h1")] + noisy
+    return [study.Run(f"kT={kT:g}", "tip-application", {"mesh.h": 1.0, "model.kT": kT, "time.t_end": T_END},
+                      RUNS / ("tip-application-h1-kT" + f"{kT:.0e}".replace("e-0", "e-")), ranks=2) for kT in KT]
+
+
+def deterministic():
+    """gradflow.py's run of the same scene at h = eps (serial, kT = 0, to 3e6), as committed."""
+    with open(ROOT / "results" / "density" / "gradflow_history.csv") as f:
+        rows = [r for r in csv.DictReader(f) if r["run"] == DETERMINISTIC]
+    return {c: np.array([float(r[c]) for r in rows]) for c in ("t", "energy_helfrich")}
 
 
 def outcome(run):
@@ -66,15 +73,19 @@ def run_row(run, summary, report, h):
                 tip_first=report["tip_first"], z_tip=report["z_tip"])
 
 
-def common_rows(results, t_common):
+def common_rows(results, det):
+    """Every step of each noisy run beside the deterministic energy at the same t (interpolated
+    between its steps) and the pearl count and noise shares of the step."""
     rows = []
     for run, (summary, report, h) in results:
-        for st in report["steps"]:
-            if st["t"] <= t_common + 1e-9:
-                e = h["energy_helfrich"][int(np.argmin(np.abs(h["t"] - st["t"])))]
-                rows.append(dict(run=run.name, t=st["t"], energy=e, n_pearls=st.get("n_pearls"),
-                                 pearls=" ".join(f"{p[0]:.1f}/{p[1]:.1f}" for p in st.get("pearls") or []),
-                                 min_neck=st.get("min_neck_radius")))
+        with open(run.out / "history.csv") as f:
+            for r in csv.DictReader(f):
+                t = float(r["t"])
+                rows.append(dict(run=run.name, step=int(r["step"]), t=t, dt=float(r["dt"]),
+                                 newton_its=int(r["newton_its"]), energy=float(r["energy_helfrich"]),
+                                 energy_deterministic=float(np.interp(t, det["t"], det["energy_helfrich"])),
+                                 n_pearls=r["n_pearls"], min_neck=r["min_neck"],
+                                 noise_share_N=r["density_noise_share"], noise_share_area=r["density_noise_area"]))
     return rows
 
 
@@ -84,9 +95,7 @@ def main():
     if study.DRY_RUN:
         return
     study.write_csv(HERE / "density_tip_runs.csv", [run_row(run, *res) for run, res in results])
-    t_common = min(res[0]["t"] for _, res in results)
-    study.write_csv(HERE / "density_tip_common.csv", common_rows(results, t_common))
-    print(f"compared up to t = {t_common:g}")
+    study.write_csv(HERE / "density_tip_steps.csv", common_rows(results, deterministic()))
 
 
 if __name__ == "__main__":
