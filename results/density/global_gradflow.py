@@ -1,5 +1,6 @@
 """global-application with the gradient-flow fix (issue 14 section 1, docs/model.md "Energy
-law"): the shipped scene at h = eps under mpirun -n 2 towards its t_end, then its steps, dt,
+law"): the shipped scene at h = eps under mpirun -n 2 towards its t_end (3e6 when the run was
+made, stopped by hand at t = 5724 as its first neck closed; the scene's t_end is 5e3 since), then its steps, dt,
 Newton iterations, pearls, the polymer along the membrane over time and the energy after the
 source, with the tools of full_scenes.py (rho along the arc length) and gradflow.py (the
 energy's course).
@@ -17,6 +18,7 @@ Writes
   global_profiles.csv   rho along the membrane (arc length from the tip, z, r) per stored time
   global_rho_arclength.png  rho(arc length, t) and profiles (full_scenes.plot)
 """
+import csv
 import pathlib
 import sys
 
@@ -34,6 +36,11 @@ RUN = study.Run("global-application", "global-application", {"mesh.h": 1.0},
 KEPT = ("completed", "interrupted", "failed")
 
 
+def h_first_total(run_dir):
+    with open(run_dir / "history.csv") as f:
+        return float(next(csv.DictReader(f))["density_total"])
+
+
 def main():
     study.arguments()
     summary = study.read_summary(RUN.out)
@@ -45,14 +52,16 @@ def main():
     report = full_scenes.analysed(RUN.out)
     h = gradflow.history(RUN.out)
     steps = h["step"] > 0
-    row = dict(run=RUN.name, status=summary["status"], reason=summary.get("error", ""), t=summary["t"],
-               ranks=summary.get("ranks"), wall_s=summary.get("wall_s"),
-               dt_median_last_10=float(np.median(h["dt"][steps][-10:])),
+    with open(RUN.out / "history.csv") as f:
+        last = list(csv.DictReader(f))[-1]  # a run the launcher ended mid-step has no totals in its summary
+    row = dict(run=RUN.name, status=summary["status"], reason=summary.get("error", summary.get("message", "")),
+               t=h["t"][-1], ranks=summary.get("ranks"), wall_s=float(last["wall_s"]),
+               dt_median_last_10=float(np.median(h["dt"][steps][-10:])), min_neck_history=float(last["min_neck"]),
                n_pearls=report["n_pearls"], max_pearls=report["max_pearls"], tip_first=report["tip_first"],
                t_first_pearl=report["t_first_pearl"], largest_pearl_radius=report["largest_pearl_radius"],
-               min_neck=report["min_neck"], z_tip=report["z_tip"],
-               density_total_initial=summary["density_total_initial"], density_total=summary["density_total"],
-               density_added=summary["density_added"], density_drift=summary["density_drift"])
+               min_neck=report["min_neck"], z_tip=report["z_tip"], density_total_initial=h_first_total(RUN.out),
+               density_total=float(last["density_total"]), density_added=float(last["density_added"]),
+               density_drift=float(last["density_drift"]))
     row.update({k: v for k, v in gradflow.outcome(RUN.name, h).items() if k != "run"})
     pearls = []
     for kind, items in (("pearl", report["pearls"]), ("neck", report["necks"])):

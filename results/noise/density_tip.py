@@ -61,7 +61,7 @@ def run_row(run, summary, report, h):
     steps = h["step"] > 0
     with open(run.out / "history.csv") as f:
         last = list(csv.DictReader(f))[-1]   # the noise shares: not in gradflow.history
-    return dict(run=run.name, status=summary["status"], reason=summary.get("error", ""), t=summary["t"],
+    return dict(run=run.name, status=summary["status"], reason=summary.get("error", ""), t=h["t"][-1],
                 steps=int(h["step"][-1]), rejected=int(h["rejected_steps"][-1]),
                 newton_per_step=h["newton_its"][steps].mean(), newton_max=int(h["newton_its"][steps].max()),
                 dt_median=float(np.median(h["dt"][steps])), dt_max=float(h["dt"].max()),
