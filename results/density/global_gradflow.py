@@ -1,6 +1,6 @@
 """global-application with the gradient-flow fix (issue 14 section 1, docs/model.md "Energy
-law"): the shipped scene at h = eps under mpirun -n 2 towards its t_end (3e6 when the run was
-made, stopped by hand at t = 5724 as its first neck closed; the scene's t_end is 5e3 since), then its steps, dt,
+law"): the shipped scene at h = eps under mpirun -n 2 towards its t_end 3e6 (stopped by hand
+at t = 5724 as its first neck closed; README), then its steps, dt,
 Newton iterations, pearls, the polymer along the membrane over time and the energy after the
 source, with the tools of full_scenes.py (rho along the arc length) and gradflow.py (the
 energy's course).
