@@ -210,6 +210,7 @@ def render_3d(pvs, reader, t, png, size, symmetry):
     bar = pvs.GetScalarBar(lut, view)
     bar.Title, bar.ComponentTitle = "distance from the axis", ""
     bar.TitleColor = bar.LabelColor = [0.0, 0.0, 0.0]
+    bar.Orientation, bar.WindowLocation = "Horizontal", "Upper Right Corner"   # clear of the tube
     shown.SetScalarBarVisibility(view, True)
     label = pvs.Text(Text=f"membrane phi = 0 at t = {t:.4g}"
                           + (" (the quarter domain mirrored)" if symmetry == "quarter" else ""))
