@@ -130,14 +130,19 @@ pearls = false
 """
 
 
+def finished_run(tmp_path_factory, name, scene_text):
+    """Folder of a finished serial run of the scene SCENE_TEXT, in a fresh temporary folder."""
+    base = tmp_path_factory.mktemp(name)
+    scene = base / f"{name}.toml"
+    scene.write_text(scene_text)
+    cli("run", scene, "--out", base / "run")
+    return base / "run"
+
+
 @pytest.fixture(scope="session")
 def tiny_tube_run(tmp_path_factory):
     """Folder of a finished TINY_TUBE run (serial), shared by the whole session: read only."""
-    base = tmp_path_factory.mktemp("tiny_tube")
-    scene = base / "tiny-tube.toml"
-    scene.write_text(TINY_TUBE)
-    cli("run", scene, "--out", base / "run")
-    return base / "run"
+    return finished_run(tmp_path_factory, "tiny-tube", TINY_TUBE)
 
 
 # A capped tube in the quarter domain (1 160 vertices, 3 480 unknowns): ~15 s serial.
@@ -173,8 +178,4 @@ progress = false
 @pytest.fixture(scope="session")
 def tiny_tube_3d(tmp_path_factory):
     """Folder of a finished TINY_TUBE_3D run (serial), shared by the whole session: read only."""
-    base = tmp_path_factory.mktemp("tube3d")
-    scene = base / "tiny-tube-3d.toml"
-    scene.write_text(TINY_TUBE_3D)
-    cli("run", scene, "--out", base / "run")
-    return base / "run"
+    return finished_run(tmp_path_factory, "tiny-tube-3d", TINY_TUBE_3D)

@@ -126,6 +126,18 @@ def paraview_version(pvs, sm):
         return str(pvs.GetParaViewVersion())
 
 
+def white_view(pvs, size, t):
+    """A render view of SIZE pixels at time t: white, no orientation axes."""
+    view = pvs.CreateRenderView()
+    view.ViewSize = list(size)
+    view.ViewTime = t
+    view.Background = [1.0, 1.0, 1.0]
+    view.OrientationAxesVisibility = 0
+    if hasattr(view, "UseColorPaletteForBackground"):
+        view.UseColorPaletteForBackground = 0
+    return view
+
+
 def render(pvs, reader, t, png, size):
     """phi reflected about r = 0 with the phi = 0 contour; returns bounds and contour size."""
     full = pvs.Reflect(Input=reader, Plane="Y", Center=0.0, CopyInput=1)   # r -> -r, keep r
@@ -136,13 +148,7 @@ def render(pvs, reader, t, png, size):
     margin = 40                      # pixels above and below the domain, for the caption
     if size is None:
         size = [1200, int(min(max(1200 * (y1 - y0) / max(x1 - x0, 1e-12), 100), 1100)) + 2 * margin]
-    view = pvs.CreateRenderView()
-    view.ViewSize = list(size)
-    view.ViewTime = t
-    view.Background = [1.0, 1.0, 1.0]
-    view.OrientationAxesVisibility = 0
-    if hasattr(view, "UseColorPaletteForBackground"):
-        view.UseColorPaletteForBackground = 0
+    view = white_view(pvs, size, t)
 
     shown = pvs.Show(full, view)
     pvs.ColorBy(shown, ("POINTS", "phi"))
@@ -191,13 +197,7 @@ def render_3d(pvs, reader, t, png, size, symmetry):
     n_points = radius.GetDataInformation().GetNumberOfPoints()
     if size is None:
         size = [1400, int(min(max(1400 * (y1 - y0) / max(z1 - z0, 1e-12), 200), 1000)) + 160]
-    view = pvs.CreateRenderView()
-    view.ViewSize = list(size)
-    view.ViewTime = t
-    view.Background = [1.0, 1.0, 1.0]
-    view.OrientationAxesVisibility = 0
-    if hasattr(view, "UseColorPaletteForBackground"):
-        view.UseColorPaletteForBackground = 0
+    view = white_view(pvs, size, t)
     shown = pvs.Show(radius, view)
     for name, value in (("UseLight", 0), ("LightSwitch", 1)):   # a headlight, no light kit
         if hasattr(view, name):
