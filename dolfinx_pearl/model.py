@@ -28,7 +28,8 @@ Phi and the chemical potential mu = dF_eff/dphi are ufl.derivative's of one func
 (time.scheme = "bdf2": phi - phi_n becomes a0 phi + a1 phi_n + a2 phi_{n-1}, variable-step BDF2
 with the coefficients as fem.Constants; see timeint.py)
 
-with E_eff = E + \int sigma a[phi], a[phi] = 3/(2 sqrt 2) eps |grad phi|^2.  The Jacobian is
+with E_eff = E + \int sigma a[phi], a[phi] = 3/(2 sqrt 2) eps |grad phi|^2 (sigma the global
+multiplier, or the prescribed model.tension Sigma / helfrich_scale, then part of the energy).  The Jacobian is
 ufl.derivative of the residual.  (The paper prints +2 eps C0 phi in the derivative of f; the
 derivative of (phi^2-1)(phi-eps C0) is 3 phi^2 - 1 - 2 eps C0 phi: ufl.derivative is the truth.)
 
@@ -194,6 +195,10 @@ class MembraneModel:
              + self._integral(2 * eps ** 2 * ufl.inner(ufl.grad(Phi), ufl.grad(phi))))
         area = self._integral(self._area_density(phi))
         self.sigma = None            # global: the scalar, held by the stepper through this Constant
+        self.prescribed_tension = None  # model.tension: the same term with sigma = Sigma / s fixed
+        if self.p.model.tension:
+            self.prescribed_tension = self._constant(self.p.model.tension / helfrich_scale(self.eps))
+            return E + self.prescribed_tension * area, area
         if self.constraint == "global":
             self.sigma = self._constant(0.0)
             return E + self.sigma * area, area
@@ -290,6 +295,8 @@ class MembraneModel:
         self.residual = fem.form(residual)
         self.jacobian = fem.form(ufl.derivative(residual, self.u, ufl.TrialFunction(self.W)))
         energy = self._lumped(Phi ** 2)  # = E at the solution (same rule)
+        if self.prescribed_tension is not None:  # the free energy the dynamics lower: H + Sigma A
+            energy += self.prescribed_tension * area
         if self.density is not None:
             energy += self.density.free_energy
         self.energy_form = fem.form(energy)

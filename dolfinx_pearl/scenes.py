@@ -117,6 +117,9 @@ PDE_SCHEMA = {
         "density_source_length": Key(10.0, float, pos, "tip source: decay length along z"),
         "mobility": Key(1.0, float, pos, "M in d phi/dt = M lap(dF_eff/dphi)"),
         "area_constraint": Key("none", str, choices=["none", "global", "local"]),
+        "tension": Key(0.0, float, nonneg, "a prescribed membrane tension Sigma (kappa / length^2): F_eff "
+                                           "gains Sigma x area (0: nothing built; needs area_constraint=none "
+                                           "and inextensible=false)"),
         "local_rate": Key(1e-3, float, pos, "local multiplier: ascent rate beta (results/local-constraint/)"),
         "local_penalty": Key(0.0, float, nonneg, "local constraint: augmented-Lagrangian penalty c"),
         "degree": Key(1, int, positive_int, "Lagrange degree of every field"),
@@ -505,6 +508,9 @@ def _check_pde(p):
 
 def _check_flow(p):
     m = p.model
+    if m.tension and (m.area_constraint != "none" or m.inextensible):
+        raise SceneError("model.tension prescribes the tension: it needs model.area_constraint=none and "
+                         "model.inextensible=false (a multiplier would only shift by it)")
     if m.flow == "none":
         if m.inextensible:
             raise SceneError("model.inextensible=true needs model.flow=stokes (the tension acts through the flow)")
