@@ -81,16 +81,42 @@ class ContourModes:
                                       for c, s in zip(self.x, sin)])
 
     def radii(self):
-        phi = self.model.u.sub(0).collapse()
-        v = compat.evaluate_at_points(phi, self.points)[:, 0].reshape(len(self.x), len(self.rho))
-        j = np.argmax(v > 0, axis=1)  # the first crossing outwards on each ray
-        k = np.arange(len(self.x))
-        lo, hi = v[k, j - 1], v[k, j]
-        return self.rho[j - 1] + (self.rho[j] - self.rho[j - 1]) * (-lo) / (hi - lo)
+        return first_crossings(self.model, self.points, len(self.x), self.rho)
 
     def amplitudes(self, ells):
         d = self.radii() / self.R - 1.0
         return {l: (2 * l + 1) / 2 * float(np.sum(self.weights * d * legendre(l, self.x))) for l in ells}
+
+
+class TubeContourModes:
+    """The phi = 0 contour r(z) of a near-cylinder r = R + sum u_n cos(n pi z / L) on [0, L]
+    (mirror ends), on n vertical lines at the midpoints z_j = (j + 1/2) L / n, and its cosine
+    amplitudes u_n = (2/n) sum_j (r(z_j) - R) cos(n pi z_j / L) (exact for the modes below n).
+    The crossing is searched between 0.8 R and 1.2 R, as ContourModes'.  Serial."""
+
+    def __init__(self, model, R, length, n=64, samples=801):
+        if model.mesh.comm.size > 1:
+            raise NotImplementedError("contour modes are serial")
+        self.model, self.R, self.length = model, R, length
+        self.z = (np.arange(n) + 0.5) * length / n
+        self.rho = np.linspace(0.8 * R, 1.2 * R, samples)
+        self.points = np.concatenate([np.column_stack([np.full_like(self.rho, z), self.rho, 0 * self.rho])
+                                      for z in self.z])
+
+    def amplitudes(self, modes):
+        d = first_crossings(self.model, self.points, len(self.z), self.rho) - self.R
+        return {m: 2.0 / len(self.z) * float(np.sum(d * np.cos(m * math.pi * self.z / self.length))) for m in modes}
+
+
+def first_crossings(model, points, n_lines, rho):
+    """Where phi first turns positive outwards along each of n_lines lines of points at the
+    distances rho (phi is P1: linear along a line within a cell, so interpolated linearly)."""
+    phi = model.u.sub(0).collapse()
+    v = compat.evaluate_at_points(phi, points)[:, 0].reshape(n_lines, len(rho))
+    j = np.argmax(v > 0, axis=1)
+    k = np.arange(n_lines)
+    lo, hi = v[k, j - 1], v[k, j]
+    return rho[j - 1] + (rho[j] - rho[j - 1]) * (-lo) / (hi - lo)
 
 
 def legendre(ell, x):

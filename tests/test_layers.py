@@ -16,7 +16,7 @@ FORBIDDEN = ("dolfinx", "ufl", "petsc4py", "mpi4py", "gmsh", "basix", "ffcx")
 # scenes, numerics and readers of run output; cli and sweep check bad input before any of them
 DOLFINX_FREE = ("scenes", "coordinates", "partition", "shapes", "timeint", "analysis", "energetics",
                 "fd_explicit", "runio", "sentinel", "plots", "postprocess", "compare", "resume",
-                "sweep", "cli", "counter_normals")
+                "sweep", "cli", "counter_normals", "tube_modes")
 
 # Imports each module in turn, then uses the numpy-only ones a little (the FD reference from
 # a scene, a picture), and reports after each which forbidden packages sys.modules holds: the

@@ -10,10 +10,14 @@ and z = L (free-slip walls; closed, no flux), L = pi R / 0.15, so the modes cos(
 x = kR = 0.15 n; the free-slip wall r = WALL R; one fluid eta = 1; model.tension = s kappa / R^2
 with s = 6 (4 x the threshold 3/2), area_constraint none.  The profile relaxes for 5 eps^2 at
 M = 1 (flow and tension on), then M = MOBILITY and the clock starts; backward Euler, fixed dt.
-n = 0: the unperturbed tube on the same mesh, the control subtracted from every mode (what the
-mesh itself seeds).  Measured every step: u_n = int chi cos(kz) w / (pi R L) (chi = (1 - phi)/2;
-= u for r = R + u cos kz, to first order whatever the profile) for every n, and the free energy
-H + Sigma A (the model's energy with the tension).
+Set "0": the unperturbed tube on the same mesh, the control subtracted from every mode (what the
+mesh itself seeds).  A run seeds the modes of a set at u0 = AMPLITUDE each; the sets hold no
+n_i +- n_j = n_k or 2 n_i = n_k, so the modes' quadratic couplings feed none of the others.
+Measured every step: u_n, the cosine amplitudes of the phi = 0 contour r(z) on 64 lines
+(markers.TubeContourModes), for every n, and the free energy H + Sigma A.  (An integral
+moment of chi = (1 - phi)/2 was tried first: it also sees the profile's width, which the flow's
+strain changes along z and M = 1e-3 hardly restores -- at x = 0.9 it "decayed" 12x faster than
+the theory and changed sign.)
 
 Rates: backward Euler multiplies a linear mode by 1 / (1 - omega dt) a step, so omega = (1 -
 u_n / u_{n+1}) / dt step by step; the fit is the least-squares slope of ln|u| over the fit
@@ -57,13 +61,14 @@ def mode_shape(seeded, amplitude):
     return phi0
 
 
-def run(seeded, h, dt, t_end, flow="stokes", mobility=MOBILITY, log=print):
-    """[(t, {m: u_m}, free energy)] of the tube seeded with the modes ``seeded`` (none: the
+def run(seeded, h, dt, t_end, flow="stokes", mobility=MOBILITY, log=print, on_row=lambda row: None):
+    """[(t, {m: u_m}, free energy, {m: chi moment})] of the tube seeded with the modes ``seeded`` (none: the
     unperturbed control)."""
     import ufl
     from dolfinx import fem
     from mpi4py import MPI
 
+    from dolfinx_pearl.markers import TubeContourModes
     from dolfinx_pearl.simulation import Simulation
     sim = Simulation.from_scene(scene(h, dt, t_end, flow), MPI.COMM_SELF)
     model = sim.model
@@ -71,16 +76,23 @@ def run(seeded, h, dt, t_end, flow="stokes", mobility=MOBILITY, log=print):
     sim.compute_initial_state()
     sim.relax(log=log)
     model.mobility.value = mobility
+    contour = TubeContourModes(model, R, LENGTH)
+    # the integral moment of chi, for comparison (docstring): int chi cos(kz) w / (pi R L)
     chi = (1 - ufl.split(model.u)[0]) / 2
-    x = ufl.SpatialCoordinate(model.mesh)
-    moments = {m: fem.form(model._integral(chi * ufl.cos(m * math.pi * x[0] / LENGTH))) for m in MODES}
+    z = ufl.SpatialCoordinate(model.mesh)[0]
+    moments = {m: fem.form(model._integral(chi * ufl.cos(m * math.pi * z / LENGTH))) for m in MODES}
 
     def sample(t):
-        return (t, {m: model.assemble(f) / (math.pi * R * LENGTH) for m, f in moments.items()},
-                model.helfrich_energy())
+        return (t, contour.amplitudes(MODES), model.helfrich_energy(),
+                {m: model.assemble(f) / (math.pi * R * LENGTH) for m, f in moments.items()})
     rows = [sample(0.0)]
+    on_row(rows[-1])
     stepper = sim.start_stepping(None)
-    stepper.run(lambda info: rows.append(sample(stepper.t)))
+
+    def record(info):
+        rows.append(sample(stepper.t))
+        on_row(rows[-1])
+    stepper.run(record)
     log(f"modes {seeded} h={h:g} dt={dt:g} {flow} M={mobility:g}: {len(rows) - 1} steps, "
         f"{sum(model.unknowns_per_field().values())} unknowns")
     return rows
@@ -92,16 +104,18 @@ def cmd_run(args):
     with open(history, "a", newline="") as f:
         w = csv.writer(f)
         if new:
-            w.writerow(["modes", "h", "dt", "flow", "mobility", "t"] + [f"u{m}" for m in MODES] + ["free_energy", "wall_s"])
+            w.writerow(["modes", "h", "dt", "flow", "mobility", "t"] + [f"u{m}" for m in MODES] + ["free_energy", "wall_s"] + [f"moment{m}" for m in MODES])
         for label in args.sets:
             seeded = [int(n) for n in label.split(",") if int(n)]
             start = time.time()
-            rows = run(seeded, args.h, args.dt, args.t_end, args.flow, args.mobility)
-            wall = round(time.time() - start)
-            for t, u, e in rows:
+
+            def write(row):  # each step as it comes: a run cut short still has its steps
+                t, u, e, moment = row
                 w.writerow([label, args.h, args.dt, args.flow, args.mobility, f"{t:.6g}"]
-                           + [f"{u[m]:.10g}" for m in MODES] + [f"{e:.12g}", wall])
-            f.flush()
+                           + [f"{u[m]:.10g}" for m in MODES] + [f"{e:.12g}", round(time.time() - start)]
+                           + [f"{moment[m]:.10g}" for m in MODES])
+                f.flush()
+            run(seeded, args.h, args.dt, args.t_end, args.flow, args.mobility, on_row=write)
 
 
 def cmd_theory(args):
