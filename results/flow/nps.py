@@ -2,22 +2,24 @@
 (PRL 74, 3384, 1995) (issue 16 section 2): growth rates omega(k) and the fastest-growing k.
 
     ./run.sh exec python results/flow/nps.py theory          # the sharp theory and its checks
-    ./run.sh exec python results/flow/nps.py run --h 1 --sets 0 2,3,7 1,4,6 5 [--flow none] [--dt 50]
+    ./run.sh exec python results/flow/nps.py run --h 1 --sets 0 1,4 2,3 5,6 [--flow none] [--dt 100]
     ./run.sh exec python results/flow/nps.py fit             # nps.csv, nps.png from the histories
 
 Set-up: a tube R = 5, eps = 1 (eps/R = 0.2), C0 = 0, no cap, between two mirror planes z = 0
-and z = L (free-slip walls; closed, no flux), L = pi R / 0.15, so the modes cos(n pi z / L) have
-x = kR = 0.15 n; the free-slip wall r = WALL R; one fluid eta = 1; model.tension = s kappa / R^2
-with s = 6 (4 x the threshold 3/2), area_constraint none.  The profile relaxes for 5 eps^2 at
-M = 1 (flow and tension on), then M = MOBILITY and the clock starts; backward Euler, fixed dt.
-Set "0": the unperturbed tube on the same mesh, the control subtracted from every mode (what the
-mesh itself seeds).  A run seeds the modes of a set at u0 = AMPLITUDE each; the sets hold no
-n_i +- n_j = n_k or 2 n_i = n_k, so the modes' quadratic couplings feed none of the others.
+and z = L (free-slip walls; closed, no flux), L = pi R / 0.2, so the modes cos(n pi z / L) have
+x = kR = 0.2 n; a free-slip wall at r = 5R (in the theory too: tube_modes.mobility_matched);
+one fluid eta = 1; model.tension = s kappa / R^2 with s = 6 (4 x the threshold 3/2),
+area_constraint none; h = 1 (= eps) at the membrane (r <= R + 4), 2.5 far.  The profile relaxes
+for 5 eps^2 at M = 1 (flow and tension on), then M = MOBILITY (1e-2) and the clock starts;
+backward Euler, dt = 100, t = 700.  A run seeds the modes of a set at u0 = 0.05 (1 % of R) each;
+the sets (1 4, 2 3, 5 6) hold no n_i +- n_j = n_k or 2 n_i = n_k, so the modes' quadratic
+couplings feed none of the others.  Set "0" is the unperturbed tube on the same mesh, the
+control subtracted from every mode and energy: the graded mesh's own spurious flow (the tension's
+pressure jump, which the P1 pressure cannot hold exactly across the profile) moves the contour
+at ~1.5e-4 per time unit, as fast as the modes move.
 Measured every step: u_n, the cosine amplitudes of the phi = 0 contour r(z) on 64 lines
-(markers.TubeContourModes), for every n, and the free energy H + Sigma A.  (An integral
-moment of chi = (1 - phi)/2 was tried first: it also sees the profile's width, which the flow's
-strain changes along z and M = 1e-3 hardly restores -- at x = 0.9 it "decayed" 12x faster than
-the theory and changed sign.)
+(markers.TubeContourModes), the free energy H + Sigma A, and for comparison the integral moment
+int chi cos(kz) w / (pi R L) of chi = (1 - phi)/2 (columns moment<n>).
 
 Rates: backward Euler multiplies a linear mode by 1 / (1 - omega dt) a step, so omega = (1 -
 u_n / u_{n+1}) / dt step by step; the fit is the least-squares slope of ln|u| over the fit
@@ -34,10 +36,10 @@ import time
 import numpy as np
 
 HERE = pathlib.Path(__file__).resolve().parent
-R, EPS, S_TENSION, WALL, X_STEP, MOBILITY = 5.0, 1.0, 6.0, 10.0, 0.15, 1e-3
+R, EPS, S_TENSION, WALL, X_STEP, MOBILITY = 5.0, 1.0, 6.0, 5.0, 0.2, 1e-2
 LENGTH = math.pi * R / X_STEP
 AMPLITUDE = 0.05  # u0 = 1 % of R
-MODES = range(1, 8)
+MODES = range(1, 7)
 
 
 def scene(h, dt, t_end, flow="stokes"):
@@ -46,7 +48,7 @@ def scene(h, dt, t_end, flow="stokes"):
         "scene": {"name": "nps"},
         "geometry": dict(shape="tube", cap=False, radius=R, length=LENGTH, domain_length=LENGTH,
                          domain_radius=WALL * R, fine_radius=R + 4 * EPS),
-        "mesh": dict(h=h, h_far=2.0),
+        "mesh": dict(h=h, h_far=2.5),
         "model": dict(eps=EPS, c0=0.0, tension=S_TENSION / R ** 2, flow=flow, viscosity=1.0, mobility=1.0),
         "boundary": dict(base="closed", walls="free-slip"),
         "initial": dict(relax=5.0),
@@ -203,14 +205,15 @@ def fit_run(label, rows, control, h, dt, flow, mob):
     for n, slope_e in zip(seeded, slopes):
         slope = np.polyfit(t[keep], np.log(np.abs(u[n][keep])), 1)[0]
         rate = be_rate(slope, dt) * R ** 3  # kappa / (eta R^3), kappa = eta = 1
+        late = be_rate(np.polyfit(t[-5:], np.log(np.abs(u[n][-5:])), 1)[0], dt) * R ** 3  # last 4 steps
         x = n * X_STEP
         stiffness = slope_e / sharp_energy[n]
         sharp = float(T.growth_rate(x, S_TENSION, WALL))
         out.append(dict(n=n, seeded=label.replace(",", " "), x=f"{x:.2f}", h=h, dt=dt, flow=flow, mobility=mob,
                         control=control is not None, steps_fitted=int(keep.sum()), u0=f"{u[n][0]:.4g}",
-                        u_end=f"{u[n][keep][-1]:.4g}", rate=f"{rate:.5f}", sharp_walled=f"{sharp:.5f}",
+                        u_end=f"{u[n][keep][-1]:.4g}", rate=f"{rate:.5f}", rate_late=f"{late:.5f}", sharp_walled=f"{sharp:.5f}",
                         sharp_unbounded=f"{float(T.growth_rate(x, S_TENSION)):.5f}", ratio=f"{rate / sharp:.4f}",
-                        stiffness_ratio=f"{stiffness:.4f}", mobility_ratio=f"{rate / sharp / stiffness:.4f}"))
+                        ratio_late=f"{late / sharp:.4f}", stiffness_ratio=f"{stiffness:.4f}", mobility_ratio=f"{rate / sharp / stiffness:.4f}"))
     return out
 
 
@@ -220,15 +223,15 @@ def plot(out):
     import matplotlib.pyplot as plt
 
     from dolfinx_pearl import tube_modes as T
-    xs = np.linspace(0.02, 1.15, 200)
+    xs = np.linspace(0.02, 1.25, 200)
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     ax.plot(xs, T.growth_rate(xs, S_TENSION), "k-", label="NPS, unbounded fluid")
     ax.plot(xs, T.growth_rate(xs, S_TENSION, WALL), "k--", label=f"NPS, free-slip wall at {WALL:g} R")
-    for h, marker in ((0.5, "o"), (1.0, "s")):
-        pts = [r for r in out if r["h"] == h and r["flow"] == "stokes"]
-        if pts:
-            ax.plot([float(r["x"]) for r in pts], [float(r["rate"]) for r in pts], marker, mfc="none",
-                    label=f"phase field, h = {h:g} (eps/R = {EPS / R:g})")
+    styles = iter(["o", "s", "^", "v", "D"])
+    for h, mob in sorted({(r["h"], r["mobility"]) for r in out if r["flow"] == "stokes"}):
+        pts = [r for r in out if (r["h"], r["mobility"]) == (h, mob) and r["flow"] == "stokes"]
+        ax.plot([float(r["x"]) for r in pts], [float(r["rate"]) for r in pts], next(styles), mfc="none",
+                label=f"phase field, h = {h:g}, M = {mob:g} (eps/R = {EPS / R:g})")
     ax.axhline(0, color="0.7", lw=0.8)
     ax.set_xlabel("k R")
     ax.set_ylabel(r"growth rate $\omega\ \eta R^3/\kappa$")
@@ -244,11 +247,11 @@ def main():
     sub.add_parser("theory")
     sub.add_parser("fit")
     r = sub.add_parser("run")
-    r.add_argument("--sets", nargs="+", default=["0", "2,3,7", "1,4,6", "5"],
+    r.add_argument("--sets", nargs="+", default=["0", "1,4", "2,3", "5,6"],
                    help="runs, each seeding the modes of a comma-separated set (0: the control)")
     r.add_argument("--h", type=float, default=0.5)
-    r.add_argument("--dt", type=float, default=50.0)
-    r.add_argument("--t-end", type=float, default=1500.0)
+    r.add_argument("--dt", type=float, default=100.0)
+    r.add_argument("--t-end", type=float, default=700.0)
     r.add_argument("--flow", default="stokes")
     r.add_argument("--mobility", type=float, default=MOBILITY)
     r.add_argument("--history", default="nps_history.csv", help="under results/flow/ (fit reads nps_history*.csv)")
