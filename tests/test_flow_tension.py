@@ -62,7 +62,7 @@ def tube_run(amplitude, steps, dt):
 MODES = (1, 4)
 
 
-def test_a_tense_tube_grows_and_damps_its_modes_at_the_nps_rates():  # ~25 s of CPU
+def test_a_tense_tube_grows_and_damps_its_modes_at_the_nps_rates():  # ~30 s of CPU
     """Sigma R^2 / kappa = 6: x = 0.3 grows, x = 1.2 (above x_c = 0.85) decays, at rates against
     NPS with the domain's free-slip wall at 5R (tube_modes.growth_rate).  The unperturbed tube
     on the same mesh is the control: the graded mesh's own spurious flow moves its contour at
@@ -70,9 +70,9 @@ def test_a_tense_tube_grows_and_damps_its_modes_at_the_nps_rates():  # ~25 s of 
     subtracted (linear superposition).  Rates (1 - u_k / u_{k+1}) / dt of backward Euler, the
     mean of the last two steps.  Measured here (h = eps = R/5, 3 steps of dt = 100): 1.19 x the
     sharp rate at x = 0.3 and 0.36 x at x = 1.2 (per step 0.48, 0.40, 0.32: not settled) -- the
-    model's dispersion relation is not NPS's at this eps/R and h (results/flow/README.md: its
-    unstable band reaches x ~ 1.0 against x_c = 0.85); the band is the measured value +- 0.05,
-    a regression guard, not agreement.  The free energy H + Sigma A falls at every step."""
+    model's dispersion relation is not NPS's at this eps/R and h = eps (results/flow/README.md:
+    its unstable band reaches x ~ 1.0 against x_c = 0.85; at h = eps/2 the growing modes come
+    to 0.87-0.90 x NPS); the band is the measured value +- 0.05, a regression guard at h = eps.  The free energy H + Sigma A falls at every step."""
     dt = 100.0
     seeded, energies = tube_run(0.05, steps=3, dt=dt)
     control, _ = tube_run(0.0, steps=3, dt=dt)
