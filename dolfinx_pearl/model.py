@@ -29,8 +29,8 @@ Phi and the chemical potential mu = dF_eff/dphi are ufl.derivative's of one func
 with the coefficients as fem.Constants; see timeint.py)
 
 with E_eff = E + \int sigma a[phi], a[phi] = 3/(2 sqrt 2) eps |grad phi|^2 (sigma the global
-multiplier, or the prescribed model.tension Sigma / helfrich_scale, then part of the energy).  The Jacobian is
-ufl.derivative of the residual.  (The paper prints +2 eps C0 phi in the derivative of f; the
+multiplier, or the prescribed model.tension Sigma / helfrich_scale, then part of the energy).
+The Jacobian is ufl.derivative of the residual.  (The paper prints +2 eps C0 phi in the derivative of f; the
 derivative of (phi^2-1)(phi-eps C0) is 3 phi^2 - 1 - 2 eps C0 phi: ufl.derivative is the truth.)
 
 Helfrich units.  Across a tanh interface Phi ~ (eps/sqrt 2)(1-phi^2)(C0_H - 2H), and
