@@ -75,8 +75,7 @@ def growth_rate(x, s, wall=None):
 
 def fastest(s, wall=None):
     """(x_max, omega_max) of the fastest-growing mode (s > 3/2)."""
-    x_marginal = np.sqrt(-(s - 0.5) / 2 + np.sqrt(((s - 0.5) / 2) ** 2 + (s - 1.5)))  # G = 0
-    res = optimize.minimize_scalar(lambda y: -growth_rate(y, s, wall), bounds=(1e-3, x_marginal),
+    res = optimize.minimize_scalar(lambda y: -growth_rate(y, s, wall), bounds=(1e-3, marginal(s)),
                                    method="bounded", options={"xatol": 1e-8})
     return float(res.x), float(-res.fun)
 
