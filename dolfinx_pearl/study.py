@@ -20,6 +20,7 @@ exits before anything runs.  No dolfinx, ufl, petsc4py or gmsh is imported here.
 import argparse
 import csv
 import dataclasses
+import importlib.util
 import json
 import os
 import pathlib
@@ -184,3 +185,13 @@ def write_csv(path, rows, columns=None):
         w = csv.DictWriter(f, fieldnames=list(columns or rows[0]))
         w.writeheader()
         w.writerows(rows)
+
+
+def load_script(path):
+    """Another study script (results/.../NAME.py) as a module, for its functions: loaded from
+    its file, so no folder goes on sys.path (the package is installed; scripts import it)."""
+    path = pathlib.Path(path)
+    spec = importlib.util.spec_from_file_location(f"dolfinx_pearl_study_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

@@ -44,10 +44,7 @@ def plan(h=1.0):
     """The run: at h = eps phase-0.6's calibrated C0 from phase.csv; at another h the closed tube
     calibrated afresh by constraints.py (its V/A at that h), to T_END."""
     if h != 1.0:
-        import importlib.util
-        spec = importlib.util.spec_from_file_location("constraints", HERE / "constraints.py")
-        constraints = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(constraints)
+        constraints = study.load_script(HERE / "constraints.py")
         run = constraints.variant_run(f"phase-0.6-h{h:g}", "tip-pearling", "closed", 0.60, 1, True,
                                       {"mesh.h": h, "time.t_end": T_END})
         return run, run.sets["model.c0"]

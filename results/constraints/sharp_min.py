@@ -257,11 +257,8 @@ def unduloid_guess(c0, area, volume, n, bulges=3, plane="neck"):
 
 
 def load_cap():
-    import importlib.util
-    spec = importlib.util.spec_from_file_location("cap", HERE / "cap.py")
-    cap = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(cap)
-    return cap
+    from dolfinx_pearl import study
+    return study.load_script(HERE / "cap.py")
 
 
 def pde_state():

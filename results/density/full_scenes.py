@@ -17,7 +17,6 @@ machine (README).  Writes
   full_profiles.csv  rho along the membrane (arc length from the tip, z, r) at each stored time
   full_rho_arclength.png  rho(arc length, t) for both scenes (colour map, log t) and profiles
 """
-import importlib.util
 import json
 import math
 import pathlib
@@ -44,10 +43,7 @@ CONTINUOUS = {"mesh.h": 1.0, "model.density_source_duration": 5.0e4, "time.t_end
 
 def _tiny_study():
     """results/density/study.py, the tiny tube's study (its rho(arc length) extraction)."""
-    spec = importlib.util.spec_from_file_location("density_study", HERE / "study.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return study.load_script(HERE / "study.py")
 
 
 def runs():

@@ -20,16 +20,14 @@ Writes
 """
 import csv
 import pathlib
-import sys
 
 import numpy as np
 
-HERE = pathlib.Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-import full_scenes  # noqa: E402  (this folder's scripts: their analysis, not run again)
-import gradflow  # noqa: E402
+from dolfinx_pearl import study
 
-from dolfinx_pearl import study  # noqa: E402
+HERE = pathlib.Path(__file__).resolve().parent
+full_scenes = study.load_script(HERE / "full_scenes.py")  # this folder's scripts: their analysis
+gradflow = study.load_script(HERE / "gradflow.py")
 
 RUN = study.Run("global-application", "global-application", {"mesh.h": 1.0},
                 full_scenes.RUNS / "global-application-h1", ranks=2)

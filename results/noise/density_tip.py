@@ -16,17 +16,15 @@ completed, interrupted (stopped by hand at a time stated in the README) or faile
 """
 import csv
 import pathlib
-import sys
 
 import numpy as np
 
+from dolfinx_pearl import study
+
 HERE = pathlib.Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
-sys.path.insert(0, str(ROOT / "results" / "density"))
-import full_scenes  # noqa: E402  (its analyze call)
-import gradflow  # noqa: E402  (its history reader)
-
-from dolfinx_pearl import study  # noqa: E402
+full_scenes = study.load_script(ROOT / "results" / "density" / "full_scenes.py")  # its analyze call
+gradflow = study.load_script(ROOT / "results" / "density" / "gradflow.py")  # its history reader
 
 RUNS = ROOT / "results" / "runs" / "noise-density"
 KT = (1e-3, 1e-2)
