@@ -36,13 +36,14 @@ def pvpython(*args, timeout=300):
         return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
     for attempt in range(3):
         # -a alone starts every caller at display 99: concurrent suites race for it; start the
-        # search at a number of this process's own and of this call's.  Under load a fresh Xvfb
-        # now and then refuses ParaView ('bad X server connection', SIGABRT: measured at load
-        # ~18, about one call in three): that is the X server's, not the script's, so try again.
+        # search at a number of this process's own and of this call's.  A fresh Xvfb now and
+        # then refuses ParaView (5.11: 'bad X server connection', about one call in three at
+        # load ~18; 5.13: a SIGABRT in vtkOpenGLRenderWindow::SupportsOpenGL): the script exits
+        # 0, 1 or 2 itself, so any other code is the X server's or OpenGL's: try again.
         display = 100 + os.getpid() % 800 + 1000 * next(_CALLS)
         p = subprocess.run([XVFB, "-a", "-n", str(display), "-s", "-screen 0 1600x1200x24"] + cmd,
                            capture_output=True, text=True, timeout=timeout, env=env)
-        if "bad X server connection" not in p.stderr:
+        if p.returncode in (0, 1, 2):
             break
     return p
 
