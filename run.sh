@@ -188,7 +188,9 @@ case "$cmd" in
     # ./run.sh test [PYTEST ARGS]: the whole suite, or only the tests/files named in the args
     targets=(tests)
     for a in "$@"; do [ -e "${a%%::*}" ] && { targets=(); break; }; done
-    python -m pytest -q -m "not mpi" "${targets[@]}" "$@"
+    # the whole suite also lists its slowest tests (the CI log shows where its time goes)
+    durations=(); [ "${targets[*]}" = tests ] && durations=(--durations=15)
+    python -m pytest -q -m "not mpi" "${durations[@]}" "${targets[@]}" "$@"
     # (rc 5 from collecting: the named tests hold no MPI test)
     if python -m pytest -q -m mpi -p no:cacheprovider --collect-only "${targets[@]}" "$@" >/dev/null; then
       mpirun -n 2 python -m pytest -q -m mpi -p no:cacheprovider "${targets[@]}" "$@"
