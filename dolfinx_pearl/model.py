@@ -269,7 +269,8 @@ class MembraneModel:
         b = self.level_set_area_density(phi)
         self.tension_regularisation = self._constant(helfrich_scale(m.eps) / (m.dilational_viscosity * m.eps))
         strain = flow.surface_divergence(self.coords, x, u, normal)
-        self.tension_power = b * sigma * strain  # its integral: the tension's power (F units)
+        self.level_set_rate = b * strain  # its integral: what the constraint holds at zero
+        self.tension_power = sigma * self.level_set_rate  # its integral: the tension's power (F units)
         # sigma's harmonic extension off the core, of fixed strength: with only the eta_d term
         # (-> 0) the constraint held every level set of the tanh's tails and locked (measured:
         # max |sigma| 4.7, 40, 115 at eta_d = 1e6, 1e8, 1e10; with it 0.56 at all three)

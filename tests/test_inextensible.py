@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import cli, history, summary
 from test_flow import tiny_tube
 
 R, AMPLITUDE = 5.0, 0.15
@@ -136,7 +137,6 @@ def test_prolate_vesicle_keeps_its_local_and_total_area():
 def test_serial_and_two_ranks_agree_with_tension(sphere_scene, tmp_path):
     """The small sphere (c0 = 0.1, relaxing; coarsened to h = 1) with flow and the tension, on 1
     and 2 ranks: every history column to 1e-8."""
-    from conftest import cli, history, summary
     outs = {}
     for ranks in (1, 2):
         outs[ranks] = tmp_path / f"n{ranks}"
@@ -151,6 +151,45 @@ def test_serial_and_two_ranks_agree_with_tension(sphere_scene, tmp_path):
     for col in ["t", "dt", "newton_its", "energy_helfrich", "area", "volume"]:
         a, b = (np.array([float(r[col]) for r in h]) for h in (h1, h2))
         assert np.max(np.abs(a - b) / np.abs(a).clip(1e-300)) < 1e-8, col
+
+
+TENSION_RUN = ["--set", "model.flow=stokes", "--set", "model.inextensible=true", "--set", "mesh.h=1",
+               "--set", "mesh.h_far=2", "--set", "time.adaptive=fixed", "--set", "time.dt=1"]
+
+
+def largest_differences(a, b):
+    """Per history column (but the wall clock), the largest relative difference of two runs."""
+    ra, rb = history(a), history(b)
+    assert [r["step"] for r in ra] == [r["step"] for r in rb]
+    out = {}
+    for col in ra[0]:
+        if col != "wall_s" and ra[0][col] != "":
+            x, y = (np.array([float(r[col]) for r in rows]) for rows in (ra, rb))
+            out[col] = float(np.max(np.abs(x - y) / np.maximum(np.abs(x), 1e-300)))
+    return out
+
+
+def test_restart_with_tension_continues_the_run(sphere_scene, tmp_path):  # ~34 s on the loaded machine
+    """A run with the tension stopped at t = 2 and continued from its checkpoint, serially and
+    on 2 ranks, against the run to t = 4 uninterrupted.  The checkpoint holds the P1 fields
+    (phi, Phi, mu, sigma, p); the P2 velocity is only Newton's first guess, so the restarted
+    history matches to the Newton tolerance, not by design bit for bit (measured: energy, area,
+    volume to 2e-16 serially, 4e-15 on 2 ranks; the same Newton counts)."""
+    import shutil
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    cli("run", sphere_scene, "--out", whole, *TENSION_RUN, "--set", "time.t_end=4")
+    cli("run", sphere_scene, "--out", cut, *TENSION_RUN, "--set", "time.t_end=2")
+    on_two = tmp_path / "cut-on-two-ranks"
+    shutil.copytree(cut, on_two)
+    cli("run", "--restart", cut, "--set", "time.t_end=4")
+    cli("run", "--restart", on_two, "--set", "time.t_end=4", ranks=2)
+    assert summary(cut)["status"] == summary(on_two)["status"] == "completed"
+    assert summary(on_two)["ranks"] == 2 and summary(on_two)["checkpoint_ranks"] == 1
+    serial, two = largest_differences(whole, cut), largest_differences(whole, on_two)
+    print("serial restart", serial, "\n2-rank restart", two)
+    assert len(history(whole)) == 5
+    for col in ("t", "dt", "newton_its", "energy_helfrich", "area", "volume"):
+        assert serial[col] < 1e-10 and two[col] < 1e-8, col
 
 
 def test_tension_quadrature_is_exact():

@@ -25,6 +25,8 @@ Run sets (each appends rows to inextensible.csv unless --out is given):
   extension  the extension's weight zeta = 1e-3, 1e-1 (on; 1e-2 is the default's)
   dt      dt = 2, 0.5 (on; 1 is the default's)
   h       h = 1, 0.35 (on; 0.5 is the default's)
+  eps     eps = 1, 0.7, 0.5 at h = eps / 2, R fixed (on; the profile relaxed over the same 5 time
+          units at M = eps^2 for every eps, then M = 1e-2)
   bands   on and released: each band's stretching at t = 10 (inextensible_bands.csv)
 """
 import argparse
@@ -38,34 +40,34 @@ import numpy as np
 HERE = pathlib.Path(__file__).resolve().parent
 R, AMPLITUDE = 5.0, 0.15
 OFF = 1e30  # the regularisation's factor that switches the tension off after the relaxation
-FIELDS = ["inextensible", "relax", "mobility", "dilational_viscosity", "extension", "markers", "dt", "h", "t_end", "area_change",
-          "levelset_area_change", "max_stretching", "markers_area_change", "max_phi_at_markers",
-          "energy_start", "energy_end", "wall_s"]
+FIELDS = ["inextensible", "relax", "mobility", "dilational_viscosity", "extension", "markers", "dt", "eps", "h", "t_end",
+          "area_change", "levelset_area_change", "max_stretching", "markers_area_change", "max_phi_at_markers",
+          "energy_start", "energy_end", "wall_s", "levelset_constraint_change", "levelset_advected_change", "unknowns"]
 
 
-def scene(inextensible, mobility, eta_d, dt, h, t_end, relax):
+def scene(inextensible, mobility, eta_d, dt, h, t_end, relax, eps=1.0):
     from dolfinx_pearl import scenes
     return scenes.resolve({
         "scene": {"name": "inextensible-prolate"},
         "geometry": dict(shape="sphere", radius=R, domain_length=20.0, domain_radius=10.0),
         "mesh": dict(h=h, h_far=max(2.0, 2 * h)),
-        "model": dict(eps=1.0, c0=0.0, flow="stokes", mobility=mobility, inextensible=inextensible,
+        "model": dict(eps=eps, c0=0.0, flow="stokes", mobility=mobility, inextensible=inextensible,
                       dilational_viscosity=eta_d),
         "initial": dict(relax=relax),
         "time": dict(t_end=t_end, dt=dt, dt_max=dt, scheme="be", adaptive="fixed"),
         "output": dict(progress=False)})
 
 
-def prolate(amplitude=AMPLITUDE):
+def prolate(amplitude=AMPLITUDE, eps=1.0):
     def phi0(x):
         rho = np.sqrt(x[0] ** 2 + x[1] ** 2)
         c = x[0] / np.maximum(rho, 1e-12)
-        return np.tanh((rho - R * (1.0 + amplitude * 0.5 * (3.0 * c ** 2 - 1.0))) / math.sqrt(2.0))
+        return np.tanh((rho - R * (1.0 + amplitude * 0.5 * (3.0 * c ** 2 - 1.0))) / (math.sqrt(2.0) * eps))
     return phi0
 
 
 def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, relax=5.0, log=print,
-        extension=None, markers=41):
+        extension=None, markers=41, eps=1.0):
     """One run's row (FIELDS).  inextensible: "on"; "released" (built and on while the profile
     relaxes, so the start is the "on" run's, then sigma -> 0 by a regularisation x OFF); "off"
     (model.inextensible = false: needs a short relax, or the shape relaxes with it)."""
@@ -77,13 +79,16 @@ def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, 
     from dolfinx_pearl.model import TENSION_EXTENSION
     from dolfinx_pearl.simulation import Simulation
     start = time.time()
-    sim = Simulation.from_scene(scene(inextensible != "off", 1.0, eta_d, dt, h, t_end, relax),
+    # the profile relaxes at M = eps^2: over relax x eps^2 / M = relax time units whatever eps,
+    # so every eps starts the clock after the same time of flow
+    sim = Simulation.from_scene(scene(inextensible != "off", eps ** 2, eta_d, dt, h, t_end, relax, eps),
                                 MPI.COMM_SELF)
     model = sim.model
-    model.set_initial(prolate())
+    model.set_initial(prolate(eps=eps))
     sim.compute_initial_state()
     sim.relax(log=lambda line: None)
     levelset = fem.form(model._integral(model.level_set_area_density(ufl.split(model.u)[0])))
+    rates = [fem.form(f * model._w * model._tension_dx(1)) for f in levelset_rates(model)] if model.inextensible else []
     markers = MembraneMarkers(model, markers)
     n_markers = len(markers.X)
     a0, b0, e0 = model.assemble(model.area_form), model.assemble(levelset), model.helfrich_energy()
@@ -93,12 +98,15 @@ def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, 
     if inextensible == "released":
         model.tension_regularisation.value *= OFF
     stepper = sim.start_stepping(None)
-    worst, last_t = [0.0], [0.0]
+    worst, last_t, changes = [0.0], [0.0], np.zeros(len(rates)) if rates else np.full(2, np.nan)
 
     def on_step(info):
-        markers.advance(stepper.t - last_t[0])
+        dt_step = stepper.t - last_t[0]
+        markers.advance(dt_step)
         last_t[0] = stepper.t
         worst[0] = max(worst[0], float(np.abs(markers.stretching()).max()))
+        if rates:
+            changes[:] += [dt_step * model.assemble(f) / b0 for f in rates]
     stepper.run(on_step)
     row = dict(inextensible=inextensible, relax=relax, mobility=mobility, dilational_viscosity=eta_d,
                extension=float(extension or TENSION_EXTENSION), markers=n_markers, dt=dt, h=h,
@@ -106,10 +114,29 @@ def run(inextensible="on", mobility=1e-2, eta_d=1e6, dt=1.0, h=0.5, t_end=10.0, 
                levelset_area_change=model.assemble(levelset) / b0 - 1, max_stretching=worst[0],
                markers_area_change=markers.band_areas().sum() / markers.areas0.sum() - 1,
                max_phi_at_markers=float(np.abs(markers.phi_at()).max()), energy_start=e0,
-               energy_end=model.helfrich_energy(), wall_s=round(time.time() - start, 1))
+               energy_end=model.helfrich_energy(), wall_s=round(time.time() - start, 1),
+               levelset_constraint_change=changes[0], levelset_advected_change=changes[1], eps=eps,
+               unknowns=sum(model.unknowns_per_field().values()))
     row["bands"] = markers.stretching()  # the last state's, band by band (the "bands" set)
     log(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items() if k != "bands"))
     return row
+
+
+def levelset_rates(model):
+    """Two rates of the level-set area B = int b w (integrands, P1 phi): what the constraint row
+    holds at zero, int b div_s u w (= the regularisation's c(sigma, 1)), and B's rate if phi
+    were carried by u exactly within each cell, int b'(phi)[-u.grad phi] w (grad phi is constant
+    on a cell).  Against B's actual change they split its drift: the first gap is b's jumps
+    across facets (|grad phi| is P0), the rest the discrete transport of phi (the lumped P1
+    update of phi's advection) and the diffusion M."""
+    import ufl
+    fields = ufl.split(model.u)
+    phi, u = fields[0], fields[model.field_names.index("velocity")]
+    grad_phi = ufl.grad(phi)
+    g = ufl.sqrt(ufl.inner(grad_phi, grad_phi) + model._grad_floor())
+    carried = -ufl.dot(u, grad_phi)  # d phi / dt under advection
+    advected = -1.5 * phi * g * carried + 0.75 * (1 - phi ** 2) * ufl.dot(grad_phi, ufl.grad(carried)) / g
+    return [model.level_set_rate, advected]
 
 
 SETS = {
@@ -119,6 +146,7 @@ SETS = {
     "etad": [dict(eta_d=e) for e in (1e4, 1e8)],
     "dt": [dict(dt=d) for d in (2.0, 0.5)],
     "h": [dict(h=hh) for hh in (1.0, 0.35)],
+    "eps": [dict(eps=e, h=e / 2) for e in (1.0, 0.7, 0.5)],  # R fixed, eps / h = 2
 }
 
 
