@@ -79,7 +79,17 @@ class Simulation:
                                      area_target=area_target, noise=self.model.noise)
         if state is not None:
             self.stepper.load_state_dict(state)
+            if self.model.flow:
+                self._recompute_velocity()
         return self.stepper
+
+    def _recompute_velocity(self):
+        """A restart's velocity.  Checkpoints hold the P1 fields only; the P2 velocity at the
+        checkpoint is theirs (the momentum, continuity and tension rows have no dt), so one
+        solve at dt = 0 (phi = phi_n; the multiplier, if any, as loaded) gives it, and the first
+        step's Newton starts where the uninterrupted run's did (from u = 0 it could take another
+        iteration: measured on dolfinx 0.9, tests/test_inextensible.py)."""
+        S.compute_velocity(self.model, self.initial_solver)
 
 
 def relax_profile(model, solver, p, log, stop=None):

@@ -274,14 +274,27 @@ class StepFailed(RuntimeError):
     pass
 
 
+def _solve_at_rest(model, solver, what):
+    """One solve with dt = 0: phi = phi_n exactly, every row without dt (Phi, mu, the flow's)
+    solved for the current phi."""
+    model.set_time_step(0.0)
+    ok, _, _, _ = solver.solve()
+    if not ok:
+        raise StepFailed(f"{what} could not be computed (SNES diverged at dt = 0)")
+
+
 def compute_initial_state(model, initial_solver):
     """Phi and mu of the initial phi: one solve with dt = 0 (then phi = phi_n exactly)."""
-    model.set_time_step(0.0)
-    ok, _, _, _ = initial_solver.solve()
-    if not ok:
-        raise StepFailed("the initial state could not be computed (SNES diverged at dt = 0)")
+    _solve_at_rest(model, initial_solver, "the initial state")
     for f in [model.u_n] + model.u_old:
         f.x.array[:] = model.u.x.array
+
+
+def compute_velocity(model, solver):
+    """The flow's instantaneous state of the current phi (a restart's), which then is u_n too,
+    as after an accepted step (the older states, which hold no velocity, stay as loaded)."""
+    _solve_at_rest(model, solver, "the velocity at the checkpoint")
+    model.u_n.x.array[:] = model.u.x.array
 
 
 class TimeStepper:

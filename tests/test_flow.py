@@ -204,9 +204,9 @@ def test_serial_and_two_ranks_agree_with_flow(sphere_scene, tmp_path):
 
 
 def test_restart_with_flow_continues_the_run(sphere_scene, tmp_path):
-    """Checkpoints keep the P1 fields only (the P2 velocity is Newton's first guess): a restart
-    continues the run to the Newton tolerance (measured: 6e-16 in the energy), not by design bit
-    for bit."""
+    """Checkpoints keep the P1 fields only (a restart recomputes the P2 velocity from them at
+    dt = 0): a restart continues the run to the Newton tolerance (measured: 6e-16 in the
+    energy), not by design bit for bit."""
     flow_args = ["--set", "model.flow=stokes", "--set", "time.adaptive=fixed", "--set", "time.dt=1"]
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     cli("run", sphere_scene, "--out", whole, *flow_args, "--set", "time.t_end=4")

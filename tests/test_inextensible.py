@@ -172,9 +172,10 @@ def largest_differences(a, b):
 def test_restart_with_tension_continues_the_run(sphere_scene, tmp_path):  # ~34 s on the loaded machine
     """A run with the tension stopped at t = 2 and continued from its checkpoint, serially and
     on 2 ranks, against the run to t = 4 uninterrupted.  The checkpoint holds the P1 fields
-    (phi, Phi, mu, sigma, p); the P2 velocity is only Newton's first guess, so the restarted
-    history matches to the Newton tolerance, not by design bit for bit (measured: energy, area,
-    volume to 2e-16 serially, 4e-15 on 2 ranks; the same Newton counts)."""
+    (phi, Phi, mu, sigma, p); the restart recomputes the P2 velocity from them at dt = 0
+    (stepper.compute_velocity: from u = 0 dolfinx 0.9 took an extra Newton iteration in a
+    step), so the history matches to the Newton tolerance, not by design bit for bit (measured:
+    energy, area, volume to 2e-16 serially, 1.3e-15 on 2 ranks; the same Newton counts)."""
     import shutil
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     cli("run", sphere_scene, "--out", whole, *TENSION_RUN, "--set", "time.t_end=4")

@@ -27,6 +27,7 @@ Run sets (each appends rows to inextensible.csv unless --out is given):
   h       h = 1, 0.35 (on; 0.5 is the default's)
   eps     eps = 1, 0.7, 0.5 at h = eps / 2, R fixed (on; the profile relaxed over the same 5 time
           units at M = eps^2 for every eps, then M = 1e-2)
+  eps-fine  eps = 0.7 at h = 0.245 (eps / h = 2.86, as h = 0.35 at eps = 1)
   bands   on and released: each band's stretching at t = 10 (inextensible_bands.csv)
 """
 import argparse
@@ -147,6 +148,7 @@ SETS = {
     "dt": [dict(dt=d) for d in (2.0, 0.5)],
     "h": [dict(h=hh) for hh in (1.0, 0.35)],
     "eps": [dict(eps=e, h=e / 2) for e in (1.0, 0.7, 0.5)],  # R fixed, eps / h = 2
+    "eps-fine": [dict(eps=0.7, h=0.245)],  # eps / h = 2.86, the h set's finest ratio
 }
 
 
