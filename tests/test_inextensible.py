@@ -175,7 +175,8 @@ def test_restart_with_tension_continues_the_run(sphere_scene, tmp_path):  # ~34 
     (phi, Phi, mu, sigma, p); the restart recomputes the P2 velocity from them at dt = 0
     (stepper.compute_velocity: from u = 0 dolfinx 0.9 took an extra Newton iteration in a
     step), so the history matches to the Newton tolerance, not by design bit for bit (measured:
-    energy, area, volume to 2e-16 serially, 1.3e-15 on 2 ranks; the same Newton counts)."""
+    energy, area, volume to 5e-16 serially, 3e-15 on 2 ranks on both releases; the same Newton
+    counts)."""
     import shutil
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     cli("run", sphere_scene, "--out", whole, *TENSION_RUN, "--set", "time.t_end=4")
