@@ -179,3 +179,43 @@ progress = false
 def tiny_tube_3d(tmp_path_factory):
     """Folder of a finished TINY_TUBE_3D run (serial), shared by the whole session: read only."""
     return finished_run(tmp_path_factory, "tiny-tube-3d", TINY_TUBE_3D)
+
+
+# The short capped tube of short_tube in a Stokes fluid, its velocity stored: the capped end
+# relaxing and the tube starting to pearl drive a flow (the ParaView flow renderer's case).
+TINY_FLOW = """
+[scene]
+name = "tiny-flow"
+[geometry]
+shape = "tube"
+radius = 5.0
+length = 30.0
+domain_length = 40.0
+domain_radius = 10.0
+fine_radius = 8.0
+[mesh]
+h = 1.0
+h_far = 2.0
+[model]
+eps = 1.0
+c0 = "0.68/lambda"
+flow = "stokes"
+[boundary]
+base = "reservoir"
+[time]
+t_end = 20.0
+dt = 5.0
+dt_max = 5.0
+adaptive = "fixed"
+[output]
+fields = ["phi", "velocity"]
+every = 2
+progress = false
+pearls = false
+"""
+
+
+@pytest.fixture(scope="session")
+def tiny_flow_run(tmp_path_factory):
+    """Folder of a finished TINY_FLOW run (serial), shared by the whole session: read only."""
+    return finished_run(tmp_path_factory, "tiny-flow", TINY_FLOW)

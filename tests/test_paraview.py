@@ -1,4 +1,5 @@
-"""ParaView's own XDMF reader opens a finished run: dolfinx_pearl/paraview/render_pearls.py.
+"""ParaView's own XDMF reader opens a finished run: dolfinx_pearl/paraview/render_pearls.py, and
+render_flow.py (a flow run's membrane and streamlines).
 
 Runs when pvpython is installed (`./run.sh test` installs paraview, python3-paraview and xvfb)
 and there is a display or xvfb-run; skipped with the reason otherwise.
@@ -16,6 +17,7 @@ from conftest import ROOT, summary
 from dolfinx_pearl import runio
 
 SCRIPT = ROOT / "dolfinx_pearl" / "paraview" / "render_pearls.py"
+FLOW_SCRIPT = SCRIPT.with_name("render_flow.py")
 PVPYTHON = shutil.which("pvpython")
 XVFB = shutil.which("xvfb-run")
 _CALLS = itertools.count()
@@ -29,8 +31,8 @@ pytestmark = [
 ]
 
 
-def pvpython(*args, timeout=300):
-    cmd = [PVPYTHON, str(SCRIPT), *map(str, args)]
+def pvpython(*args, timeout=300, script=SCRIPT):
+    cmd = [PVPYTHON, str(script), *map(str, args)]
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     if os.environ.get("DISPLAY"):
         return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
@@ -145,3 +147,66 @@ def test_3d_run_renders_its_membrane_surface_mirrored_into_the_whole_tube(tiny_t
     assert [img.shape[1], img.shape[0]] == rep["image_size"]
     coloured = img.max(axis=2) - img.min(axis=2) > 0.2       # the viridis surface, not white/grey
     assert coloured.mean() > 0.2, coloured.mean()
+
+
+# -- render_flow.py: a flow run's membrane and streamlines --------------------------------------
+def stored_velocity(run, t):
+    """(n, 2 or 3) velocity at the stored time t, read with h5py (not ParaView)."""
+    import h5py
+    with h5py.File(run / "fields.h5", "r") as f:
+        group = f["Function/velocity"]
+        key = min(group, key=lambda k: abs(float(k.replace("_", ".")) - t))
+        return group[key][()]
+
+
+@pytest.fixture(scope="module")
+def flow_rendered(tiny_flow_run, tmp_path_factory):
+    out = tmp_path_factory.mktemp("paraview-flow")
+    p = pvpython(tiny_flow_run, out / "flow.png", "--json", out / "report.json", script=FLOW_SCRIPT)
+    return p, out
+
+
+def test_flow_run_renders_streamlines_over_the_whole_tube(tiny_flow_run, flow_rendered):
+    """The streamlines exist, fill the mirrored domain (z along the tube, r on both sides of
+    the axis), and ParaView's |u| is the stored velocity's (read with h5py)."""
+    p, out = flow_rendered
+    assert p.returncode == 0, p.stderr[-3000:]
+    rep = json.loads((out / "report.json").read_text())
+    assert rep == last_json(p.stdout) and all(rep["checks"].values()), rep["checks"]
+    assert rep["arrays"] == ["phi", "velocity"] and rep["t_rendered"] == rep["t_last"]
+    assert rep["velocity_unit"] == "kappa/(eta l^2)"
+    x0, x1, y0, y1 = rep["bounds_reflected"]                  # the domain, mirrored
+    assert (x0, x1) == pytest.approx((0.0, 40.0)) and (y0, y1) == pytest.approx((-10.0, 10.0))
+    sx0, sx1, sy0, sy1 = rep["streamline_bounds_reflected"]
+    assert x0 - 1e-9 <= sx0 < sx1 <= x1 + 1e-9 and sy0 == pytest.approx(-sy1)
+    assert sx1 - sx0 > 0.8 * (x1 - x0) and sy1 > 0.8 * y1      # they reach across the domain
+    assert rep["streamline_bounds"][2] >= -1e-9                # traced in the half-plane r >= 0
+    assert rep["streamlines"] >= rep["seeds"] > 50 and rep["streamline_points"] > 20 * rep["seeds"]
+    speed = np.linalg.norm(stored_velocity(tiny_flow_run, rep["t_rendered"]), axis=1)
+    assert rep["speed_range"][1] == pytest.approx(speed.max(), rel=1e-6) and speed.max() > 0
+
+
+def test_flow_picture_shows_streamlines_and_membrane(flow_rendered):
+    """Not blank: the viridis streamlines and the black membrane are there, mirrored."""
+    import matplotlib.image
+    p, out = flow_rendered
+    img = matplotlib.image.imread(out / "flow.png")[..., :3]
+    h, w, _ = img.shape
+    assert [w, h] == last_json(p.stdout)["image_size"]
+    coloured = img.max(axis=2) - img.min(axis=2) > 0.3        # viridis, not the pale inside
+    black = img.max(axis=2) < 0.15
+    assert coloured.mean() > 0.02 and black.sum() > 1000, (coloured.mean(), black.sum())
+    band = black[75:h - 75]                                    # between caption and colour bar
+    assert (band & band[::-1]).sum() > 0.8 * band.sum()        # the membrane is mirrored
+
+
+@pytest.mark.parametrize("case", ["not-a-flow-run", "no-such-time", "not-a-run"])
+def test_flow_renderer_bad_input(case, tiny_tube_run, tiny_flow_run, tmp_path):
+    args = {"not-a-flow-run": [tiny_tube_run],
+            "no-such-time": [tiny_flow_run, "--time", "3.5"],
+            "not-a-run": [tmp_path]}[case]
+    p = pvpython(args[0], tmp_path / "x.png", *args[1:], script=FLOW_SCRIPT)
+    message = {"not-a-flow-run": "is not a flow run with its velocity stored",
+               "no-such-time": "no stored time t = 3.5", "not-a-run": "is not a run folder"}[case]
+    assert p.returncode == 2 and f"render_flow: error: {message}" in p.stderr, p.stderr[-2000:]
+    assert len(p.stderr.strip().splitlines()) == 1 and not (tmp_path / "x.png").exists()

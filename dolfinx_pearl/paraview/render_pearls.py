@@ -30,7 +30,8 @@ import sys
 
 
 def fail(message, code=2):
-    print(f"render_pearls: error: {message}", file=sys.stderr, flush=True)
+    script = os.path.splitext(os.path.basename(sys.argv[0]))[0]   # render_pearls, render_flow
+    print(f"{script}: error: {message}", file=sys.stderr, flush=True)
     sys.exit(code)
 
 
@@ -63,14 +64,35 @@ def main(argv):
     ap.add_argument("--json", default=None, help="also write the report to this file")
     args = ap.parse_args(argv)
 
-    xdmf = os.path.join(args.run_dir, "fields.xdmf")
+    stored = run_files(args.run_dir)
+    pvs, reader, report = open_reader(stored, args.time)
+    geometry = stored[2].get("parameters", {}).get("geometry", {})
+    report["coordinates"] = geometry.get("coordinates", "axisymmetric")
+    t_show = report["t_rendered"]
+    if report["checks"]["has_phi"] and report["coordinates"] == "3d":
+        report.update(render_3d(pvs, reader, t_show, args.png, args.size,
+                                geometry.get("symmetry", "quarter")))
+    elif report["checks"]["has_phi"]:
+        report.update(render(pvs, reader, t_show, args.png, args.size))
+    return finish(report, args.json)
+
+
+def run_files(run_dir):
+    """(fields.xdmf's path, the times history.csv and summary.json say it holds, the fields
+    summary.json names, summary.json); bad input (no run folder, unreadable files): exit 2."""
+    xdmf = os.path.join(run_dir, "fields.xdmf")
     if not os.path.isfile(xdmf):
-        fail(f"'{args.run_dir}' is not a run folder (no fields.xdmf)")
+        fail(f"'{run_dir}' is not a run folder (no fields.xdmf)")
     try:
-        times_expected, fields_expected, summary = expected_times(args.run_dir)
+        return (xdmf, *expected_times(run_dir))
     except (OSError, ValueError, KeyError, TypeError) as e:
         fail(f"cannot read the run's history.csv/summary.json: {e}")
 
+
+def open_reader(stored, t_wanted):
+    """ParaView's Xdmf3ReaderS on the run's fields.xdmf, updated at the stored time nearest
+    t_wanted (default: the last): (paraview.simple, the reader, the report with its checks)."""
+    xdmf, times_expected, fields_expected, summary = stored
     from paraview import simple as pvs
     from paraview import servermanager as sm
 
@@ -80,7 +102,7 @@ def main(argv):
              else [float(steps)])
     if not times:
         fail(f"ParaView's reader found no time steps in {xdmf}")
-    t_show = times[-1] if args.time is None else min(times, key=lambda t: abs(t - args.time))
+    t_show = times[-1] if t_wanted is None else min(times, key=lambda t: abs(t - t_wanted))
     reader.UpdatePipeline(t_show)
     info = reader.GetDataInformation()
     arrays = sorted(reader.PointData.keys())
@@ -94,26 +116,23 @@ def main(argv):
     }
     report = {
         "reader": "Xdmf3ReaderS", "paraview": paraview_version(pvs, sm),
-        "run_dir": args.run_dir, "status": summary.get("status"),
+        "run_dir": os.path.dirname(xdmf), "status": summary.get("status"),
         "n_times": len(times), "n_times_expected": len(times_expected),
         "t_first": times[0], "t_last": times[-1], "t_rendered": t_show,
         "arrays": arrays, "arrays_expected": sorted(fields_expected),
         "n_points": info.GetNumberOfPoints(), "n_cells": info.GetNumberOfCells(),
         "phi_range": phi_range, "checks": checks,
     }
+    return pvs, reader, report
 
-    geometry = summary.get("parameters", {}).get("geometry", {})
-    report["coordinates"] = geometry.get("coordinates", "axisymmetric")
-    if checks["has_phi"] and report["coordinates"] == "3d":
-        report.update(render_3d(pvs, reader, t_show, args.png, args.size,
-                                geometry.get("symmetry", "quarter")))
-    elif checks["has_phi"]:
-        report.update(render(pvs, reader, t_show, args.png, args.size))
+
+def finish(report, json_path):
+    """Print the report as the last line (and to json_path); exit 1 if a check failed."""
     print(json.dumps(report))
-    if args.json:
-        with open(args.json, "w") as f:
+    if json_path:
+        with open(json_path, "w") as f:
             json.dump(report, f, indent=2)
-    failed = [k for k, ok in checks.items() if not ok]
+    failed = [k for k, ok in report["checks"].items() if not ok]
     if failed:
         fail(f"check(s) failed: {', '.join(failed)} (see the report above)", code=1)
     return 0
@@ -144,10 +163,8 @@ def render(pvs, reader, t, png, size):
     membrane = pvs.Contour(Input=full, ContourBy=["POINTS", "phi"], Isosurfaces=[0.0])
     full.UpdatePipeline(t)
     membrane.UpdatePipeline(t)
-    x0, x1, y0, y1 = list(full.GetDataInformation().GetBounds())[:4]
-    margin = 40                      # pixels above and below the domain, for the caption
-    if size is None:
-        size = [1200, int(min(max(1200 * (y1 - y0) / max(x1 - x0, 1e-12), 100), 1100)) + 2 * margin]
+    bounds = list(full.GetDataInformation().GetBounds())[:4]
+    size = size or plane_size(bounds)
     view = white_view(pvs, size, t)
 
     shown = pvs.Show(full, view)
@@ -155,31 +172,59 @@ def render(pvs, reader, t, png, size):
     lut = pvs.GetColorTransferFunction("phi")
     lut.ApplyPreset("Cool to Warm", True)
     lut.RescaleTransferFunction(-1.0, 1.0)
-    line = pvs.Show(membrane, view)
+    show_line(pvs, membrane, view)
+    caption(pvs, view, f"phi at t = {t:.4g}: blue -1 inside, red +1 outside, membrane phi = 0 "
+                       f"black; mirrored about the axis r = 0")
+    fit_plane(pvs, view, bounds, size)
+    save(pvs, view, png, size)
+    return {"png": png, "image_size": list(size), "bounds_reflected": bounds,
+            "contour_points": membrane.GetDataInformation().GetNumberOfPoints()}
+
+
+MARGIN = 40   # pixels above and below a plane picture's domain, for the caption
+
+
+def plane_size(bounds, width=1200, margin=MARGIN):
+    """A plane picture's pixels: WIDTH wide, as high as the domain (x0, x1, y0, y1) needs."""
+    x0, x1, y0, y1 = bounds[:4]
+    return [width, int(min(max(width * (y1 - y0) / max(x1 - x0, 1e-12), 100), 1100)) + 2 * margin]
+
+
+def show_line(pvs, source, view, width=2.5, color=(0.0, 0.0, 0.0)):
+    """SOURCE (a contour) drawn as a plain line, black by default."""
+    line = pvs.Show(source, view)
     pvs.ColorBy(line, None)
-    line.AmbientColor = line.DiffuseColor = [0.0, 0.0, 0.0]
-    line.LineWidth = 2.5
-    label = pvs.Text(Text=f"phi at t = {t:.4g}: blue -1 inside, red +1 outside, membrane phi = 0 "
-                          f"black; mirrored about the axis r = 0")
-    text = pvs.Show(label, view)
+    line.AmbientColor = line.DiffuseColor = list(color)
+    line.LineWidth = width
+    return line
+
+
+def caption(pvs, view, words, font_size=14):
+    """WORDS in black in the view's upper left corner."""
+    text = pvs.Show(pvs.Text(Text=words), view)
     text.WindowLocation = "Upper Left Corner"
-    text.FontSize = 14
+    text.FontSize = font_size
     text.Color = [0.0, 0.0, 0.0]
 
+
+def fit_plane(pvs, view, bounds, size, margin=MARGIN):
+    """Look at the plane z = 0 from above, the domain (x0, x1, y0, y1) filling the view
+    between the margins (half the visible height is the parallel scale)."""
+    x0, x1, y0, y1 = bounds[:4]
     view.InteractionMode = "2D"
     view.CameraPosition = [0.0, 0.0, 1.0]
     view.CameraViewUp = [0.0, 1.0, 0.0]
     view.CameraParallelProjection = 1
     pvs.ResetCamera(view)
-    # fit the domain: half the visible height is the parallel scale
     w, h = size[0], size[1] - 2 * margin
     view.CameraParallelScale = 0.51 * max(y1 - y0, (x1 - x0) * h / w) * size[1] / h
+
+
+def save(pvs, view, png, size):
     pvs.Render(view)
     pvs.SaveScreenshot(png, view, ImageResolution=list(size), TransparentBackground=0)
     pvs.Delete(view)      # before exit: a live view makes pvpython's exit raise an X error
     del view
-    return {"png": png, "image_size": list(size), "bounds_reflected": [x0, x1, y0, y1],
-            "contour_points": membrane.GetDataInformation().GetNumberOfPoints()}
 
 
 def render_3d(pvs, reader, t, png, size, symmetry):
@@ -212,12 +257,8 @@ def render_3d(pvs, reader, t, png, size, symmetry):
     bar.TitleColor = bar.LabelColor = [0.0, 0.0, 0.0]
     bar.Orientation, bar.WindowLocation = "Horizontal", "Upper Right Corner"   # clear of the tube
     shown.SetScalarBarVisibility(view, True)
-    label = pvs.Text(Text=f"membrane phi = 0 at t = {t:.4g}"
-                          + (" (the quarter domain mirrored)" if symmetry == "quarter" else ""))
-    text = pvs.Show(label, view)
-    text.WindowLocation = "Upper Left Corner"
-    text.FontSize = 14
-    text.Color = [0.0, 0.0, 0.0]
+    caption(pvs, view, f"membrane phi = 0 at t = {t:.4g}"
+                       + (" (the quarter domain mirrored)" if symmetry == "quarter" else ""))
     # from the side, a little above: the tube's axis z runs left to right
     zc, span = 0.5 * (z0 + z1), max(z1 - z0, y1 - y0, 1e-12)
     view.CameraFocalPoint = [0.0, 0.0, zc]
@@ -227,10 +268,7 @@ def render_3d(pvs, reader, t, png, size, symmetry):
     view.GetActiveCamera().Elevation(20.0)   # a little from above: the surface reads as 3D
     pvs.ResetCamera(view)
     view.CameraParallelScale = 0.55 * max(y1 - y0, (z1 - z0) * size[1] / size[0])
-    pvs.Render(view)
-    pvs.SaveScreenshot(png, view, ImageResolution=list(size), TransparentBackground=0)
-    pvs.Delete(view)
-    del view
+    save(pvs, view, png, size)
     return {"png": png, "image_size": list(size), "bounds_surface": [x0, x1, y0, y1, z0, z1],
             "contour_points": n_points, "symmetry": symmetry}
 
