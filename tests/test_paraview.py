@@ -177,10 +177,10 @@ def test_flow_run_renders_streamlines_over_the_whole_tube(tiny_flow_run, flow_re
     assert rep["velocity_unit"] == "kappa/(eta l^2)"
     x0, x1, y0, y1 = rep["bounds_reflected"]                  # the domain, mirrored
     assert (x0, x1) == pytest.approx((0.0, 40.0)) and (y0, y1) == pytest.approx((-10.0, 10.0))
-    sx0, sx1, sy0, sy1 = rep["streamline_bounds_reflected"]
-    assert x0 - 1e-9 <= sx0 < sx1 <= x1 + 1e-9 and sy0 == pytest.approx(-sy1)
-    assert sx1 - sx0 > 0.8 * (x1 - x0) and sy1 > 0.8 * y1      # they reach across the domain
-    assert rep["streamline_bounds"][2] >= -1e-9                # traced in the half-plane r >= 0
+    sx0, sx1, sy0, sy1 = rep["streamline_bounds"]             # traced in the half-plane r >= 0
+    assert x0 - 1e-9 <= sx0 < sx1 <= x1 + 1e-9 and -1e-9 <= sy0 < sy1 <= y1 + 1e-9
+    assert sx1 - sx0 > 0.8 * (x1 - x0) and sy1 - sy0 > 0.8 * y1  # they reach across the domain
+    assert rep["streamline_bounds_mirrored"] == pytest.approx([sx0, sx1, -sy1, -sy0])
     assert rep["streamlines"] >= rep["seeds"] > 50 and rep["streamline_points"] > 20 * rep["seeds"]
     speed = np.linalg.norm(stored_velocity(tiny_flow_run, rep["t_rendered"]), axis=1)
     assert rep["speed_range"][1] == pytest.approx(speed.max(), rel=1e-6) and speed.max() > 0
@@ -208,5 +208,6 @@ def test_flow_renderer_bad_input(case, tiny_tube_run, tiny_flow_run, tmp_path):
     p = pvpython(args[0], tmp_path / "x.png", *args[1:], script=FLOW_SCRIPT)
     message = {"not-a-flow-run": "is not a flow run with its velocity stored",
                "no-such-time": "no stored time t = 3.5", "not-a-run": "is not a run folder"}[case]
-    assert p.returncode == 2 and f"render_flow: error: {message}" in p.stderr, p.stderr[-2000:]
+    assert p.returncode == 2 and p.stderr.startswith("render_flow: error: ") and message in p.stderr, \
+        p.stderr[-2000:]
     assert len(p.stderr.strip().splitlines()) == 1 and not (tmp_path / "x.png").exists()

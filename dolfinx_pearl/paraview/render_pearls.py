@@ -66,7 +66,7 @@ def main(argv):
 
     stored = run_files(args.run_dir)
     pvs, reader, report = open_reader(stored, args.time)
-    geometry = stored[2].get("parameters", {}).get("geometry", {})
+    geometry = stored[3].get("parameters", {}).get("geometry", {})
     report["coordinates"] = geometry.get("coordinates", "axisymmetric")
     t_show = report["t_rendered"]
     if report["checks"]["has_phi"] and report["coordinates"] == "3d":
