@@ -200,14 +200,16 @@ def test_flow_picture_shows_streamlines_and_membrane(flow_rendered):
     assert (band & band[::-1]).sum() > 0.8 * band.sum()        # the membrane is mirrored
 
 
-@pytest.mark.parametrize("case", ["not-a-flow-run", "no-such-time", "not-a-run"])
+@pytest.mark.parametrize("case", ["not-a-flow-run", "no-such-time", "not-a-run", "no-such-out-folder"])
 def test_flow_renderer_bad_input(case, tiny_tube_run, tiny_flow_run, tmp_path):
     args = {"not-a-flow-run": [tiny_tube_run],
             "no-such-time": [tiny_flow_run, "--time", "3.5"],
-            "not-a-run": [tmp_path]}[case]
+            "not-a-run": [tmp_path],
+            "no-such-out-folder": [tiny_flow_run, "--json", tmp_path / "missing" / "r.json"]}[case]
     p = pvpython(args[0], tmp_path / "x.png", *args[1:], script=FLOW_SCRIPT)
     message = {"not-a-flow-run": "is not a flow run with its velocity stored",
-               "no-such-time": "no stored time t = 3.5", "not-a-run": "is not a run folder"}[case]
+               "no-such-time": "no stored time t = 3.5", "not-a-run": "is not a run folder",
+               "no-such-out-folder": "missing/r.json': no such folder or not writable"}[case]
     assert p.returncode == 2 and p.stderr.startswith("render_flow: error: ") and message in p.stderr, \
         p.stderr[-2000:]
     assert len(p.stderr.strip().splitlines()) == 1 and not (tmp_path / "x.png").exists()

@@ -44,6 +44,7 @@ def main(argv):
     if args.seeds < 2:
         rp.fail(f"--seeds must be at least 2, not {args.seeds}")
 
+    rp.check_outputs(args.png, args.json)
     stored = rp.run_files(args.run_dir)
     _, times, fields, summary = stored
     params = summary.get("parameters", {})

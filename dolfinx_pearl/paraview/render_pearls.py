@@ -64,6 +64,7 @@ def main(argv):
     ap.add_argument("--json", default=None, help="also write the report to this file")
     args = ap.parse_args(argv)
 
+    check_outputs(args.png, args.json)
     stored = run_files(args.run_dir)
     pvs, reader, report = open_reader(stored, args.time)
     geometry = stored[3].get("parameters", {}).get("geometry", {})
@@ -75,6 +76,17 @@ def main(argv):
     elif report["checks"]["has_phi"]:
         report.update(render(pvs, reader, t_show, args.png, args.size))
     return finish(report, args.json)
+
+
+def check_outputs(*paths):
+    """Bad input before anything is read or written: an output whose folder does not exist or
+    cannot be written (ParaView would only log its failure to write the picture)."""
+    for path in paths:
+        if path is None:
+            continue
+        folder = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(folder) or not os.access(folder, os.W_OK):
+            fail(f"cannot write '{path}': no such folder or not writable")
 
 
 def run_files(run_dir):

@@ -10,8 +10,8 @@ run="results/runs/tube-flow"     # relative: the report names it so
 if ! grep -q '"status": "completed"' "$run/summary.json" 2>/dev/null; then
   ./run.sh py run results/flow/tube_flow.toml --out "$run" --overwrite
 fi
-render=(pvpython dolfinx_pearl/paraview/render_flow.py "$run" "$here/tube_flow_paraview.png"
-        --json "$here/tube_flow_paraview.json" "$@")
+render=(pvpython dolfinx_pearl/paraview/render_flow.py "$run" results/flow/tube_flow_paraview.png
+        --json results/flow/tube_flow_paraview.json "$@")
 if [ -n "${DISPLAY:-}" ]; then exec "${render[@]}"; fi
 # a fresh Xvfb now and then refuses ParaView (tests/test_paraview.py): the script itself exits
 # 0, 1 or 2, any other code is the X server's, so try again on another display
