@@ -101,9 +101,10 @@ progress = false
 """
 
 
-def short_tube(name, time_section):
+def short_tube(name, time_section, model="", output=""):
     """A shorter capped tube than TINY_TUBE (30 long, reservoir base: Dirichlet dofs split off,
-    no pearl analysis), with the caller's name and [time] section: the linear-solver tests' case."""
+    no pearl analysis), with the caller's name and [time] section (and more [model] and [output]
+    lines): the linear-solver tests' case."""
     return f"""
 [scene]
 name = "{name}"
@@ -120,6 +121,7 @@ h_far = 2.0
 [model]
 eps = 1.0
 c0 = "0.68/lambda"
+{model.strip()}
 [boundary]
 base = "reservoir"
 [time]
@@ -127,6 +129,7 @@ base = "reservoir"
 [output]
 progress = false
 pearls = false
+{output.strip()}
 """
 
 
@@ -183,36 +186,8 @@ def tiny_tube_3d(tmp_path_factory):
 
 # The short capped tube of short_tube in a Stokes fluid, its velocity stored: the capped end
 # relaxing and the tube starting to pearl drive a flow (the ParaView flow renderer's case).
-TINY_FLOW = """
-[scene]
-name = "tiny-flow"
-[geometry]
-shape = "tube"
-radius = 5.0
-length = 30.0
-domain_length = 40.0
-domain_radius = 10.0
-fine_radius = 8.0
-[mesh]
-h = 1.0
-h_far = 2.0
-[model]
-eps = 1.0
-c0 = "0.68/lambda"
-flow = "stokes"
-[boundary]
-base = "reservoir"
-[time]
-t_end = 20.0
-dt = 5.0
-dt_max = 5.0
-adaptive = "fixed"
-[output]
-fields = ["phi", "velocity"]
-every = 2
-progress = false
-pearls = false
-"""
+TINY_FLOW = short_tube("tiny-flow", 't_end = 20.0\ndt = 5.0\ndt_max = 5.0\nadaptive = "fixed"',
+                       model='flow = "stokes"', output='fields = ["phi", "velocity"]\nevery = 2')
 
 
 @pytest.fixture(scope="session")

@@ -53,13 +53,13 @@ def main(argv):
                 f"{params.get('model', {}).get('flow', 'none')!r}, output.fields = {fields})")
     t_show = stored_time(times, args.time)
     pvs, reader, report = rp.open_reader(stored, t_show)
-    fields = joined_fields(pvs, reader) if report["checks"]["has_phi"] else None
-    if fields is not None:
-        fields.UpdatePipeline(report["t_rendered"])
+    joined = joined_fields(pvs, reader) if report["checks"]["has_phi"] else None
+    if joined is not None:
+        joined.UpdatePipeline(report["t_rendered"])
     report["checks"]["velocity_on_phi_mesh"] = (
-        fields is not None and "velocity" in fields.PointData.keys())
+        joined is not None and "velocity" in joined.PointData.keys())
     if report["checks"]["velocity_on_phi_mesh"]:
-        report.update(render(pvs, fields, report["t_rendered"], args, params))
+        report.update(render(pvs, joined, report["t_rendered"], args, params))
         report["checks"]["has_streamlines"] = report["streamline_points"] > 0
     return rp.finish(report, args.json)
 
@@ -174,9 +174,12 @@ def render(pvs, fields, t, args, params):
     velocity_unit, time_unit, eta_note = units(params)
     colour_bar(pvs, view, shown, max(speed[1], 1e-300), f"speed  [{velocity_unit}{eta_note}]")
     rp.show_line(pvs, membrane, view, width=3.0)
-    radius = params.get("geometry", {}).get("radius")
+    geometry = params.get("geometry", {})
+    mirror_line = ("the mirror line y = 0" if geometry.get("coordinates") == "cartesian2d"
+                   else "the axis r = 0")
+    radius = geometry.get("radius")
     rp.caption(pvs, view, f"t = {t:.4g} {time_unit}: streamlines of u coloured by the speed, "
-                          f"membrane phi = 0 black, inside pale; mirrored about the axis r = 0; "
+                          f"membrane phi = 0 black, inside pale; mirrored about {mirror_line}; "
                           f"l the scene's length unit" + (f" (r0 = {radius:g} l)" if radius else ""))
     rp.fit_plane(pvs, view, bounds, size, margin=margin)
     rp.save(pvs, view, args.png, size)
