@@ -151,6 +151,10 @@ PDE_SCHEMA = {
         "relax": Key(5.0, float, nonneg,
                      "evolve the sampled tanh profile for this time, in units of eps^2/M, "
                      "before t = 0 so the interface settles into the discrete profile (0: off)"),
+        "relax_mobility": Key(0.0, float, nonneg,
+                              "flow: M during that relaxation, its time unit eps^2/M then this M's "
+                              "(0: model.mobility); a small flow-scene M relaxes the profile while "
+                              "the shape stays (the flow moves it on eta r0^3/kappa)"),
     },
     "time": {
         "t_end": Key(1.0, float, nonneg, "end time (0: report the initial state only)"),
@@ -516,6 +520,9 @@ def _check_flow(p):
     if m.flow == "none":
         if m.inextensible:
             raise SceneError("model.inextensible=true needs model.flow=stokes (the tension acts through the flow)")
+        if p.initial.relax_mobility:
+            raise SceneError("initial.relax_mobility needs model.flow=stokes (without flow the relaxation, "
+                             "timed in eps^2/M, is the same at any M)")
         return
     if p.geometry.coordinates == "3d" or p.solver.linear != "lu" or m.kT > 0:
         raise SceneError("model.flow=stokes needs 2D coordinates (axisymmetric or cartesian2d), "

@@ -90,12 +90,24 @@ def relax_profile(model, solver, p, log, stop=None):
     bending energy as eps/R falls (results/oracles/).  The model's own dynamics removes it on
     the interface time scale eps^2/M, while the shape moves on the far slower scale R^6/(M eps^4),
     so a few eps^2/M of backward Euler (no constraint, volume exactly conserved) give the
-    initial state; the run's clock starts after it.
+    initial state; the run's clock starts after it.  With flow the shape moves on eta r0^3/kappa
+    whatever M is, so a flow scene's small M would let it move during its long eps^2/M:
+    initial.relax_mobility relaxes at a larger M (the run's M is back for the clock).
     """
-    tau = p.model.eps ** 2 / p.model.mobility
+    mobility = p.initial.relax_mobility or p.model.mobility
+    tau = p.model.eps ** 2 / mobility
     duration = p.initial.relax * tau
     if duration <= 0:
         return
+    model.mobility.value = mobility
+    try:
+        _relax(model, solver, p, log, stop, tau, duration)
+    finally:
+        model.mobility.value = p.model.mobility
+        solver.reuse.invalidate()  # a kept Jacobian (jacobian_reuse) has the relaxation's M
+
+
+def _relax(model, solver, p, log, stop, tau, duration):
     # backward Euler with Newton-count steps: only the end state matters, not its time accuracy.
     # A run on dt levels relaxes on levels too: Newton counts of a reused J measure its age
     levels = p.time.adaptive == "error" and p.time.dt_levels

@@ -124,6 +124,8 @@ CASES = [
     ("modes-huge", ["run", S, "--set", "initial.modes=100000"]),
     ("seed-negative", ["run", S, "--set", "initial.seed=-1"]),
     ("perturbation-negative", ["run", S, "--set", "initial.perturbation=-0.1"]),
+    ("relax-mobility-negative", ["run", S, "--set", "model.flow=stokes", "--set", "initial.relax_mobility=-1"]),
+    ("relax-mobility-without-flow", ["run", S, "--set", "initial.relax_mobility=1"]),
     ("density-length-zero", ["run", S, "--set", "model.density_length=0"]),
     ("density-unknown", ["run", S, "--set", "model.density=moving"]),
     ("dynamic-density-zero", ["run", S, "--set", "model.density=dynamic"]),

@@ -104,9 +104,10 @@ def test_stokes_converges_at_second_order(coords):
 
 
 # -- the coupled model (model.flow = "stokes") on a tiny case ---------------------------------
-def tiny_tube(flow, **model):
+def tiny_tube(flow, initial=(), **model):
     """The open perturbed tube segment of tests/test_time_schemes.py (structured, ~100 nodes),
-    its profile relaxed, with or without flow (``model``: more model keys)."""
+    its profile relaxed, with or without flow (``model``: more model keys; ``initial``: more
+    initial keys)."""
     from mpi4py import MPI
 
     from dolfinx_pearl import scenes
@@ -115,7 +116,7 @@ def tiny_tube(flow, **model):
                              domain_radius=7.0),
             "mesh": dict(h=1.0, h_far=1.0, structured=True),
             "model": dict(eps=1.0, c0=0.0, flow=flow, **model),
-            "initial": dict(perturbation=0.15, modes=2, seed=3),
+            "initial": dict(perturbation=0.15, modes=2, seed=3, **dict(initial)),
             "time": dict(t_end=1.0, dt=1.0, dt_min=1e-9, dt_max=1e6, scheme="be", adaptive="fixed"),
             "output": dict(progress=False)}
     sim = Simulation.from_scene(scenes.resolve(data), MPI.COMM_SELF)
@@ -131,6 +132,22 @@ def test_a_scene_without_flow_builds_no_velocity_or_pressure():
     assert set(n_plain) == {"phi", "Phi", "mu"}
     nodes = n_plain["phi"]  # 13 x 8 vertices; the P2 velocity has 25 x 15 nodes, 2 components
     assert n_flow == dict(n_plain, pressure=nodes, velocity=2 * 25 * 15)
+
+
+def test_relax_mobility_relaxes_at_its_own_mobility_and_restores_the_runs():
+    """initial.relax_mobility = 1 with M = 1e-2: the relaxation is the M = 1 one (the same steps:
+    the same phi to round-off), and the run's M is back after it; relaxing at M = 1e-2 itself
+    takes 5 eps^2/M = 500 time units, in which the flow moves the perturbed tube."""
+    def phi(sim):
+        return sim.model.u.x.array[sim.model.sub_maps[0][1]].copy()
+    ref = tiny_tube("stokes", mobility=1.0)
+    held = tiny_tube("stokes", {"relax_mobility": 1.0}, mobility=1e-2)
+    slow = tiny_tube("stokes", mobility=1e-2)
+    assert held.model.mobility.value == pytest.approx(1e-2)
+    moved = np.abs(phi(slow) - phi(ref)).max()
+    print("max |phi - phi(M = 1 relaxation)|:", np.abs(phi(held) - phi(ref)).max(), "relaxed at 1e-2:", moved)
+    assert np.abs(phi(held) - phi(ref)).max() < 1e-10
+    assert moved > 1e-2
 
 
 def one_step_balance(sim, u0, dt):
