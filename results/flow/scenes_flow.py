@@ -54,10 +54,11 @@ FLOW = {"model.flow": "stokes", "model.viscosity": 1.0, "model.mobility": FLOW_M
 VARIANTS = {"diffusive": {}, "stokes": FLOW, "inextensible": dict(FLOW, **{"model.inextensible": True})}
 
 
-def planned(scene_key, names, ranks, extra):
+def planned(scene_key, names, ranks, extra, tag=""):
     scene, sets = SCENES[scene_key]
-    return [study.Run(f"{scene_key}-{name}", scene, dict(sets, **COMMON, **VARIANTS[name], **extra.get(name, {})),
-                      RUNS / f"{scene_key}-{name}", ranks=ranks) for name in names]
+    label = {name: f"{scene_key}-{name}" + (f"-{tag}" if tag else "") for name in names}
+    return [study.Run(label[name], scene, dict(sets, **COMMON, **VARIANTS[name], **extra.get(name, {})),
+                      RUNS / label[name], ranks=ranks) for name in names]
 
 
 def cmd_run(args):
@@ -66,7 +67,7 @@ def cmd_run(args):
         name, kv = item.split(":", 1)
         key, value = kv.split("=", 1)
         extra.setdefault(name, {})[key] = json.loads(value)
-    for done in study.run_all(planned(args.scene, args.runs, args.ranks, extra), ok=(0, 1)):
+    for done in study.run_all(planned(args.scene, args.runs, args.ranks, extra, args.tag), ok=(0, 1)):
         s = done.summary or {}
         print(done.run.name, s.get("status"), s.get("steps"), s.get("t"), s.get("wall_s"), s.get("unknowns_total"))
 
@@ -103,14 +104,17 @@ def rows_of(name, summary, frames):
     return rows
 
 
-def stages(frames, most):
+def stages(frames, most, neck):
     """Frame indices of the matched stages: the first frame with k pearls (k = 1 .. most), the
-    first with a pinched neck, and the last."""
+    first whose narrowest neck is <= ``neck``, the first with a pinched neck, and the last."""
     out = {}
     for k in range(1, most + 1):
         hit = [i for i, (_, _, pa) in enumerate(frames) if pa.n_pearls >= k]
         if hit:
             out[f"{k} pearl{'s' if k > 1 else ''}"] = hit[0]
+    narrow = [i for i, (_, _, pa) in enumerate(frames) if pa.min_neck_radius is not None and pa.min_neck_radius <= neck]
+    if narrow:
+        out[f"narrowest neck <= {neck:.2f}"] = narrow[0]
     pinched = [i for i, (_, _, pa) in enumerate(frames) if pa.gaps]
     if pinched:
         out["first pinch"] = pinched[0]
@@ -124,9 +128,15 @@ def numbers(name, summary, frames):
     order = analysis.pearl_order([pa for _, _, pa in frames])
     last = frames[-1][2]
     pinched = [t for t, _, pa in frames if pa.gaps]
+    times = [t for t, _, _ in frames]
 
-    def both(t):
-        return None if t is None else dict(t=t, t_paper=t / paper, t_viscous=t / viscous if viscous else None)
+    def both(t):  # a time in the three units, and the stored step before it (first seen after it)
+        if t is None:
+            return None
+        before = max((s for s in times if s < t), default=None)
+        return dict(t=t, t_paper=t / paper, t_viscous=t / viscous if viscous else None, after=before,
+                    after_paper=before / paper if before is not None else None,
+                    after_viscous=before / viscous if viscous and before is not None else None)
     return dict(
         run=name, status=summary["status"], steps=summary["steps"], wall_s=summary["wall_s"],
         unknowns=summary.get("unknowns_total"), ranks=summary["ranks"],
@@ -140,11 +150,14 @@ def numbers(name, summary, frames):
 
 
 def cmd_report(args):
-    done = {}
-    for name in VARIANTS:
-        run_dir = RUNS / f"{args.scene}-{name}"
-        if (run_dir / "summary.json").is_file():
-            done[name] = analysed(run_dir)
+    done = {}  # label (variant, or variant-tag for the checks) -> (summary, frames)
+    for run_dir in sorted(RUNS.glob(f"{args.scene}-*")):
+        label = run_dir.name[len(args.scene) + 1:]
+        status = (study.read_summary(run_dir) or {}).get("status")
+        if label.split("-")[0] in VARIANTS and status in ("completed", "failed", "interrupted"):
+            done[label] = analysed(run_dir)
+        elif label.split("-")[0] in VARIANTS:
+            print(f"{run_dir.name}: {status or 'no summary'}, left out")
     if not done:
         raise SystemExit(f"no runs of {args.scene} under {RUNS}")
     rows = [r for name, (s, fr) in done.items() for r in rows_of(name, s, fr)]
@@ -152,7 +165,7 @@ def cmd_report(args):
     report = {name: numbers(name, s, fr) for name, (s, fr) in done.items()}
     (HERE / f"scenes_flow_{args.scene}.json").write_text(json.dumps(report, indent=1, default=float) + "\n")
     print(json.dumps(report, indent=1, default=float))
-    plot(args.scene, done)
+    plot(args.scene, {name: d for name, d in done.items() if name in VARIANTS})
 
 
 def plot(scene_key, done):
@@ -161,14 +174,16 @@ def plot(scene_key, done):
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
     most = max(max(pa.n_pearls for _, _, pa in fr) for _, fr in done.values())
-    names = list(stages(next(iter(done.values()))[1], most))
+    # the narrowest neck every run reaches: the largest of their final ones
+    neck = max(fr[-1][2].min_neck_radius or 0.0 for _, fr in done.values())
+    names = []
     for _, fr in done.values():
-        names += [n for n in stages(fr, most) if n not in names]
+        names += [n for n in stages(fr, most, neck) if n not in names]
     fig, axes = plt.subplots(len(names) + 1, 1, figsize=(8, 2.0 * (len(names) + 1) + 0.5))
     colours = {"diffusive": "C0", "stokes": "C3", "inextensible": "C2"}
     for ax, stage in zip(axes, names):
         for name, (s, fr) in done.items():
-            i = stages(fr, most).get(stage)
+            i = stages(fr, most, neck).get(stage)
             if i is None:
                 continue
             t, prof, pa = fr[i]
@@ -208,6 +223,7 @@ def main():
     r.add_argument("--ranks", type=int, default=1)
     r.add_argument("--set", action="append", metavar="RUN:KEY=JSON",
                    help="one run's extra scene key, e.g. stokes:time.t_end=500")
+    r.add_argument("--tag", default="", help="suffix of the run folders (a check's variant, e.g. tol1e-2)")
     r.add_argument("--dry-run", action="store_true")
     p = sub.add_parser("report")
     p.add_argument("--scene", choices=list(SCENES), default="tip")
