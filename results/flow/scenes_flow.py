@@ -144,9 +144,21 @@ def numbers(name, summary, frames):
         time_unit_paper=paper, time_unit_viscous=viscous,
         appeared=[dict(both(t), z=z, from_tip=d) for t, z, d in order.appeared], tip_first=order.tip_first,
         first_pinch=both(pinched[0] if pinched else None),
+        before_pinch=before_pinch(frames, pinched, both),
         end=dict(both(frames[-1][0]), n_pearls=last.n_pearls, pearls=last.pearls, necks=last.necks,
                  connected=last.connected, gaps=last.gaps),
         energy_helfrich=[summary.get("energy_helfrich_initial"), summary.get("energy_helfrich")])
+
+
+def before_pinch(frames, pinched, both):
+    """The pearls and necks at the last stored step before the first pinch (None without one),
+    with the largest / smallest pearl radius (the inhomogeneous scene's size gradient)."""
+    if not pinched:
+        return None
+    t, _, pa = [f for f in frames if f[0] < pinched[0]][-1]
+    radii = [r for _, r in pa.pearls]
+    return dict(both(t), pearls=pa.pearls, necks=pa.necks,
+                size_ratio=max(radii) / min(radii) if radii else None)
 
 
 def cmd_report(args):
