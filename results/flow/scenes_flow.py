@@ -113,7 +113,7 @@ def stages(frames, most, neck):
         if hit:
             out[f"{k} pearl{'s' if k > 1 else ''}"] = hit[0]
     narrow = [i for i, (_, _, pa) in enumerate(frames) if pa.min_neck_radius is not None and pa.min_neck_radius <= neck]
-    if narrow:
+    if narrow and neck > 0:  # (0: a run ended pinched; the first pinch is its own stage)
         out[f"narrowest neck <= {neck:.2f}"] = narrow[0]
     pinched = [i for i, (_, _, pa) in enumerate(frames) if pa.gaps]
     if pinched:
