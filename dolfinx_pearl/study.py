@@ -25,8 +25,10 @@ import json
 import os
 import pathlib
 import shlex
+import signal
 import subprocess
 import sys
+import threading
 import time
 
 from . import scenes
@@ -127,13 +129,21 @@ def finished(run, reuse=("completed",)):
                 stamp.get("stderr", ""), skipped=True)
 
 
-def execute(run, capture=True, ok=(0,)):
-    """Run it now; a returncode outside ``ok`` (None: any) raises StudyError with the last error line."""
+def execute(run, capture=True, ok=(0,), stop_after_s=None):
+    """Run it now; a returncode outside ``ok`` (None: any) raises StudyError with the last error
+    line.  ``stop_after_s``: SIGTERM to the run (to its ranks under mpirun) after that much wall
+    time -- it stops at the next step boundary, ``status: interrupted`` with its checkpoint
+    (exit 1, so ``ok`` must admit 1)."""
     cmd = run.command()
     print(shlex.join(cmd), flush=True)
     t0 = time.perf_counter()
     pipe = subprocess.PIPE if capture else None
     with subprocess.Popen(cmd, env={**RUN_ENV, **os.environ}, text=True, stdout=pipe, stderr=pipe) as p:
+        timer = None
+        if stop_after_s is not None:
+            from .sweep import signal_run  # mpirun passes a SIGTERM on late: to the ranks directly
+            timer = threading.Timer(stop_after_s, signal_run, (p, signal.SIGTERM, run.ranks > 1))
+            timer.start()
         try:
             stdout, stderr = p.communicate()
         except KeyboardInterrupt:
@@ -141,6 +151,9 @@ def execute(run, capture=True, ok=(0,)):
             # writes its checkpoint and summary; wait for that instead of killing it mid-write
             p.communicate()
             raise
+        finally:
+            if timer is not None:
+                timer.cancel()
     wall = time.perf_counter() - t0
     stdout, stderr = stdout or "", stderr or ""
     if ok is not None and p.returncode not in ok:

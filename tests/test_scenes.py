@@ -119,3 +119,27 @@ def test_run_records_the_scene_dict(tiny_tube_run):
     p = scenes.load(tiny_tube_run.parent / "tiny-tube.toml")
     assert json.loads((tiny_tube_run / "summary.json").read_text())["parameters"] == p.to_dict()
     assert (tiny_tube_run / "scene.toml").read_text() == p.to_toml()
+
+
+def test_tip_pearling_3d_is_the_main_jobs_physics_in_3d():
+    """tip-pearling-3d: tip-pearling's tube radius, C0 lambda, eps, reservoir, domain radius,
+    perturbation and time keys, in the 3D quarter at h = eps on the AMG-only solver, XDMF not
+    every step; a shorter tube of ~1e5 unknowns where the shipped 190-long one would have ~4e5
+    (the door's estimate, results/3d/README.md "tip-pearling-3d")."""
+    p3, p = scenes.load("tip-pearling-3d"), scenes.load("tip-pearling")
+    assert (p3.geometry.coordinates, p3.geometry.symmetry, p3.solver.linear) == ("3d", "quarter", "gmres-amg")
+    assert p3.mesh.h == p3.model.eps
+    same = {"geometry": ("shape", "radius", "cap", "domain_radius", "fine_radius", "fine_margin"),
+            "mesh": ("h_far",), "model": ("eps", "c0", "area_constraint", "mobility", "kT"),
+            "boundary": ("base",), "initial": ("perturbation", "modes", "seed", "relax"),
+            "time": ("t_end", "dt", "dt_max", "scheme", "adaptive")}
+    for section, keys in same.items():
+        for key in keys:
+            assert getattr(getattr(p3, section), key) == getattr(getattr(p, section), key), (section, key)
+    assert p3.derived.c0 == p.derived.c0 and p3.derived.c0_lambda == 0.68
+    assert p3.geometry.domain_length - p3.geometry.length == p.geometry.domain_length - p.geometry.length
+    assert p3.output.every > 1 and p3.output.pearls
+    unknowns = scenes.estimate_unknowns(p3, scenes.estimate_nodes(p3))
+    full = scenes.load("tip-pearling-3d", [f"geometry.length={p.geometry.length}",
+                                           f"geometry.domain_length={p.geometry.domain_length}"])
+    assert 1e5 < unknowns < 2e5 < 4e5 < scenes.estimate_unknowns(full, scenes.estimate_nodes(full))

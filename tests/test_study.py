@@ -125,3 +125,19 @@ def test_ctrl_c_waits_for_the_run_to_finish_writing(tmp_path):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode != 0 and "KeyboardInterrupt" in err
     assert mark.read_text() == "written"
+
+
+def test_stop_after_sends_sigterm_and_waits(tmp_path):
+    """execute(stop_after_s=...): the run gets SIGTERM after that much wall time (it then stops
+    at a step boundary, status interrupted, exit 1) and the study waits for it to finish
+    writing (the stand-in run of the Ctrl-C test, on SIGTERM)."""
+    mark = tmp_path / "written"
+    child = CHILD.replace("signal.SIGINT", "signal.SIGTERM")
+
+    class Slow(study.Run):
+        def command(self):
+            return [sys.executable, "-c", child, str(mark)]
+    t0 = time.perf_counter()
+    done = study.execute(Slow("slow", "onset", out=tmp_path / "run"), ok=(1,), stop_after_s=1.0)
+    assert done.returncode == 1 and mark.read_text() == "written"
+    assert 1.0 < done.wall_process_s < time.perf_counter() - t0 < 30
