@@ -151,8 +151,8 @@ def test_tube_run_writes_tetrahedra_history_and_pearl_columns(tiny_tube_3d):
 def test_shipped_3d_scene_builds_and_starts(tmp_path):
     """tip-pearling-3d builds (gmsh's quarter cylinder, the gmres-amg solver, its initial Phi
     and mu) and records itself as it is, coarsened to h = 2 eps, h_far = 4 to stay small (the
-    shipped h = eps is ~1.5e5 unknowns: results/3d/README.md); its unknowns against the door's
-    estimate, which the scene's stated size rests on."""
+    shipped h = eps has 104 202 unknowns: results/3d/README.md); the door's estimate, which
+    guards memory, is an upper bound of its unknowns (measured: 1.31x here, 1.47x at h = eps)."""
     out = tmp_path / "tip3d"
     cli("run", "tip-pearling-3d", "--out", out, "--set", "mesh.h=2", "--set", "mesh.h_far=4",
         "--set", "time.t_end=0", "--set", "initial.relax=0")
@@ -160,7 +160,7 @@ def test_shipped_3d_scene_builds_and_starts(tmp_path):
     assert s["status"] == "completed" and s["parameters"]["solver"]["linear"] == "gmres-amg"
     p = scenes.load("tip-pearling-3d", ["mesh.h=2", "mesh.h_far=4"])
     estimate = scenes.estimate_unknowns(p, scenes.estimate_nodes(p))
-    assert 1 / 1.3 < estimate / s["unknowns_total"] < 1.3, (estimate, s["unknowns_total"])
+    assert 1.0 < estimate / s["unknowns_total"] < 1.6, (estimate, s["unknowns_total"])
     assert [f.points.shape[1] for f in stored_frames(out)] == [3]
 
 
