@@ -80,16 +80,12 @@ class Simulation:
         if state is not None:
             self.stepper.load_state_dict(state)
             if self.model.flow:
-                self._recompute_velocity()
+                # checkpoints hold the P1 fields only; the P2 velocity is theirs (the flow rows
+                # have no dt), so one solve at dt = 0 gives it and the first step's Newton starts
+                # where the uninterrupted run's did (from u = 0 dolfinx 0.9 took another
+                # iteration: tests/test_inextensible.py)
+                S.compute_velocity(self.model, self.initial_solver)
         return self.stepper
-
-    def _recompute_velocity(self):
-        """A restart's velocity.  Checkpoints hold the P1 fields only; the P2 velocity at the
-        checkpoint is theirs (the momentum, continuity and tension rows have no dt), so one
-        solve at dt = 0 (phi = phi_n; the multiplier, if any, as loaded) gives it, and the first
-        step's Newton starts where the uninterrupted run's did (from u = 0 it could take another
-        iteration: measured on dolfinx 0.9, tests/test_inextensible.py)."""
-        S.compute_velocity(self.model, self.initial_solver)
 
 
 def relax_profile(model, solver, p, log, stop=None):

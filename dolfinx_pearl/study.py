@@ -94,6 +94,12 @@ def read_summary(out):
         return None
 
 
+def read_history(out):
+    """The run's history.csv as a list of {column: text} rows (the initial state first)."""
+    with open(pathlib.Path(out) / "history.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
 def _stamp(out):
     try:
         return json.loads((pathlib.Path(out) / STAMP).read_text())

@@ -13,7 +13,6 @@ axisymmetric run's energy and pearls at the same t), tip3d.json (unknowns, timin
 of both, the projection), tip3d.png.  Run folders under runs/ (not committed).
 Usage: python tip3d.py [--minutes 35] [--dry-run]
 """
-import csv
 import json
 import pathlib
 
@@ -30,9 +29,8 @@ TAIL = 5  # the cost per step / per Newton iteration of the projection: the 3D r
 
 
 def history(out):
-    with open(pathlib.Path(out) / "history.csv") as f:
-        return [{k: float(v) if v not in ("", None) else np.nan for k, v in r.items()}
-                for r in csv.DictReader(f)]
+    return [{k: float(v) if v not in ("", None) else np.nan for k, v in r.items()}
+            for r in study.read_history(out)]
 
 
 def at_time(rows, t, key):

@@ -8,7 +8,6 @@ Per run: wall time of the process and of the run, the time split of rank 0 (summ
 iterations, peak memory per rank; and the speed-up 1 -> 2 ranks of each.  Writes strong.csv
 (runs under runs/, not committed).  Usage: python strong.py [--dry-run]
 """
-import csv
 import pathlib
 
 from dolfinx_pearl import study
@@ -20,15 +19,10 @@ RANKS = (1, 2)
 PARTS = ("residual_assembly", "jacobian_assembly", "pc_setup", "ksp_solve", "snes_solve")
 
 
-def history(out):
-    with open(out / "history.csv") as f:
-        return list(csv.DictReader(f))
-
-
 def row(done):
     s = done.summary or {}
     sec = s.get("timing", {}).get("seconds", {})
-    hist = history(done.run.out) if s else []
+    hist = study.read_history(done.run.out) if s else []
     return dict(ranks=done.run.ranks, status=s.get("status", f"exit {done.returncode}"),
                 unknowns=s.get("unknowns_total", ""), steps=s.get("steps", ""),
                 newton_its=sum(int(r["newton_its"]) for r in hist[1:]),

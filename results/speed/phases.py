@@ -8,7 +8,6 @@ per bin, and the builds per step.  The counts do not depend on the machine's loa
 
 Writes phases.csv (run folders in runs/phases-<config>/, not committed).
 """
-import csv
 import pathlib
 
 from dolfinx_pearl import study
@@ -46,9 +45,7 @@ def main():
             for n in NAMES]
     rows = []
     for done in study.run_all(runs, ok=None):
-        with open(done.run.out / "history.csv") as f:
-            hist = list(csv.DictReader(f))[1:]
-        rows += table(done.run.name.removeprefix("phases-"), hist)
+        rows += table(done.run.name.removeprefix("phases-"), study.read_history(done.run.out)[1:])
     for r in rows:
         print(r)
     study.write_csv(HERE / "phases.csv", rows)
