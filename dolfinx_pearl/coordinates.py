@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from .scenes import revolved_layers
 from .shapes import chain_centres
 
 
@@ -147,7 +148,10 @@ class Cartesian3D(Coordinates):
     def build_gmsh(self, gmsh_model, domains, scene):
         g, h = scene.geometry, scene.mesh
         quarter = self.symmetry == "quarter"
-        if g.shape == "tube":
+        if h.revolved:  # the axisymmetric run's own (z, r) mesh, swept about the axis
+            AXISYMMETRIC.build_gmsh(gmsh_model, domains, scene)
+            domains.revolve(gmsh_model, revolved_layers(g, h.h), quarter)
+        elif g.shape == "tube":
             domains.tube_3d(gmsh_model, g.domain_length, g.domain_radius, h.h, h.h_far,
                             fine_radius=g.fine_radius,
                             fine_length=min(g.domain_length, g.length + g.fine_margin), quarter=quarter)

@@ -89,6 +89,9 @@ PDE_SCHEMA = {
         "h": Key(0.5, float, pos, "mesh size at the membrane"),
         "h_far": Key(2.0, float, pos, "mesh size away from it"),
         "structured": Key(False, bool, doc="uniform right-triangle mesh of size h everywhere"),
+        "revolved": Key(False, bool, doc="3D: the axisymmetric half-plane mesh swept about the axis "
+                                         "in angular steps of h at the membrane (prisms cut into "
+                                         "tetrahedra) instead of free tetrahedra"),
         "max_memory_mb": Key(0.0, float, nonneg,
                              "refuse a mesh whose estimated run memory exceeds this "
                              "(0: this machine's physical memory); raise it to override the guard"),
@@ -549,11 +552,15 @@ def _check_3d(p):
     """What the 3D coordinates do not build."""
     g = p.geometry
     if g.coordinates != "3d":
+        if p.mesh.revolved:
+            raise SceneError("mesh.revolved=true sweeps the half-plane mesh into 3D: it needs "
+                             "geometry.coordinates=3d")
         return
     if g.shape not in ("tube", "sphere"):
         raise SceneError(f"geometry.coordinates=3d builds shapes tube and sphere, not {g.shape}")
-    if p.mesh.structured:
-        raise SceneError("mesh.structured=true is a 2D mesh; geometry.coordinates=3d meshes tetrahedra")
+    if p.mesh.structured and not p.mesh.revolved:
+        raise SceneError("mesh.structured=true is a 2D mesh; geometry.coordinates=3d meshes free "
+                         "tetrahedra (mesh.revolved=true sweeps the structured half-plane)")
 
 
 # -- mesh sizes that cannot work, found before gmsh runs ---------------------------------------
@@ -589,6 +596,10 @@ def estimate_nodes(p):
         else:
             w = g.radius + g.fine_margin
             boxes = [(-w, w, w)]
+    if g.coordinates == "3d" and m.revolved:  # every plane of the sweep holds the half-plane mesh
+        planes = revolved_layers(g, m.h) + (g.symmetry == "quarter")
+        return planes * estimate_nodes(dataclasses.replace(p, geometry=dataclasses.replace(
+            g, coordinates="axisymmetric")))
     if m.structured:
         return (round((z_hi - z_lo) / h) + 1) * (round(r_max / h) + 1)
     if g.shape == "spheres" and g.fine_band:
@@ -604,6 +615,13 @@ def estimate_nodes(p):
     far = (z_hi - z_lo) * r_max - with_ramp
     # across the ramp s grows linearly from h to h_far: the mean of 1/s^2 is 1/(h h_far)
     return NODES_PER_H2 * (fine / h**2 + (with_ramp - fine) / (h * h_far) + far / h_far**2)
+
+
+def revolved_layers(g, h):
+    """The angular steps of a revolved 3D mesh (``mesh.revolved``): an arc of h at the membrane's
+    radius (the tube's, the sphere's), over the quarter or the whole turn."""
+    turn = 0.5 * math.pi if g.symmetry == "quarter" else 2.0 * math.pi
+    return max(2, math.ceil(turn * g.radius / h - 1e-9))
 
 
 def _estimate_nodes_band(g, h, h_far, total):

@@ -32,6 +32,7 @@ import argparse
 import math
 
 import gmsh
+import numpy as np
 
 AXIS, WALL, BASE, END, MIRROR_X, MIRROR_Y = 1, 2, 3, 4, 5, 6
 BOUNDARY_NAMES = {AXIS: "axis", WALL: "wall", BASE: "base", END: "end",
@@ -209,6 +210,103 @@ def sphere_3d(model, domain_half_length, domain_radius, h_fine, h_far, fine_radi
         return max(math.sqrt(x * x + y * y + z * z) - fine_radius, 0.0)
     _cylinder_3d(model, -domain_half_length, domain_half_length, domain_radius, h_fine, h_far,
                  outside, quarter)
+
+
+# Dompierre et al. (1999): a prism (bottom 0 1 2, top 3 4 5 above them) is cut into three
+# tetrahedra by splitting each quadrilateral face along the diagonal through its smallest
+# vertex number; neighbours then agree on every shared face.  _PRISM_TURN[j] relabels the prism
+# so that its smallest vertex, at position j, comes first.
+_PRISM_TURN = np.array([(0, 1, 2, 3, 4, 5), (1, 2, 0, 4, 5, 3), (2, 0, 1, 5, 3, 4),
+                        (3, 5, 4, 0, 2, 1), (4, 3, 5, 1, 0, 2), (5, 4, 3, 2, 1, 0)])
+
+
+def _prisms_to_tets(prisms):
+    """(m, 6) vertex numbers -> (k, 4) tetrahedra; vertices repeated (on the axis, where a
+    prism collapses into a pyramid or a tetrahedron) drop the cells they flatten."""
+    w = np.take_along_axis(prisms, _PRISM_TURN[prisms.argmin(axis=1)], axis=1)
+    first = (np.minimum(w[:, 1], w[:, 5]) < np.minimum(w[:, 2], w[:, 4]))[:, None]
+    tets = np.concatenate([np.where(first, w[:, [0, 1, 2, 5]], w[:, [0, 1, 2, 4]]),
+                           np.where(first, w[:, [0, 1, 5, 4]], w[:, [0, 4, 2, 5]]),
+                           w[:, [0, 4, 5, 3]]])
+    return _non_degenerate(tets)
+
+
+def _quads_to_triangles(quads):
+    """(m, 4) quadrilaterals (cyclic) -> triangles, along the diagonal through the smallest
+    vertex number: the same diagonal _prisms_to_tets cuts the face with."""
+    j = quads.argmin(axis=1)[:, None]
+    q = np.take_along_axis(quads, (j + np.arange(4)) % 4, axis=1)
+    return _non_degenerate(np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]]))
+
+
+def _non_degenerate(cells):
+    s = np.sort(cells, axis=1)
+    return cells[(s[:, 1:] != s[:, :-1]).all(axis=1)]
+
+
+def revolve(model, layers, quarter=True):
+    """Replace the model's 2D half-plane mesh (x = z, y = r, the rectangles above) by the body
+    it sweeps about the axis: ``layers`` equal steps in the angle over the quarter x, y >= 0
+    (or the whole turn), each triangle's prism cut into tetrahedra.  The (z, r) mesh is then
+    the axisymmetric run's own, so the 3D run differs from it only by the angular steps; free
+    tetrahedra cut the interface differently (results/3d/README.md).  Named as tube_3d's:
+    volume 1, surfaces wall, base, end and, in the quarter, mirror_y (angle 0), mirror_x
+    (angle pi/2)."""
+    tags, xyz, _ = model.mesh.getNodes()
+    z_r = np.zeros((int(tags.max()) + 1, 2))
+    z_r[tags] = xyz.reshape(-1, 3)[:, :2]
+    triangles = _elements(model, 2, [(2, 1)])
+    edges = {side: _elements(model, 1, [(1, side)]) for side in (WALL, BASE, END)}
+    model.remove()
+    model.add("domain")
+    # numbering: the axis nodes first (one each: the sweep does not move them), then the others
+    # layer by layer, so that a prism's smallest vertex is on the axis when it touches it
+    used = np.unique(triangles)
+    on_axis = used[z_r[used, 1] < 1e-12 * max(1.0, z_r[:, 1].max())]
+    off_axis = np.setdiff1d(used, on_axis)
+    planes = layers + 1 if quarter else layers
+    number = np.full((planes, len(z_r)), -1)
+    number[:, on_axis] = np.arange(len(on_axis))
+    number[:, off_axis] = len(on_axis) + np.arange(planes * len(off_axis)).reshape(planes, -1)
+    angle = np.arange(planes) * (0.5 if quarter else 2.0) * math.pi / layers
+    cos, sin = np.cos(angle), np.sin(angle)
+    if quarter:
+        cos[-1], sin[-1] = 0.0, 1.0  # the mirror plane x = 0 exactly
+    points = np.zeros((len(on_axis) + planes * len(off_axis), 3))
+    points[:len(on_axis), 2] = z_r[on_axis, 0]
+    rest = points[len(on_axis):].reshape(planes, -1, 3)
+    rest[:, :, 0] = cos[:, None] * z_r[off_axis, 1]
+    rest[:, :, 1] = sin[:, None] * z_r[off_axis, 1]
+    rest[:, :, 2] = z_r[off_axis, 0]
+    step = [(k, (k + 1) % planes) for k in range(layers)]
+    cells = _prisms_to_tets(np.concatenate(
+        [np.hstack([number[a][triangles], number[b][triangles]]) for a, b in step]))
+    faces = {side: _quads_to_triangles(np.concatenate(
+        [np.stack([number[a][e[:, 0]], number[a][e[:, 1]], number[b][e[:, 1]],
+                   number[b][e[:, 0]]], axis=1) for a, b in step]))
+        for side, e in edges.items()}
+    if quarter:
+        faces[MIRROR_Y], faces[MIRROR_X] = number[0][triangles], number[-1][triangles]
+    volume = model.addDiscreteEntity(3)
+    model.mesh.addNodes(3, volume, np.arange(1, len(points) + 1), points.ravel())
+    model.mesh.addElementsByType(volume, 4, [], cells.ravel() + 1)
+    model.addPhysicalGroup(3, [volume], 1)
+    model.setPhysicalName(3, 1, "domain")
+    for side, tris in sorted(faces.items()):
+        surface = model.addDiscreteEntity(2)
+        model.mesh.addElementsByType(surface, 2, [], tris.ravel() + 1)
+        model.addPhysicalGroup(2, [surface], side)
+        model.setPhysicalName(2, side, BOUNDARY_NAMES[side])
+
+
+def _elements(model, dim, groups):
+    """The node tags of the (linear) elements of the physical groups ``groups``, (m, dim + 1)."""
+    out = []
+    for _, group in groups:
+        for entity in model.getEntitiesForPhysicalGroup(dim, group):
+            for _, nodes in zip(*model.mesh.getElements(dim, entity)[1:]):
+                out.append(np.asarray(nodes, dtype=np.int64).reshape(-1, dim + 1))
+    return np.concatenate(out)
 
 
 def main(argv=None):

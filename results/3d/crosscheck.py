@@ -1,14 +1,21 @@
 """The 3D capped tube (quarter domain) against the axisymmetric run of the same scene.
 
-A small tip-pearling tube (r0 = 5, tip at z = 50, eps = 1, h = eps, C0 lambda = 0.68, lipid
-reservoir at the base) to t = 3000, before its first neck pinches (t ~ 3300 axisymmetric), run
-with geometry.coordinates = axisymmetric and = 3d (symmetry quarter).  Compared: the energy at
-each of the axisymmetric run's times (the 3D one log-interpolated in t: the adaptive steps
-differ), the pearl count over time, the pearls and necks at the end, and the 3D run's
-non-axisymmetry (azimuthal_spread).  Writes crosscheck.csv, crosscheck.json and crosscheck.png.
-Run: ./run.sh py --help >/dev/null && .venv/bin/python results/3d/crosscheck.py [--dry-run]
+Two cases (``--case``):
+
+* ``r5`` (the default): a small tip-pearling tube (r0 = 5, tip at z = 50, eps = 1, h = eps,
+  C0 lambda = 0.68, lipid reservoir at the base) to t = 3000, before its first neck pinches
+  (t ~ 3300 axisymmetric), run axisymmetric, in 3D on free tetrahedra and in 3D on the
+  axisymmetric mesh revolved (``mesh.revolved``), serial, MUMPS LU.
+* ``r8``: the issue's case, r0 = 8, h = eps/2 at the membrane, the tip at z = 40 (5 r0: the
+  first pearl forms at the tip), to t = 1400 (the axisymmetric first pearl is seen at
+  t ~ 870), axisymmetric and 3D revolved (2 ranks, gmres-amg).
+
+Compared: the energy at each of the axisymmetric run's times (the 3D one log-interpolated in
+t: the adaptive steps differ), the pearl count over time, the pearls and necks at the end, and
+the 3D run's non-axisymmetry (azimuthal_spread).  Writes crosscheck[_r8].csv, .json and .png.
+Run: ./run.sh py --help >/dev/null && .venv/bin/python results/3d/crosscheck.py [--case r8] [--dry-run]
 """
-import csv
+import argparse
 import json
 import pathlib
 
@@ -18,16 +25,24 @@ from dolfinx_pearl import study
 
 HERE = pathlib.Path(__file__).resolve().parent
 RUNS = HERE / "runs"  # not committed (fields.h5): results/3d/.gitignore
-SCENE = {"geometry.radius": 5.0, "geometry.length": 50.0, "geometry.domain_length": 60.0,
-         "geometry.domain_radius": 12.0, "geometry.fine_radius": 9.0, "mesh.h": 1.0,
-         "mesh.h_far": 2.0, "model.eps": 1.0, "model.c0": "0.68/lambda",
-         "boundary.base": "reservoir", "time.t_end": 3000.0, "time.dt": 1.0,
-         "time.dt_max": 2000.0, "output.progress": False}
-
-
-def history(out):
-    with open(out / "history.csv") as f:
-        return list(csv.DictReader(f))
+COMMON = {"mesh.h_far": 2.0, "model.eps": 1.0, "model.c0": "0.68/lambda",
+          "boundary.base": "reservoir", "time.dt": 1.0, "time.dt_max": 2000.0,
+          "output.progress": False}
+QUARTER = {"geometry.coordinates": "3d", "geometry.symmetry": "quarter"}
+CASES = {
+    "r5": dict(suffix="", ranks=1, scene=dict(
+        COMMON, **{"geometry.radius": 5.0, "geometry.length": 50.0, "geometry.domain_length": 60.0,
+                   "geometry.domain_radius": 12.0, "geometry.fine_radius": 9.0, "mesh.h": 1.0,
+                   "time.t_end": 3000.0}),
+        runs={"axisymmetric": {}, "3d-quarter": QUARTER,
+              "3d-revolved": dict(QUARTER, **{"mesh.revolved": True})}),
+    "r8": dict(suffix="_r8", ranks=2, scene=dict(
+        COMMON, **{"geometry.radius": 8.0, "geometry.length": 40.0, "geometry.domain_length": 50.0,
+                   "geometry.domain_radius": 19.2, "geometry.fine_radius": 14.4, "mesh.h": 0.5,
+                   "time.t_end": 1400.0}),
+        runs={"axisymmetric": {},
+              "3d-revolved": dict(QUARTER, **{"mesh.revolved": True, "solver.linear": "gmres-amg"})}),
+}
 
 
 def column(rows, name):
@@ -53,57 +68,63 @@ def compare(axi, three):
 
 
 def main():
-    study.arguments()
-    runs = [study.Run(name, "tip-pearling", dict(SCENE, **extra), RUNS / name)
-            for name, extra in (("axisymmetric", {}),
-                                ("3d-quarter", {"geometry.coordinates": "3d",
-                                                "geometry.symmetry": "quarter"}))]
-    done = study.run_all(runs)
-    (s2, s3) = (d.summary for d in done)
-    axi, three = history(RUNS / "axisymmetric"), history(RUNS / "3d-quarter")
-    rows = compare(axi, three)
-    study.write_csv(HERE / "crosscheck.csv", rows)
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--case", choices=sorted(CASES), default="r5")
+    case = CASES[study.arguments(parser).case]
+    runs = [study.Run(name, "tip-pearling", dict(case["scene"], **extra), RUNS / (name + case["suffix"]),
+                      ranks=case["ranks"] if name != "axisymmetric" else 1)
+            for name, extra in case["runs"].items()]
+    done = {run.name: d.summary for run, d in zip(runs, study.run_all(runs))}
+    histories = {run.name: study.read_history(run.out) for run in runs}
+    axi = histories.pop("axisymmetric")
     t_first = first_pearl_t(axi)
-    upto = [r for r in rows if t_first is not None and r["t"] <= t_first]
-    report = {
-        "unknowns": {"axisymmetric": s2["unknowns_total"], "3d-quarter": s3["unknowns_total"]},
-        "wall_s": {"axisymmetric": s2["wall_s"], "3d-quarter": s3["wall_s"]},
-        "steps": {"axisymmetric": s2["steps"], "3d-quarter": s3["steps"]},
-        "initial_energy": {"axisymmetric": s2["energy_helfrich_initial"], "3d-quarter": s3["energy_helfrich_initial"]},
-        "first_pearl_t": {"axisymmetric": t_first, "3d-quarter": first_pearl_t(three)},
-        "max_rel_energy_diff_to_first_pearl": max((abs(r["rel_diff"]) for r in upto), default=None),
-        "max_rel_energy_diff_to_t_end": max(abs(r["rel_diff"]) for r in rows),
-        "final_n_pearls": {"axisymmetric": s2["n_pearls"], "3d-quarter": s3["n_pearls"]},
-        "final_pearls": {"axisymmetric": s2["pearls"], "3d-quarter": s3["pearls"]},
-        "final_necks": {"axisymmetric": s2["necks"], "3d-quarter": s3["necks"]},
-        "max_azimuthal_spread_3d": float(np.nanmax(column(three, "azimuthal_spread"))),
-    }
-    (HERE / "crosscheck.json").write_text(json.dumps(report, indent=1) + "\n")
+    report, rows = {}, {}
+    for name, three in histories.items():
+        rows[name] = compare(axi, three)
+        upto = [r for r in rows[name] if t_first is not None and r["t"] <= t_first]
+        report[name] = {
+            "max_rel_energy_diff_to_first_pearl": max((abs(r["rel_diff"]) for r in upto), default=None),
+            "max_rel_energy_diff_to_t_end": max(abs(r["rel_diff"]) for r in rows[name]),
+            "first_pearl_t": first_pearl_t(three),
+            "max_azimuthal_spread_3d": float(np.nanmax(column(three, "azimuthal_spread")))}
+    for key in ("unknowns_total", "wall_s", "steps", "energy_helfrich_initial", "n_pearls",
+                "pearls", "necks"):
+        report[key] = {name: s[key] for name, s in done.items()}
+    report["axisymmetric_first_pearl_t"] = t_first
+    study.write_csv(HERE / f"crosscheck{case['suffix']}.csv",
+                    [dict(mesh=name, **r) for name, rr in rows.items() for r in rr])
+    (HERE / f"crosscheck{case['suffix']}.json").write_text(json.dumps(report, indent=1) + "\n")
     print(json.dumps(report, indent=1))
-    plot(axi, three, rows)
+    plot(axi, histories, rows, case)
 
 
-def plot(axi, three, rows):
+def plot(axi, histories, rows, case):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 6))
-    for h, label, style in ((axi, "axisymmetric", "-o"), (three, "3d quarter", "--s")):
+    fig, (a1, a2, a3) = plt.subplots(3, 1, sharex=True, figsize=(7, 8))
+    styles = {"axisymmetric": "-o", "3d-quarter": "--s", "3d-revolved": ":^"}
+    for name, h in dict(axisymmetric=axi, **histories).items():
         t = column(h, "t")
-        a1.semilogx(t[1:], column(h, "energy_helfrich")[1:], style, ms=3, label=label)
-        a2.semilogx(t[1:], column(h, "n_pearls")[1:], style, ms=3, label=label)
+        a1.semilogx(t[1:], column(h, "energy_helfrich")[1:], styles[name], ms=3, label=name)
+        a3.semilogx(t[1:], column(h, "n_pearls")[1:], styles[name], ms=3, label=name)
+    for name, rr in rows.items():
+        a2.semilogx([r["t"] for r in rr], [100 * r["rel_diff"] for r in rr], styles[name], ms=3,
+                    label=name)
+    a2.axhspan(-1, 1, color="0.9", label="1 %")
     a1.set_ylabel("Helfrich energy")
     a1.legend()
-    ax = a1.twinx()
-    ax.semilogx([r["t"] for r in rows], [100 * r["rel_diff"] for r in rows], ":", color="k")
-    ax.set_ylabel("3d / axisymmetric - 1 (%)")
-    a2.set_ylabel("pearls")
-    a2.set_xlabel("t")
-    for a in (a1, a2):
+    a2.set_ylabel("3D / axisymmetric - 1 (%)")
+    a2.legend()
+    a3.set_ylabel("pearls")
+    a3.set_xlabel("t")
+    for a in (a1, a2, a3):
         a.grid(alpha=0.3)
-    fig.suptitle("tube r0 = 5, eps = h = 1, C0 lambda = 0.68: 3D quarter vs axisymmetric")
+    g = case["scene"]
+    fig.suptitle(f"tube r0 = {g['geometry.radius']:g}, eps = 1, h = {g['mesh.h']:g}, "
+                 "C0 lambda = 0.68: 3D quarter vs axisymmetric")
     fig.tight_layout()
-    fig.savefig(HERE / "crosscheck.png", dpi=120)
+    fig.savefig(HERE / f"crosscheck{case['suffix']}.png", dpi=120)
 
 
 if __name__ == "__main__":
