@@ -13,7 +13,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from conftest import ROOT, summary
+from conftest import ROOT, finished_run, short_tube, summary
 from dolfinx_pearl import runio
 
 SCRIPT = ROOT / "dolfinx_pearl" / "paraview" / "render_pearls.py"
@@ -121,6 +121,25 @@ def test_mismatch_with_history_and_summary_fails(tiny_tube_run, tmp_path):
     assert "render_pearls: error: check(s) failed: times_match_history, arrays_match_summary" \
         in p.stderr
     assert (tmp_path / "x.png").exists()
+
+
+# The short tube with phi and mu stored: two fields, each its own grid collection on the one mesh.
+TWO_FIELDS = short_tube("two-fields", 't_end = 10.0\ndt = 5.0\ndt_max = 5.0\nadaptive = "fixed"',
+                        output='fields = ["phi", "mu"]')
+
+
+def test_a_run_with_two_fields_counts_its_mesh_once(tmp_path_factory, tmp_path):
+    """ParaView returns one piece per stored field; the report counts the mesh's vertices and
+    cells once (as the stored mesh has them), not once per field."""
+    run = finished_run(tmp_path_factory, "two-fields", TWO_FIELDS)
+    p = pvpython(run, tmp_path / "x.png")
+    assert p.returncode == 0, p.stderr[-3000:]
+    rep = last_json(p.stdout)
+    stored = runio.RunOutput(run)
+    last = stored.read(stored.nearest(None))
+    assert rep["arrays"] == sorted(stored.fields) == ["mu", "phi"]
+    assert (rep["n_points"], rep["n_cells"]) == (len(last.points), len(last.cells))
+    assert rep["n_pieces"] == 2 and all(rep["checks"].values()), rep["checks"]
 
 
 def test_not_a_run_folder(tmp_path):

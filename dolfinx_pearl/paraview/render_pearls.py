@@ -116,7 +116,8 @@ def open_reader(stored, t_wanted):
         fail(f"ParaView's reader found no time steps in {xdmf}")
     t_show = times[-1] if t_wanted is None else min(times, key=lambda t: abs(t - t_wanted))
     reader.UpdatePipeline(t_show)
-    info = reader.GetDataInformation()
+    sizes = piece_sizes(reader)
+    n_points, n_cells = sizes[0] if sizes else (0, 0)
     arrays = sorted(reader.PointData.keys())
     phi_range = list(reader.PointData["phi"].GetRange()) if "phi" in arrays else None
 
@@ -124,7 +125,8 @@ def open_reader(stored, t_wanted):
         "times_match_history": same_times(times, times_expected),
         "arrays_match_summary": arrays == sorted(fields_expected),
         "has_phi": "phi" in arrays,
-        "has_cells": info.GetNumberOfCells() > 0,
+        "has_cells": n_cells > 0,
+        "pieces_on_one_mesh": len(set(sizes)) == 1,
     }
     report = {
         "reader": "Xdmf3ReaderS", "paraview": paraview_version(pvs, sm),
@@ -132,10 +134,26 @@ def open_reader(stored, t_wanted):
         "n_times": len(times), "n_times_expected": len(times_expected),
         "t_first": times[0], "t_last": times[-1], "t_rendered": t_show,
         "arrays": arrays, "arrays_expected": sorted(fields_expected),
-        "n_points": info.GetNumberOfPoints(), "n_cells": info.GetNumberOfCells(),
+        "n_points": n_points, "n_cells": n_cells, "n_pieces": len(sizes),
         "phi_range": phi_range, "checks": checks,
     }
     return pvs, reader, report
+
+
+def piece_sizes(reader):
+    """(vertices, cells) of each piece of the reader's output.  dolfinx stores each field as
+    its own grid collection on the one mesh, which Xdmf3ReaderS returns as one piece per field:
+    the reader's data information sums over them (phi and mu: twice the mesh's vertices)."""
+    data = reader.GetClientSideObject().GetOutputDataObject(0)   # pvpython's built-in server
+    if not data.IsA("vtkCompositeDataSet"):
+        return [(data.GetNumberOfPoints(), data.GetNumberOfCells())]
+    sizes, it = [], data.NewIterator()
+    it.InitTraversal()
+    while not it.IsDoneWithTraversal():
+        piece = it.GetCurrentDataObject()
+        sizes.append((piece.GetNumberOfPoints(), piece.GetNumberOfCells()))
+        it.GoToNextItem()
+    return sizes
 
 
 def finish(report, json_path):
