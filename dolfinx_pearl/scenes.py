@@ -235,9 +235,10 @@ OUTPUT_FIELDS = {"phi", "Phi", "mu", "sigma", "a_ref", "rho", "velocity"}
 
 
 def available():
-    """{name: description} of the shipped scenes."""
+    """{name: description} of the shipped scenes, in the order of their names (sorting the
+    file names would put 'tip-pearling-3d' before 'tip-pearling': '-' < '.')."""
     out = {}
-    for f in sorted(SCENE_DIR.glob("*.toml")):
+    for f in sorted(SCENE_DIR.glob("*.toml"), key=lambda f: f.stem):
         data = tomllib.loads(f.read_text())
         out[f.stem] = data.get("scene", {}).get("description", "")
     return out

@@ -1,7 +1,7 @@
 """Bad input: one line naming the problem, exit 2, no traceback, nothing written."""
 import pytest
 
-from conftest import cli
+from conftest import ROOT, cli
 
 
 @pytest.mark.parametrize("args, fragment", [
@@ -48,3 +48,11 @@ def test_list_and_show():
     assert "tip-pearling" in p.stdout
     p = cli("show", "tip-pearling", "--set", "model.eps=0.5")
     assert "eps = 0.5" in p.stdout and "[model]" in p.stdout
+
+
+def test_list_sorts_by_scene_name():
+    """Every shipped scene once, in the order of its name (not of its file name, where
+    'tip-pearling-3d.toml' sorts before 'tip-pearling.toml')."""
+    names = [line.split()[0] for line in cli("list").stdout.splitlines()]
+    assert names == sorted(f.stem for f in (ROOT / "dolfinx_pearl" / "scenes").glob("*.toml"))
+    assert names.index("tip-pearling") < names.index("tip-pearling-3d")
