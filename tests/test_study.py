@@ -4,6 +4,7 @@ import csv
 import json
 import os
 import pathlib
+import re
 import signal
 import subprocess
 import sys
@@ -86,6 +87,28 @@ def test_refused_run(sphere_scene, tmp_path):
         study.run_all([bad])
     done = study.run_all([bad], ok=None)[0]
     assert done.returncode == 2 and done.summary is None and not (tmp_path / "bad").exists()
+
+
+RESULTS = pathlib.Path(__file__).resolve().parent.parent / "results"
+HAND_READ = re.compile(r'open\(.*"history\.csv"')   # a run folder's history.csv opened by hand
+# not a plain read of a run's history: the tool that compares two runs' headers column by column
+HAND_READ_KEPT = {"redesign/compare_history.py"}
+
+
+def hand_reads(text, name):
+    return [f"{name}:{n}" for n, line in enumerate(text.splitlines(), 1) if HAND_READ.search(line)]
+
+
+def test_study_scripts_read_a_runs_history_through_read_history():
+    """study.read_history is the one reader of a run's history.csv for the scripts under
+    results/ (their own *_history.csv files are other CSVs)."""
+    found = [hit for script in sorted(RESULTS.rglob("*.py"))
+             if script.relative_to(RESULTS).as_posix() not in HAND_READ_KEPT
+             for hit in hand_reads(script.read_text(), script.relative_to(RESULTS).as_posix())]
+    assert found == []
+    assert hand_reads('    rows = list(csv.DictReader(open(out / "history.csv")))\n'
+                      'rows = study.read_history(out)  # not history.csv by hand\n'
+                      'with open(HERE / "modes_history.csv") as f:', "s.py") == ["s.py:1"]
 
 
 def test_study_imports_no_fem_stack():

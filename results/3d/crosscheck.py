@@ -8,7 +8,6 @@ differ), the pearl count over time, the pearls and necks at the end, and the 3D 
 non-axisymmetry (azimuthal_spread).  Writes crosscheck.csv, crosscheck.json and crosscheck.png.
 Run: ./run.sh py --help >/dev/null && .venv/bin/python results/3d/crosscheck.py [--dry-run]
 """
-import csv
 import json
 import pathlib
 
@@ -23,11 +22,6 @@ SCENE = {"geometry.radius": 5.0, "geometry.length": 50.0, "geometry.domain_lengt
          "mesh.h_far": 2.0, "model.eps": 1.0, "model.c0": "0.68/lambda",
          "boundary.base": "reservoir", "time.t_end": 3000.0, "time.dt": 1.0,
          "time.dt_max": 2000.0, "output.progress": False}
-
-
-def history(out):
-    with open(out / "history.csv") as f:
-        return list(csv.DictReader(f))
 
 
 def column(rows, name):
@@ -60,7 +54,7 @@ def main():
                                                 "geometry.symmetry": "quarter"}))]
     done = study.run_all(runs)
     (s2, s3) = (d.summary for d in done)
-    axi, three = history(RUNS / "axisymmetric"), history(RUNS / "3d-quarter")
+    axi, three = study.read_history(RUNS / "axisymmetric"), study.read_history(RUNS / "3d-quarter")
     rows = compare(axi, three)
     study.write_csv(HERE / "crosscheck.csv", rows)
     t_first = first_pearl_t(axi)

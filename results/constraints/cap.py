@@ -167,8 +167,7 @@ def main():
     s = study.read_summary(run.out) if a.report else study.run_all([run], ok=None)[0].summary
     frames = list(runio.RunOutput(run.out).frames("phi"))
     first, last = frames[0], frames[-1]
-    with open(run.out / "history.csv") as f:
-        hist = list(csv.DictReader(f))
+    hist = study.read_history(run.out)
     e0, e_end = float(hist[0]["energy_helfrich"]), float(hist[-1]["energy_helfrich"])
     checks, rows = [], []
     # check 1: the t = 0 contour against the capped cylinder's closed form
@@ -216,10 +215,9 @@ def main():
                      energy_sharp_max=sum(x["energy_sharp_max"] for x in rows),
                      energy_pde=total_pde, excess=total_pde - sum(x["energy_sharp"] for x in rows),
                      energy_run=e_end, energy_initial=e0, t=last.t))
-    h1 = RUNS / "phase-0.6-4.5e6" / "history.csv"     # the h = eps run at the same t, beside another h
-    if h1.exists():
-        with open(h1) as f:
-            th = [(float(x["t"]), float(x["energy_helfrich"])) for x in csv.DictReader(f)]
+    h1 = RUNS / "phase-0.6-4.5e6"     # the h = eps run at the same t, beside another h
+    if (h1 / "history.csv").exists():
+        th = [(float(x["t"]), float(x["energy_helfrich"])) for x in study.read_history(h1)]
         rows[-1]["E_over_E0_h1_same_t"] = float(np.interp(last.t, *zip(*th))) / th[0][1]
     for x in rows:
         x["fraction_of_E0"] = x["energy_pde"] / e0

@@ -120,11 +120,6 @@ def report_h_convergence(ranks):
     return rows
 
 
-def history(out):
-    with open(pathlib.Path(out) / "history.csv") as f:
-        return list(csv.DictReader(f))
-
-
 def scene_c0(parameters):
     """C0 in 1/length as the scene resolved it ("x/lambda": lambda = r0/2 for a tube)."""
     c0 = parameters["model"]["c0"]
@@ -162,7 +157,7 @@ def present_row(scene, tag):
     """The shipped (unconstrained, reservoir/open) run from results/paper/<tag>/ (its summary
     subset has no parameters: C0 from the scene's nominal lambda = r0/2)."""
     s = json.loads((PAPER / tag / "summary.json").read_text())
-    rows = history(PAPER / tag)
+    rows = study.read_history(PAPER / tag)
     r0 = {"onset": 15.0, "tip-pearling": 13.0, "inhomogeneous": 10.0}[scene]
     s = dict(s, parameters={"model": {"c0": f"{TARGETS[scene]}/lambda"}, "geometry": {"radius": r0},
                             "mesh": {"h": s.get("mesh_h")}})
@@ -173,7 +168,7 @@ def done_row(run, variant, target):
     s = study.read_summary(run.out) if run else None
     if s is None or s["status"] == "running" or not (run.out / "history.csv").exists():
         return None
-    return row(run.name, variant, target, s, history(run.out))
+    return row(run.name, variant, target, s, study.read_history(run.out))
 
 
 COLUMNS = [("run", "run", "{}"), ("h", "mesh_h", "{}"), ("status", "status", "{}"), ("t", "t", "{:.3g}"),
@@ -270,7 +265,7 @@ def figure_long(run_dir, r):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
-    h = history(run_dir)
+    h = study.read_history(run_dir)
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 5.5))
     ax1.add_collection(LineCollection(final_segments(run_dir), colors="k", linewidths=0.8))
     ax1.set_aspect("equal")

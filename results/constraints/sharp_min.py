@@ -268,8 +268,7 @@ def pde_state():
     if RUN.exists():
         from dolfinx_pearl import analysis, runio, study
         cap = load_cap()
-        with open(RUN / "history.csv") as f:
-            hist = list(csv.DictReader(f))
+        hist = study.read_history(RUN)
         with open(HERE / "phase.csv") as f:
             c0 = {r["run"]: float(r["c0"]) for r in csv.DictReader(f)}["phase-0.6"]
         last = list(runio.RunOutput(RUN).frames("phi"))[-1]

@@ -18,7 +18,6 @@ Writes
   global_profiles.csv   rho along the membrane (arc length from the tip, z, r) per stored time
   global_rho_arclength.png  rho(arc length, t) and profiles (full_scenes.plot)
 """
-import csv
 import pathlib
 
 import numpy as np
@@ -35,8 +34,7 @@ KEPT = ("completed", "interrupted", "failed")
 
 
 def h_first_total(run_dir):
-    with open(run_dir / "history.csv") as f:
-        return float(next(csv.DictReader(f))["density_total"])
+    return float(study.read_history(run_dir)[0]["density_total"])
 
 
 def main():
@@ -50,8 +48,7 @@ def main():
     report = full_scenes.analysed(RUN.out)
     h = gradflow.history(RUN.out)
     steps = h["step"] > 0
-    with open(RUN.out / "history.csv") as f:
-        last = list(csv.DictReader(f))[-1]  # a run the launcher ended mid-step has no totals in its summary
+    last = study.read_history(RUN.out)[-1]  # a run the launcher ended mid-step has no totals in its summary
     row = dict(run=RUN.name, status=summary["status"], reason=summary.get("error", summary.get("message", "")),
                t=h["t"][-1], ranks=summary.get("ranks"), wall_s=float(last["wall_s"]),
                dt_median_last_10=float(np.median(h["dt"][steps][-10:])), min_neck_history=float(last["min_neck"]),

@@ -17,7 +17,6 @@ the longest fixed run), gradflow_energy.png (E after the source and the area aga
 gradflow_shape.png (the longest run's own figure of its last state).
 """
 import argparse
-import csv
 import pathlib
 import shutil
 
@@ -35,8 +34,7 @@ SOURCE_END = 2000.0  # tip-application's density_source_duration (start 0)
 
 
 def history(run_dir):
-    with open(pathlib.Path(run_dir) / "history.csv") as f:
-        rows = list(csv.DictReader(f))
+    rows = study.read_history(run_dir)
     cols = ["step", "t", "dt", "newton_its", "energy_helfrich", "area", "density_drift", "rejected_steps"]
     return {c: np.array([float(r[c]) for r in rows]) for c in cols}
 

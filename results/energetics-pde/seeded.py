@@ -122,8 +122,7 @@ def bulges_and_necks(zb, rb, window=4):
 
 def analyse(run):
     rows = []
-    with open(run.out / "history.csv") as f:
-        hist = {float(x["t"]): x for x in csv.DictReader(f)}
+    hist = {float(x["t"]): x for x in study.read_history(run.out)}
     for frame in runio.RunOutput(run.out).frames("phi"):
         prof = analysis.membrane_profile(frame.points, frame.values, cells=frame.cells)
         zb, rb = binned_profile(np.asarray(prof.z), np.asarray(prof.r))
@@ -143,8 +142,7 @@ def summarise(rows, t_common):
     out = []
     for name in dict.fromkeys(r["run"] for r in rows):
         rr = [r for r in rows if r["run"] == name]
-        with open(RUNS / name / "history.csv") as f:
-            h = [(float(x["t"]), float(x["energy_helfrich"])) for x in csv.DictReader(f)]
+        h = [(float(x["t"]), float(x["energy_helfrich"])) for x in study.read_history(RUNS / name)]
         pinched = [r["t"] for r in rr if not r["connected"]]
         end = rr[-1]
         out.append(dict(run=name, t_final=end["t"], energy_initial=h[0][1], energy_final=end["energy"],

@@ -141,11 +141,6 @@ def sharp_optimum(large, n_spheres=8, c0=C0_LAMBDA):
     return best
 
 
-def history(run):
-    with open(run.out / "history.csv") as f:
-        return list(csv.DictReader(f))
-
-
 def main():
     study.arguments()
     runs = plan()
@@ -159,7 +154,7 @@ def main():
             necks_csv.append(dict(run=run.name, t=row["t"],
                                   **{f"neck{k}_z{z:.0f}": v for k, (z, v) in enumerate(zip(necks, row["necks"]))},
                                   **{f"volume{k}": v for k, v in enumerate(row["volumes"])}))
-        h = history(run)
+        h = study.read_history(run.out)
         e = [float(x["energy_helfrich"]) for x in h]
         t = [float(x["t"]) for x in h]
         i_half = min(range(len(t)), key=lambda i: abs(t[i] - 0.5 * t[-1]))

@@ -3,7 +3,6 @@ Newton and linear iterations, wall time, final energy.  Reads finished (or inter
 folders and writes end_to_end.csv next to this file; run.sh makes the folders.
 Usage: python end_to_end.py LABEL=RUN_DIR ...
 """
-import csv
 import pathlib
 import sys
 
@@ -17,8 +16,7 @@ KEYS = ["label", "linear", "status", "t", "steps", "rejected_steps", "newton_its
 
 def row(label, run_dir):
     s = study.read_summary(run_dir)
-    with open(run_dir / "history.csv") as f:
-        hist = list(csv.DictReader(f))[1:]  # row 0: the initial state; accepted steps only
+    hist = study.read_history(run_dir)[1:]  # row 0: the initial state; accepted steps only
     newton = sum(int(r["newton_its"]) for r in hist)
     linear = sum(int(r["linear_its"]) for r in hist)
     return dict(label=label, linear=s["parameters"]["solver"]["linear"], status=s["status"],

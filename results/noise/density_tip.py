@@ -57,8 +57,7 @@ def outcome(run):
 
 def run_row(run, summary, report, h):
     steps = h["step"] > 0
-    with open(run.out / "history.csv") as f:
-        last = list(csv.DictReader(f))[-1]   # the noise shares: not in gradflow.history
+    last = study.read_history(run.out)[-1]   # the noise shares: not in gradflow.history
     return dict(run=run.name, status=summary["status"], reason=summary.get("error", ""), t=h["t"][-1],
                 steps=int(h["step"][-1]), rejected=int(h["rejected_steps"][-1]),
                 newton_per_step=h["newton_its"][steps].mean(), newton_max=int(h["newton_its"][steps].max()),
@@ -76,14 +75,13 @@ def common_rows(results, det):
     between its steps) and the pearl count and noise shares of the step."""
     rows = []
     for run, (summary, report, h) in results:
-        with open(run.out / "history.csv") as f:
-            for r in csv.DictReader(f):
-                t = float(r["t"])
-                rows.append(dict(run=run.name, step=int(r["step"]), t=t, dt=float(r["dt"]),
-                                 newton_its=int(r["newton_its"]), energy=float(r["energy_helfrich"]),
-                                 energy_deterministic=float(np.interp(t, det["t"], det["energy_helfrich"])),
-                                 n_pearls=r["n_pearls"], min_neck=r["min_neck"],
-                                 noise_share_N=r["density_noise_share"], noise_share_area=r["density_noise_area"]))
+        for r in study.read_history(run.out):
+            t = float(r["t"])
+            rows.append(dict(run=run.name, step=int(r["step"]), t=t, dt=float(r["dt"]),
+                             newton_its=int(r["newton_its"]), energy=float(r["energy_helfrich"]),
+                             energy_deterministic=float(np.interp(t, det["t"], det["energy_helfrich"])),
+                             n_pearls=r["n_pearls"], min_neck=r["min_neck"],
+                             noise_share_N=r["density_noise_share"], noise_share_area=r["density_noise_area"]))
     return rows
 
 

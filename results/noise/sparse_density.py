@@ -16,7 +16,6 @@ count cut-off of rho's noise).
    sum_c K_c on the cut cells.
 Writes sparse_density.csv (parts 1, 2) and sparse_flat.csv (part 3).
 """
-import csv
 import math
 import pathlib
 
@@ -95,8 +94,7 @@ def cli_runs():
     rows = []
     for run in study.run_all(runs, ok=(0, 1)):
         s = run.summary
-        with open(run.run.out / "history.csv") as f:
-            hist = list(csv.DictReader(f))
+        hist = study.read_history(run.run.out)
         rows.append(dict(case=run.run.name, kT=s["parameters"]["model"]["kT"], source="tip", ranks=s["ranks"],
                          dt=s["adaptive"] if s["adaptive"] != "fixed" else 4.0, status=s["status"], t=s["t"], steps=s["steps"],
                          rejected=s["rejected_steps"], share_N=float(hist[-1]["density_noise_share"]),

@@ -10,7 +10,6 @@ against the median of the same rise over every 10-step window of the run (what t
 anywhere).  Writes tip_activation.csv and tip_activation.png (the energy against
 t - t_first_pearl).
 """
-import csv
 import pathlib
 
 import numpy as np
@@ -30,9 +29,8 @@ def plan(kT, seed):
 
 
 def history(out):
-    with open(out / "history.csv") as f:
-        return [{k: float(v) if v not in ("", "True", "False") else v for k, v in r.items()}
-                for r in csv.DictReader(f)]
+    return [{k: float(v) if v not in ("", "True", "False") else v for k, v in r.items()}
+            for r in study.read_history(out)]
 
 
 def first_pearl(rows):

@@ -21,6 +21,8 @@ import re
 import subprocess
 import time
 
+from dolfinx_pearl import study
+
 HERE = pathlib.Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
 RUNS = HERE / "runs"
@@ -41,11 +43,6 @@ def on_debian(release, *args, log):
         p = subprocess.run([str(ROOT / "run.sh"), "on-debian", str(release), *args],
                            stdout=f, stderr=subprocess.STDOUT, cwd=ROOT)
     return p.returncode, time.perf_counter() - t0
-
-
-def history(run_dir):
-    with open(run_dir / "history.csv") as f:
-        return list(csv.DictReader(f))
 
 
 def run_release(release, skip_main):
@@ -74,7 +71,7 @@ def collect(release, job):
     s = json.loads((run_dir / "summary.json").read_text())
     record = RUNS / f"{job}-debian{release}.json"
     rec = json.loads(record.read_text()) if record.is_file() else {}
-    rows = history(run_dir)
+    rows = study.read_history(run_dir)
     last = rows[-1] if rows else {}
     return {"status": s["status"], "process_s": rec.get("process_s"), "run_s": s.get("wall_s"),
             "steps": int(last.get("step", 0)), "t": float(last.get("t", 0.0)),
@@ -124,7 +121,7 @@ def main():
                 rows.append({"release": r, "job": job, "dolfinx": v["dolfinx"], "petsc": v["petsc"],
                              "gmsh": v["gmsh"], "python": v["python"], **j})
         if all(got.values()):
-            h = [history(RUNS / f"{job}-debian{r}") for r in RELEASES]
+            h = [study.read_history(RUNS / f"{job}-debian{r}") for r in RELEASES]
             agreement[job] = {"steps": [len(x) - 1 for x in h],
                               "common_steps": min(len(x) for x in h) - 1,
                               **{c: max_rel_diff(h[0], h[1], c) for c in COMPARED}}

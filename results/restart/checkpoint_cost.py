@@ -9,7 +9,6 @@ Three serial runs to t = 3e5, side by side:
   resumed -- the 'every' run stopped by time.max_steps = 15, then --restart to t_end
 Writes checkpoint_cost.json and checkpoint_cost.md here.
 """
-import csv
 import json
 import pathlib
 import shutil
@@ -18,11 +17,6 @@ from dolfinx_pearl import study
 
 HERE = pathlib.Path(__file__).resolve().parent
 SETS = ["mesh.h=1.0", "time.t_end=3e5", "output.progress=false"]
-
-
-def rows(out):
-    with open(out / "history.csv", newline="") as f:
-        return list(csv.DictReader(f))
 
 
 def main():
@@ -37,7 +31,7 @@ def main():
         study.Run("resumed", "tip-pearling", ["time.max_steps=0"], work / "resumed", restart=True)],
         reuse=())  # a fresh set, timed side by side
     s = {d.run.name: d.summary for d in done}  # "resumed": the summary after the restart
-    a, b = rows(work / "every"), rows(work / "resumed")
+    a, b = study.read_history(work / "every"), study.read_history(work / "resumed")
     worst = {}
     for col in a[0]:
         if col == "wall_s" or a[0][col] == "":

@@ -102,15 +102,10 @@ def grid(linear="gmres-fprime", hs=HS):
     study.write_csv(HERE / GRID_CSV[linear], rows)
 
 
-def history(run_dir):
-    with open(run_dir / "history.csv") as f:
-        return list(csv.DictReader(f))
-
-
 def default():
     rows = []
     done = study.run_all(default_runs(), ok=None)
-    hist = {d.run.name: history(d.run.out) for d in done}
+    hist = {d.run.name: study.read_history(d.run.out) for d in done}
     lu = hist["default-lu"]
     for d in done:
         h = hist[d.run.name]

@@ -118,7 +118,7 @@ TIMES = (1e4, 1e5, 5e5, 1e6, 2e6, 3e6)
 def energy_at(run_dir, times=TIMES):
     """The run's Helfrich energy interpolated (linearly in t) at ``times``, from history.csv."""
     try:
-        rows = list(csv.DictReader(open(run_dir / "history.csv")))
+        rows = study.read_history(run_dir)
     except OSError:
         return None
     t = [float(r["t"]) for r in rows]

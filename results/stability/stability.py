@@ -140,9 +140,9 @@ def process(done):
                 dt_rejected=[float(m) for m in re.findall(r"rejected at dt=([0-9.eE+-]+)", done.stdout)])
 
 
-def _finite_csv(path):
-    with open(path) as f:
-        rows = list(csv.DictReader(f))
+def _finite_history(out):
+    """The run's history.csv rows and the number of non-finite numbers in them."""
+    rows = study.read_history(out)
     bad = 0
     for r in rows:
         for v in r.values():
@@ -186,7 +186,7 @@ def record(case, out, proc):
         err = (proc["stderr_tail"].strip().splitlines() or ["?"])[-1]
         return dict(row, status=f"crashed (exit {proc['returncode']}): {err}", nan_written="")
     s = json.loads((out / "summary.json").read_text())
-    rows, bad_history = _finite_csv(out / "history.csv")
+    rows, bad_history = _finite_history(out)
     overshoot, bad_fields = fields_stats(out)
     bad_summary = sum(tok in (out / "summary.json").read_text()
                       for tok in ("NaN", "Infinity"))
@@ -297,8 +297,7 @@ def plot(rows, tag=""):
     for r in ran:
         if not r["group"].startswith("fixed dt"):
             continue
-        with open(RUNS / r["name"] / "history.csv") as f:
-            h = list(csv.DictReader(f))
+        h = study.read_history(RUNS / r["name"])
         t = [float(x["t"]) for x in h]
         e = [float(x["energy_helfrich"]) for x in h]
         t[0] = r["dt_fixed"] * 0.3  # row 0 (t = 0) shown left of the first step
@@ -308,8 +307,7 @@ def plot(rows, tag=""):
     # the adaptive runs of the same tube (h = eps/2: c0-0.68, h = eps: eps-h-1) for reference
     for name, style in [("c0-0.68", "k-"), ("eps-h-1", "k:")]:
         if (RUNS / name / "history.csv").exists() and any(r["name"] == name for r in ran):
-            with open(RUNS / name / "history.csv") as f:
-                h = list(csv.DictReader(f))[1:]
+            h = study.read_history(RUNS / name)[1:]
             ax.semilogx([float(x["t"]) for x in h], [float(x["energy_helfrich"]) for x in h],
                         style, lw=1.5, label=f"adaptive ({name})")
     ax.set_xlabel("t (first point: t = 0)")

@@ -7,7 +7,6 @@ The paper gives C0 lambda = 0.68 and the 200 x 40 lattice but no tube radius.  E
 matter), serial, into results/runs/tip-radius/<case>/ (not committed; a finished case is kept
 and not re-run).  Writes tip_radius.csv and tip_radius.png (pearl count against time).
 """
-import csv
 import pathlib
 
 from dolfinx_pearl import study
@@ -61,8 +60,7 @@ def plot():
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(7, 4))
     for name in CASES:
-        with open(RUNS / name / "history.csv") as f:
-            rows = list(csv.DictReader(f))
+        rows = study.read_history(RUNS / name)
         t = [float(r["t"]) for r in rows[1:]]
         n = [int(r["n_pearls"]) for r in rows[1:]]
         ax.step(t, n, where="post", label=name, lw=2 if name.startswith("r13") else 1)

@@ -81,8 +81,7 @@ def fem_plan(tag, h, dt, sets):
 
 def fem_record(out, wall_process):
     s = json.loads((out / "summary.json").read_text())
-    with open(out / "history.csv") as f:
-        rows = list(csv.DictReader(f))
+    rows = study.read_history(out)
     pts, cells, phi, t = compare.read_run_phi(out)
     return dict(status=s["status"], t=t, steps=s["steps"], newton_its=s["newton_its_total"],
                 linear_its=int(sum(int(r["linear_its"]) for r in rows)),
