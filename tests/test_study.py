@@ -1,5 +1,6 @@
 """dolfinx_pearl.study, the study scripts' runner: the commands it plans, runs it skips (completed
 with the same resolved parameters and options), rows it collects, --dry-run, refused runs."""
+import contextlib
 import csv
 import json
 import os
@@ -118,6 +119,8 @@ def test_study_imports_no_fem_stack():
     assert p.returncode == 0 and p.stdout.strip() == "[]", p.stderr
 
 
+# A stand-in run: it prints more than a pipe holds (so the write returns only once the study
+# reads its output, i.e. waits on it), then says it started; a signal makes it take 1 s to write.
 CHILD = """
 import pathlib, signal, sys, time
 def finish(*_):
@@ -125,28 +128,44 @@ def finish(*_):
     pathlib.Path(sys.argv[1]).write_text("written")
     sys.exit(1)
 signal.signal(signal.SIGINT, finish)
+sys.stdout.write("x" * 2**20)
+sys.stdout.flush()
 pathlib.Path(sys.argv[1] + ".started").write_text("")
-time.sleep(60)
+time.sleep(600)
 """
 
 
 def test_ctrl_c_waits_for_the_run_to_finish_writing(tmp_path):
     """Ctrl-C on a study (SIGINT to its process group) reaches the run, which then stops at a step
     boundary and writes its checkpoint and summary: the study waits for that, it does not kill the
-    run mid-write (a stand-in run that takes 1 s to write, so the wait is visible)."""
+    run mid-write (a stand-in run that takes 1 s to write, so the wait is visible).  The signal
+    is sent once the study waits on the run (it has read the run's output), and the study itself
+    says whether the run had written when it ended: no sleep or wall time decides the outcome."""
     mark = tmp_path / "written"
-    code = ("import sys; from dolfinx_pearl import study\n"
+    code = ("import os, signal, sys; from dolfinx_pearl import study\n"
+            # as in a terminal's foreground: a shell starts a background job (the suite run with
+            # '&') with SIGINT ignored, and Python keeps it ignored
+            "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
             "class Slow(study.Run):\n"
             f"    def command(self): return [sys.executable, '-c', {CHILD!r}, {str(mark)!r}]\n"
-            f"study.run_all([Slow('slow', 'onset', out={str(tmp_path / 'run')!r})], reuse=())")
+            "try:\n"
+            f"    study.run_all([Slow('slow', 'onset', out={str(tmp_path / 'run')!r})], reuse=())\n"
+            "finally:\n"
+            f"    print('written when the study ended:', os.path.exists({str(mark)!r}), file=sys.stderr)")
     proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    deadline = time.time() + 60
-    while time.time() < deadline and not pathlib.Path(str(mark) + ".started").exists():
+    started = pathlib.Path(str(mark) + ".started")
+    deadline = time.monotonic() + 300           # generous: a loaded machine only makes it later
+    while not started.exists() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
+    if not started.exists():
+        with contextlib.suppress(ProcessLookupError):   # the study may have ended already
+            os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail(f"the stand-in run never started: {proc.communicate()[1][-2000:]}")
     os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode != 0 and "KeyboardInterrupt" in err
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode != 0 and "KeyboardInterrupt" in err, err[-2000:]
+    assert "written when the study ended: True" in err, err[-2000:]
     assert mark.read_text() == "written"
 
 
