@@ -1,6 +1,6 @@
 """gmsh models of the computational domains: the axisymmetric meridional half-plane, and the
 body in 3D (``tube_3d``, ``sphere_3d``: a cylinder about the z axis, whole or its quarter
-x >= 0, y >= 0, meshed with tetrahedra).
+x >= 0, y >= 0, meshed with tetrahedra; or ``revolve``: a half-plane mesh swept about the axis).
 
 Coordinates: x = z (along the tube axis), y = r >= 0 (distance from the axis).
 Every domain is a rectangle [z0, z1] x [0, r_max] meshed with triangles that are

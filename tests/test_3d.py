@@ -124,6 +124,57 @@ def test_sphere_energy_against_the_sharp_interface_oracle(tmp_path):
     assert summary(tmp_path / "3d")["area"] == pytest.approx(4 * math.pi * R ** 2, rel=0.01)
 
 
+@pytest.mark.parametrize("symmetry", ["quarter", "full"])
+def test_revolved_mesh_is_conforming_and_fills_the_swept_body(symmetry):
+    """mesh.revolved: the tube's half-plane mesh swept about the axis.  Every tetrahedron has
+    volume, no face is shared by more than two, the faces used once are exactly the named
+    boundary, the volume is the swept polygon's (sin(dtheta)/dtheta of the cylinder's, exactly),
+    and every 2D vertex appears once per plane (once on the axis)."""
+    gmsh = pytest.importorskip("gmsh")
+    from dolfinx_pearl import domain
+    p = scenes.load("tip-pearling", ["geometry.radius=4", "geometry.length=12",
+                                     "geometry.domain_length=16", "geometry.domain_radius=8",
+                                     "mesh.h=1", 'geometry.coordinates="3d"',
+                                     f'geometry.symmetry="{symmetry}"', "mesh.revolved=true"])
+    gmsh.initialize()
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("half-plane")
+        coordinates.AXISYMMETRIC.build_gmsh(gmsh.model, domain.domains, p)
+        z_r = gmsh.model.mesh.getNodes()[1].reshape(-1, 3)[:, :2]
+        gmsh.model.add("domain")
+        coordinates.of_scene(p).build_gmsh(gmsh.model, domain.domains, p)
+        points = gmsh.model.mesh.getNodes()[1].reshape(-1, 3)
+        tets = np.asarray(gmsh.model.mesh.getElements(3)[2][0]).reshape(-1, 4) - 1
+        named = {}
+        for dim, tag in gmsh.model.getPhysicalGroups(2):
+            (entity,) = gmsh.model.getEntitiesForPhysicalGroup(dim, tag)
+            named[gmsh.model.getPhysicalName(dim, tag)] = np.asarray(
+                gmsh.model.mesh.getElements(2, entity)[2][0]).reshape(-1, 3) - 1
+    finally:
+        gmsh.finalize()
+    layers = scenes.revolved_layers(p.geometry, p.mesh.h)
+    on_axis = int((z_r[:, 1] < 1e-12).sum())
+    planes = layers + (symmetry == "quarter")
+    assert len(points) == on_axis + planes * (len(z_r) - on_axis)
+    corners = points[tets]
+    volume = np.abs(np.linalg.det(corners[:, 1:] - corners[:, :1])) / 6
+    assert volume.min() > 1e-3 * volume.mean()
+    turn = 0.5 * math.pi if symmetry == "quarter" else 2 * math.pi
+    dtheta = turn / layers
+    assert volume.sum() == pytest.approx(0.5 * 8 ** 2 * 16 * layers * math.sin(dtheta), rel=1e-12)
+    faces = np.sort(tets[:, [[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]]].reshape(-1, 3), axis=1)
+    unique, count = np.unique(faces, axis=0, return_counts=True)
+    assert count.max() == 2
+    boundary = np.unique(np.sort(np.concatenate(list(named.values())), axis=1), axis=0)
+    assert np.array_equal(boundary, unique[count == 1])
+    expected = {"wall", "base", "end"} | ({"mirror_x", "mirror_y"} if symmetry == "quarter" else set())
+    assert set(named) == expected
+    if symmetry == "quarter":
+        assert np.allclose(points[np.unique(named["mirror_x"]), 0], 0.0, atol=0)
+        assert np.allclose(points[np.unique(named["mirror_y"]), 1], 0.0, atol=0)
+
+
 def test_tube_run_writes_tetrahedra_history_and_pearl_columns(tiny_tube_3d):
     s = summary(tiny_tube_3d)
     assert s["status"] == "completed" and s["unknowns"]["phi"] > 1000

@@ -16,7 +16,7 @@ import pytest
 from conftest import ROOT, cli
 
 from dolfinx_pearl import cli as C
-from dolfinx_pearl import scenes
+from dolfinx_pearl import coordinates, scenes
 
 S = "tip-pearling"
 
@@ -140,6 +140,7 @@ CASES = [
     ("viscosity-zero", ["run", S, "--set", "model.flow=stokes", "--set", "model.viscosity=0"]),
     ("viscosity-negative", ["run", S, "--set", "model.viscosity=-1"]),
     ("walls-unknown", ["run", S, "--set", "boundary.walls=sticky"]),
+    ("revolved-in-2d", ["run", S, "--set", "mesh.revolved=true"]),
     ("flow-in-3d", ["run", S, "--set", "model.flow=stokes", "--set", "geometry.coordinates=3d"]),
     ("flow-with-gmres", ["run", S, "--set", "model.flow=stokes", "--set", "solver.linear=gmres-fprime"]),
     ("flow-with-noise", ["run", S, "--set", "model.flow=stokes", "--set", "model.kT=0.01",
@@ -421,25 +422,18 @@ def test_petsc_values_are_never_the_scene(argv, cli_args, petsc_args):
     (S, ["mesh.h=1.0", "mesh.structured=true"]),
     (S, ["geometry.shape=sphere", "boundary.base=closed", "geometry.radius=10",
          "geometry.domain_length=40", "geometry.domain_radius=20", "mesh.h=0.5"]),
+    (S, ["mesh.h=1.0", 'geometry.coordinates="3d"', "mesh.revolved=true"]),
 ])
 def test_node_estimate_matches_gmsh(scene, sets):
     """The guard's node count (no gmsh) is within 15 % of the mesh gmsh makes."""
     gmsh = pytest.importorskip("gmsh")
     from dolfinx_pearl import domain
     p = scenes.load(scene, sets)
-    g, m = p.geometry, p.mesh
     gmsh.initialize()
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.model.add("estimate")
-        if g.shape == "tube":
-            domain.domains.tube(gmsh.model, g.radius, g.length, g.domain_length,
-                                g.domain_radius, m.h, m.h_far, fine_radius=g.fine_radius,
-                                fine_margin=g.fine_margin, structured=m.structured)
-        else:
-            domain.domains.sphere(gmsh.model, g.radius, g.domain_length / 2, g.domain_radius,
-                                  m.h, m.h_far, fine_margin=g.fine_margin,
-                                  structured=m.structured)
+        coordinates.of_scene(p).build_gmsh(gmsh.model, domain.domains, p)
         nodes = len(gmsh.model.mesh.getNodes()[0])
     finally:
         gmsh.finalize()
