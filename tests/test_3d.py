@@ -175,6 +175,27 @@ def test_revolved_mesh_is_conforming_and_fills_the_swept_body(symmetry):
         assert np.allclose(points[np.unique(named["mirror_y"]), 1], 0.0, atol=0)
 
 
+def test_revolved_tube_relaxes_to_the_axisymmetric_energy(tmp_path):
+    """The relaxed capped tube (r0 = 4, eps = h = 1) on the revolved quarter mesh against the
+    axisymmetric run on the same (z, r) mesh: measured -0.47 % (7 angular steps, 7 191 unknowns; -0.07 % at
+    h = eps/2, where free tetrahedra are +4.2 %: results/3d/README.md).  A wrong sweep, weight
+    or mirror would be off by far more."""
+    args = ["--set", "geometry.radius=4", "--set", "geometry.length=24", "--set",
+            "geometry.domain_length=28", "--set", "geometry.domain_radius=9", "--set",
+            "geometry.fine_radius=7.2", "--set", "mesh.h=1", "--set", "mesh.h_far=2",
+            "--set", "model.eps=1", "--set", "time.t_end=0"]
+    cli("run", "tip-pearling", "--out", tmp_path / "axi", *args)
+    cli("run", "tip-pearling", "--out", tmp_path / "revolved", *args, "--set",
+        'geometry.coordinates="3d"', "--set", "mesh.revolved=true")
+    s2, s3 = summary(tmp_path / "axi"), summary(tmp_path / "revolved")
+    print(s3["energy_helfrich"] / s2["energy_helfrich"] - 1)
+    assert s3["energy_helfrich"] == pytest.approx(s2["energy_helfrich"], rel=6e-3)
+    assert s3["area"] == pytest.approx(s2["area"], rel=6e-3)
+    # the sweep's chords: the quarter circle as 7 segments holds sin(dtheta)/dtheta = 0.992 of
+    # its area (measured: the volume -1.3 %, the area -0.37 %)
+    assert s3["volume"] == pytest.approx(s2["volume"], rel=2e-2)
+
+
 def test_tube_run_writes_tetrahedra_history_and_pearl_columns(tiny_tube_3d):
     s = summary(tiny_tube_3d)
     assert s["status"] == "completed" and s["unknowns"]["phi"] > 1000
