@@ -6,6 +6,8 @@ Two cases (``--case``):
   C0 lambda = 0.68, lipid reservoir at the base) to t = 3000, before its first neck pinches
   (t ~ 3300 axisymmetric), run axisymmetric, in 3D on free tetrahedra and in 3D on the
   axisymmetric mesh revolved (``mesh.revolved``), serial, MUMPS LU.
+* ``r5-fine``: the same tube at h = eps/2, to t = 60 (just past the first pearl, the tip bulge
+  at t ~ 50), axisymmetric and 3D revolved (2 ranks, gmres-amg).
 * ``r8``: the issue's case, r0 = 8, h = eps/2 at the membrane, the tip at z = 40 (5 r0: the
   first pearl forms at the tip), to t = 1400 (the axisymmetric first pearl is seen at
   t ~ 870), axisymmetric and 3D revolved (2 ranks, gmres-amg).
@@ -36,6 +38,12 @@ CASES = {
                    "time.t_end": 3000.0}),
         runs={"axisymmetric": {}, "3d-quarter": QUARTER,
               "3d-revolved": dict(QUARTER, **{"mesh.revolved": True})}),
+    "r5-fine": dict(suffix="_r5_fine", ranks=2, scene=dict(
+        COMMON, **{"geometry.radius": 5.0, "geometry.length": 50.0, "geometry.domain_length": 60.0,
+                   "geometry.domain_radius": 12.0, "geometry.fine_radius": 9.0, "mesh.h": 0.5,
+                   "time.t_end": 60.0}),
+        runs={"axisymmetric": {},
+              "3d-revolved": dict(QUARTER, **{"mesh.revolved": True, "solver.linear": "gmres-amg"})}),
     "r8": dict(suffix="_r8", ranks=2, scene=dict(
         COMMON, **{"geometry.radius": 8.0, "geometry.length": 40.0, "geometry.domain_length": 50.0,
                    "geometry.domain_radius": 19.2, "geometry.fine_radius": 14.4, "mesh.h": 0.5,
@@ -103,14 +111,16 @@ def plot(axi, histories, rows, case):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, (a1, a2, a3) = plt.subplots(3, 1, sharex=True, figsize=(7, 8))
-    styles = {"axisymmetric": "-o", "3d-quarter": "--s", "3d-revolved": ":^"}
+    styles = {"axisymmetric": ("-o", "C0"), "3d-quarter": ("--s", "C1"), "3d-revolved": (":^", "C2")}
     for name, h in dict(axisymmetric=axi, **histories).items():
         t = column(h, "t")
-        a1.semilogx(t[1:], column(h, "energy_helfrich")[1:], styles[name], ms=3, label=name)
-        a3.semilogx(t[1:], column(h, "n_pearls")[1:], styles[name], ms=3, label=name)
+        style, colour = styles[name]
+        a1.semilogx(t[1:], column(h, "energy_helfrich")[1:], style, color=colour, ms=3, label=name)
+        a3.semilogx(t[1:], column(h, "n_pearls")[1:], style, color=colour, ms=3, label=name)
     for name, rr in rows.items():
-        a2.semilogx([r["t"] for r in rr], [100 * r["rel_diff"] for r in rr], styles[name], ms=3,
-                    label=name)
+        style, colour = styles[name]
+        a2.semilogx([r["t"] for r in rr], [100 * r["rel_diff"] for r in rr], style, color=colour,
+                    ms=3, label=name)
     a2.axhspan(-1, 1, color="0.9", label="1 %")
     a1.set_ylabel("Helfrich energy")
     a1.legend()
