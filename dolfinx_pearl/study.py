@@ -146,11 +146,11 @@ def execute(run, capture=True, ok=(0,), stop_after_s=None):
     pipe = subprocess.PIPE if capture else None
     with subprocess.Popen(cmd, env={**RUN_ENV, **os.environ}, text=True, stdout=pipe, stderr=pipe) as p:
         timer = None
-        if stop_after_s is not None:
-            from .sweep import signal_run  # mpirun passes a SIGTERM on late: to the ranks directly
-            timer = threading.Timer(stop_after_s, signal_run, (p, signal.SIGTERM, run.ranks > 1))
-            timer.start()
-        try:
+        try:  # from the moment the run exists: a Ctrl-C here too waits for it
+            if stop_after_s is not None:
+                from .sweep import signal_run  # mpirun passes a SIGTERM on late: to the ranks directly
+                timer = threading.Timer(stop_after_s, signal_run, (p, signal.SIGTERM, run.ranks > 1))
+                timer.start()
             stdout, stderr = p.communicate()
         except KeyboardInterrupt:
             # Ctrl-C reached the run too (one process group): it stops at a step boundary and
