@@ -9,6 +9,7 @@ import json
 import os
 import shutil
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -36,7 +37,7 @@ def pvpython(*args, timeout=300, script=SCRIPT):
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     if os.environ.get("DISPLAY"):
         return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
-    for attempt in range(3):
+    for attempt in range(5):
         # -a alone starts every caller at display 99: concurrent suites race for it; start the
         # search at a number of this process's own and of this call's.  A fresh Xvfb now and
         # then refuses ParaView (5.11: 'bad X server connection', about one call in three at
@@ -47,6 +48,7 @@ def pvpython(*args, timeout=300, script=SCRIPT):
                            capture_output=True, text=True, timeout=timeout, env=env)
         if p.returncode in (0, 1, 2):
             break
+        time.sleep(2.0 * (attempt + 1))  # three SIGABRTs in a row were seen at load ~5 (5.13)
     return p
 
 
