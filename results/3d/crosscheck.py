@@ -31,25 +31,20 @@ COMMON = {"mesh.h_far": 2.0, "model.eps": 1.0, "model.c0": "0.68/lambda",
           "boundary.base": "reservoir", "time.dt": 1.0, "time.dt_max": 2000.0,
           "output.progress": False}
 QUARTER = {"geometry.coordinates": "3d", "geometry.symmetry": "quarter"}
+REVOLVED = dict(QUARTER, **{"mesh.revolved": True})
+R5 = dict(COMMON, **{"geometry.radius": 5.0, "geometry.length": 50.0, "geometry.domain_length": 60.0,
+                     "geometry.domain_radius": 12.0, "geometry.fine_radius": 9.0})
+R8 = dict(COMMON, **{"geometry.radius": 8.0, "geometry.length": 40.0, "geometry.domain_length": 50.0,
+                     "geometry.domain_radius": 19.2, "geometry.fine_radius": 14.4})
+# h = eps/2: the revolved run on 2 ranks with the AMG solver (LU does not fit)
+FINE_RUNS = {"axisymmetric": {}, "3d-revolved": dict(REVOLVED, **{"solver.linear": "gmres-amg"})}
 CASES = {
-    "r5": dict(suffix="", ranks=1, scene=dict(
-        COMMON, **{"geometry.radius": 5.0, "geometry.length": 50.0, "geometry.domain_length": 60.0,
-                   "geometry.domain_radius": 12.0, "geometry.fine_radius": 9.0, "mesh.h": 1.0,
-                   "time.t_end": 3000.0}),
-        runs={"axisymmetric": {}, "3d-quarter": QUARTER,
-              "3d-revolved": dict(QUARTER, **{"mesh.revolved": True})}),
-    "r5-fine": dict(suffix="_r5_fine", ranks=2, scene=dict(
-        COMMON, **{"geometry.radius": 5.0, "geometry.length": 50.0, "geometry.domain_length": 60.0,
-                   "geometry.domain_radius": 12.0, "geometry.fine_radius": 9.0, "mesh.h": 0.5,
-                   "time.t_end": 60.0}),
-        runs={"axisymmetric": {},
-              "3d-revolved": dict(QUARTER, **{"mesh.revolved": True, "solver.linear": "gmres-amg"})}),
-    "r8": dict(suffix="_r8", ranks=2, scene=dict(
-        COMMON, **{"geometry.radius": 8.0, "geometry.length": 40.0, "geometry.domain_length": 50.0,
-                   "geometry.domain_radius": 19.2, "geometry.fine_radius": 14.4, "mesh.h": 0.5,
-                   "time.t_end": 1400.0}),
-        runs={"axisymmetric": {},
-              "3d-revolved": dict(QUARTER, **{"mesh.revolved": True, "solver.linear": "gmres-amg"})}),
+    "r5": dict(suffix="", ranks=1, scene=dict(R5, **{"mesh.h": 1.0, "time.t_end": 3000.0}),
+               runs={"axisymmetric": {}, "3d-quarter": QUARTER, "3d-revolved": REVOLVED}),
+    "r5-fine": dict(suffix="_r5_fine", ranks=2, scene=dict(R5, **{"mesh.h": 0.5, "time.t_end": 60.0}),
+                    runs=FINE_RUNS),
+    "r8": dict(suffix="_r8", ranks=2, scene=dict(R8, **{"mesh.h": 0.5, "time.t_end": 1400.0}),
+               runs=FINE_RUNS),
 }
 
 
