@@ -584,6 +584,10 @@ MB_PER_RANK = 150.0     # python + dolfinx + PETSc before any mesh
 def estimate_nodes(p):
     """Mesh vertices gmsh will make for the scene (no gmsh needed; within a factor ~1.3)."""
     g, m = p.geometry, p.mesh
+    if g.coordinates == "3d" and m.revolved:  # every plane of the sweep holds the half-plane mesh
+        planes = revolved_layers(g, m.h) + (g.symmetry == "quarter")
+        return planes * estimate_nodes(dataclasses.replace(p, geometry=dataclasses.replace(
+            g, coordinates="axisymmetric")))
     h, h_far = m.h, m.h_far
     if g.shape == "tube":
         z_lo, z_hi, r_max = 0.0, g.domain_length, g.domain_radius
@@ -597,10 +601,6 @@ def estimate_nodes(p):
         else:
             w = g.radius + g.fine_margin
             boxes = [(-w, w, w)]
-    if g.coordinates == "3d" and m.revolved:  # every plane of the sweep holds the half-plane mesh
-        planes = revolved_layers(g, m.h) + (g.symmetry == "quarter")
-        return planes * estimate_nodes(dataclasses.replace(p, geometry=dataclasses.replace(
-            g, coordinates="axisymmetric")))
     if m.structured:
         return (round((z_hi - z_lo) / h) + 1) * (round(r_max / h) + 1)
     if g.shape == "spheres" and g.fine_band:

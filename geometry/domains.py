@@ -255,8 +255,8 @@ def revolve(model, layers, quarter=True):
     tags, xyz, _ = model.mesh.getNodes()
     z_r = np.zeros((int(tags.max()) + 1, 2))
     z_r[tags] = xyz.reshape(-1, 3)[:, :2]
-    triangles = _elements(model, 2, [(2, 1)])
-    edges = {side: _elements(model, 1, [(1, side)]) for side in (WALL, BASE, END)}
+    triangles = _elements(model, 2, 1)
+    edges = {side: _elements(model, 1, side) for side in (WALL, BASE, END)}
     model.remove()
     model.add("domain")
     # numbering: the axis nodes first (one each: the sweep does not move them), then the others
@@ -299,14 +299,12 @@ def revolve(model, layers, quarter=True):
         model.setPhysicalName(2, side, BOUNDARY_NAMES[side])
 
 
-def _elements(model, dim, groups):
-    """The node tags of the (linear) elements of the physical groups ``groups``, (m, dim + 1)."""
-    out = []
-    for _, group in groups:
-        for entity in model.getEntitiesForPhysicalGroup(dim, group):
-            for _, nodes in zip(*model.mesh.getElements(dim, entity)[1:]):
-                out.append(np.asarray(nodes, dtype=np.int64).reshape(-1, dim + 1))
-    return np.concatenate(out)
+def _elements(model, dim, group):
+    """The node tags of the (linear) elements of physical group ``group`` of dimension ``dim``,
+    (m, dim + 1)."""
+    return np.concatenate([np.asarray(nodes, dtype=np.int64).reshape(-1, dim + 1)
+                           for entity in model.getEntitiesForPhysicalGroup(dim, group)
+                           for nodes in model.mesh.getElements(dim, entity)[2]])
 
 
 def main(argv=None):
