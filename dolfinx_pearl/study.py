@@ -144,11 +144,13 @@ def execute(run, capture=True, ok=(0,), stop_after_s=None):
     print(shlex.join(cmd), flush=True)
     t0 = time.perf_counter()
     pipe = subprocess.PIPE if capture else None
+    from .sweep import signal_run  # mpirun passes a SIGTERM on late: to the ranks directly
+    terminated = []
     with subprocess.Popen(cmd, env={**RUN_ENV, **os.environ}, text=True, stdout=pipe, stderr=pipe) as p:
-        timer = None
+        timer, sigterm = None, _pass_sigterm(lambda: (terminated.append(1),
+                                                      signal_run(p, signal.SIGTERM, run.ranks > 1)))
         try:  # from the moment the run exists: a Ctrl-C here too waits for it
             if stop_after_s is not None:
-                from .sweep import signal_run  # mpirun passes a SIGTERM on late: to the ranks directly
                 timer = threading.Timer(stop_after_s, signal_run, (p, signal.SIGTERM, run.ranks > 1))
                 timer.start()
             stdout, stderr = p.communicate()
@@ -160,6 +162,10 @@ def execute(run, capture=True, ok=(0,), stop_after_s=None):
         finally:
             if timer is not None:
                 timer.cancel()
+            sigterm()
+    if terminated:  # the study was told to stop; the run has stopped and written by now
+        raise SystemExit(f"{run.name}: SIGTERM passed to the run, which stopped "
+                         f"(exit {p.returncode}, its folder: {run.out})")
     wall = time.perf_counter() - t0
     stdout, stderr = stdout or "", stderr or ""
     if ok is not None and p.returncode not in ok:
@@ -171,6 +177,17 @@ def execute(run, capture=True, ok=(0,), stop_after_s=None):
             {"command": cmd, "options": [str(o) for o in run.options], "returncode": p.returncode,
              "wall_process_s": wall, "stdout": stdout, "stderr": stderr}, indent=1) + "\n")
     return Done(run, summary, p.returncode, wall, stdout, stderr)
+
+
+def _pass_sigterm(to_run):
+    """While a run is going, a SIGTERM to the study (kill PID, a batch system's stop) is passed
+    to the run, which then stops at a step boundary with its checkpoint, as on Ctrl-C: dying at
+    once would leave the run (and mpirun's ranks) going on unwatched.  Returns what restores the
+    previous handler.  Only the main thread can install one (elsewhere: nothing changes)."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: to_run())
+    return lambda: signal.signal(signal.SIGTERM, previous)
 
 
 def run_all(runs, reuse=("completed",), capture=True, ok=(0,)):

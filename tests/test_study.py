@@ -183,3 +183,34 @@ def test_stop_after_sends_sigterm_and_waits(tmp_path):
     done = study.execute(Slow("slow", "onset", out=tmp_path / "run"), ok=(1,), stop_after_s=1.0)
     assert done.returncode == 1 and mark.read_text() == "written"
     assert 1.0 < done.wall_process_s < time.perf_counter() - t0 < 30
+
+
+def test_sigterm_to_the_study_reaches_the_run_and_waits(tmp_path):
+    """``kill PID`` of a study (SIGTERM to the study alone, not its group) is passed to the run,
+    which then stops and writes as on Ctrl-C, and the study ends after it with one line, exit 1:
+    it does not die at once and leave the run (and under mpirun its ranks) going on unwatched."""
+    mark = tmp_path / "written"
+    child = CHILD.replace("signal.SIGINT", "signal.SIGTERM")
+    code = ("import os, sys; from dolfinx_pearl import study\n"
+            "class Slow(study.Run):\n"
+            f"    def command(self): return [sys.executable, '-c', {child!r}, {str(mark)!r}]\n"
+            "try:\n"
+            f"    study.run_all([Slow('slow', 'onset', out={str(tmp_path / 'run')!r})], reuse=())\n"
+            "finally:\n"
+            f"    print('written when the study ended:', os.path.exists({str(mark)!r}), file=sys.stderr)")
+    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    started = pathlib.Path(str(mark) + ".started")
+    deadline = time.monotonic() + 300
+    while not started.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    try:
+        assert started.exists(), f"the stand-in run never started: {proc.communicate()[1][-2000:]}"
+        proc.send_signal(signal.SIGTERM)  # the study's pid only
+        _, err = proc.communicate(timeout=300)
+    finally:
+        with contextlib.suppress(ProcessLookupError):  # never leave a stand-in sleeping
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 1, err[-2000:]
+    assert "written when the study ended: True" in err and "Traceback" not in err, err[-2000:]
+    assert "slow: SIGTERM passed to the run" in err.splitlines()[-1], err[-2000:]
