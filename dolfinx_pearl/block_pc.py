@@ -3,12 +3,14 @@ r"""Iterative linear solvers for the Newton matrix: GMRES with a block precondit
 solves are AMG V-cycles on (K + r M)-type operators; converges for dt <~ 10-100 only.
 ``solver.linear = "gmres-fprime"`` (FPrimeSchurPC, below): the Schur model keeps f'(phi); one
 AMG V-cycle and one MUMPS solve with the fourth-order phi block per application; over whole
-runs of the small tube a mean of 21-30 GMRES iterations per solve at h = eps ... eps/4 and
-dt = 1 ... 1e5; on the default scene ~150 at dt >= 1e4 (results/scaling/).
+runs of the small tube a mean of 17-28 GMRES iterations per solve at h = eps ... eps/4 and
+dt = 1 ... 1e5; on the default scene 33-45 per dt decade, a few solves of ~200 while the first
+pearl forms (results/scaling/).
 ``solver.linear = "gmres-amg"`` (AMGSchurPC, last): the same model with no factorisation: the
 fourth-order block by inner GMRES over two AMG V-cycles on second-order factors; over the whole
-small-tube run at h = eps a mean of 26.5 outer iterations per solve (largest 36); at h = eps/2
-~135 at dt >= 1e5 near equilibrium (the inexact inner solve), results/scaling/README.md.
+small-tube run at h = eps a mean of 25.3 outer iterations per solve (largest 33); at h = eps/2
+a mean of 70 (median 35) at dt >= 1e5 near equilibrium (the inexact inner solve),
+results/scaling/README.md.
 
 The Newton matrix (rows = test functions, columns = unknowns, fields phi, Phi, mu; P1,
 mass-lumped, so M is diagonal; K the stiffness; both carry the 2 pi r weight):
@@ -67,8 +69,12 @@ AMG_PREFIX = "blockpc_"
 FPRIME_PETSC = {**DEFAULT_PETSC, "ksp_type": "fgmres"}
 # c of the f'-Schur model (FPrimeSchurPC): r = 1/(c eps^2), s^2 = c a0 eps^2 / tau.  Measured on
 # the small tube with exact factor solves (c = 0.5, 1, 2, 4, 8): 78, 58, 42, 31, 24 GMRES
-# iterations at dt = 1e5 and 25, 20, 17, 17, 21 at dt = 1 (results/scaling/README.md).
+# iterations at dt = 1e5 and 25, 20, 17, 17, 21 at dt = 1 (results/scaling/README.md).  c grows
+# with tau / (a0 eps^4) (fprime_shift): a fixed c = 8 took 60-400 on the default scene's pinching
+# state at dt >= 1e4, where c = 32-128 take 36-45 (results/scaling/schur_c_state.txt).
 FPRIME_SHIFT = 8.0
+SHIFT_POWER = 0.2
+SHIFT_OPTION = "blockpc_c"  # -blockpc_c C: a fixed c instead of fprime_shift's
 G_PREFIX = "blockpc_g_"   # the fourth-order factor's solver (MUMPS LDL^T unless the options say)
 # solver.linear = "gmres-amg" (AMGSchurPC): the G-solve is GMRES to this tolerance, preconditioned by
 # two AMG V-cycles on L + sM (options blockpc_l_).  Measured on the small tube's initial state,
@@ -92,6 +98,14 @@ def schur_factors(tau, eps, c, a0=1.0):
     pair = [abs(z) for z in roots if abs(z.imag) > 1e-12 * abs(z)]
     r = real + ([pair[0], pair[0]] if pair else [])  # conj pair -> (K + |z| M)^2
     return r, tau * eps ** 4
+
+
+def fprime_shift(tau, a0, eps):
+    """c of the f'-Schur model.  Its error S_F - S = a0 c eps^2 K + tau B / (c eps^2) is small on
+    the membrane's soft modes (eps^2 K ~ M there) when c is small and on the bulk's long modes
+    (B ~ 4 M, K ~ k^2 M: error / S ~ 1 / (c eps^2 k^2) once tau k^2 >> a0) when c is large, so the
+    balance moves to larger c as tau / a0 grows; the power is measured, not derived."""
+    return FPRIME_SHIFT * max(1.0, tau / (2.0 * a0 * eps ** 4)) ** SHIFT_POWER
 
 
 def field_index_sets(model):
@@ -274,9 +288,9 @@ class FPrimeSchurPC(BlockSchurPC):
     iterations at dt >= 1e4, results/scaling/README.md).
     """
 
-    def __init__(self, model, c=FPRIME_SHIFT):
+    def __init__(self, model, c=None):
         super().__init__(model, c=c)
-        self.G = None
+        self.fixed_c, self.G = c, None  # None: fprime_shift's c, unless -blockpc_c says
 
     def setUp(self, pc):
         a0, dt_mob = self._extract_blocks(pc)
@@ -284,6 +298,10 @@ class FPrimeSchurPC(BlockSchurPC):
         self.r, self.scale = None, a0  # dt = 0: S = a0 M exactly (schur_solve)
         if self.tau > 0.0:
             eps, prefix = self.model.eps, pc.getOptionsPrefix() or ""
+            options, fixed = PETSc.Options(prefix), self.fixed_c
+            if options.hasName(SHIFT_OPTION):
+                fixed = options.getReal(SHIFT_OPTION)
+            self.c = fixed if fixed is not None else fprime_shift(self.tau, a0, eps)
             self.r, self.scale = [1.0 / (self.c * eps ** 2)], self.tau
             self._build_factors(self.blocks["A22"], 1.0 / dt_mob, prefix + AMG_PREFIX)
             self._build_g(self.c * a0 * eps ** 2 / self.tau, prefix + G_PREFIX)
@@ -355,7 +373,7 @@ class AMGSchurPC(FPrimeSchurPC):
     dt are those of B = L M^-1 L + D, so the inner GMRES puts G back (results/scaling/README.md).
     The outer solve is FGMRES (FPRIME_PETSC): the inner GMRES is not a fixed linear map."""
 
-    def __init__(self, model, c=FPRIME_SHIFT):
+    def __init__(self, model, c=None):
         super().__init__(model, c=c)
         self.l_mat, self.l_ksp = None, None
         self.i_phi_rows = phi_rows_at_free_vertices(model)

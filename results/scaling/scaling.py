@@ -16,8 +16,10 @@ scene's mesh (issue 15, section 1).
 
 Writes scaling.csv (one row per h and dt decade), default_scene.csv and scaling.png next to
 this file (run folders under runs/, not committed).
-Usage: python scaling.py [--dry-run] [--only grid|default] [--plot] [--linear gmres-amg]
-(--linear gmres-amg --only grid: the same grid with the AMG-only solver, into scaling-amg.csv)
+Usage: python scaling.py [--dry-run] [--only grid|default] [--plot] [--linear gmres-amg] [--c C]
+(--linear gmres-amg --only grid: the same grid with the AMG-only solver, into scaling-amg.csv;
+--c C: the Schur model's shift fixed at C (-blockpc_c) instead of block_pc.fprime_shift's
+dt-dependent one, into scaling-cC.csv, default_scene-cC.csv; --c 8 is the model before that)
 """
 import argparse
 import csv
@@ -60,17 +62,23 @@ def solves_by_dt(stdout):
     return out
 
 
-def grid_runs(linear="gmres-fprime", hs=HS):
+def shift(c):
+    """(name suffix, PETSc options) of a fixed Schur shift c (None: fprime_shift's)."""
+    return ("", ()) if c is None else (f"-c{c:g}", ("-blockpc_c", f"{c:g}"))
+
+
+def grid_runs(linear="gmres-fprime", hs=HS, c=None):
     tag = "" if linear == "gmres-fprime" else f"{linear}-"  # gmres-fprime's folders as before
-    return [study.Run(f"{tag}h{h:g}", str(SMALL_TUBE),
+    return [study.Run(f"{tag}h{h:g}{shift(c)[0]}", str(SMALL_TUBE),
                       {"mesh.h": h, "time.t_end": T_END, "solver.linear": linear, **QUIET},
-                      RUNS / f"{tag}h{h:g}", options=("-ksp_converged_reason",)) for h in hs]
+                      RUNS / f"{tag}h{h:g}{shift(c)[0]}", options=("-ksp_converged_reason", *shift(c)[1])) for h in hs]
 
 
-def default_runs():
+def default_runs(c=None):
     return [study.Run(f"default-{linear}", "tip-pearling",
                       {"solver.linear": linear, "time.t_end": DEFAULT_T, **QUIET},
-                      RUNS / f"default-{linear}", options=("-ksp_converged_reason",))
+                      RUNS / f"default-{linear}{shift(c)[0] if linear != 'lu' else ''}",
+                      options=("-ksp_converged_reason", *(shift(c)[1] if linear != "lu" else ())))
             for linear in ("lu", "gmres-fprime")]
 
 
@@ -86,9 +94,14 @@ def decade(dt):
     return "relax" if dt is None else f"{10 ** math.floor(math.log10(dt) + 1e-9):g}"
 
 
-def grid(linear="gmres-fprime", hs=HS):
+def csv_name(base, c):
+    stem, ext = base.rsplit(".", 1)
+    return f"{stem}{shift(c)[0]}.{ext}"
+
+
+def grid(linear="gmres-fprime", hs=HS, c=None):
     rows = []
-    for done, h in zip(study.run_all(grid_runs(linear, hs), ok=None), hs):
+    for done, h in zip(study.run_all(grid_runs(linear, hs, c), ok=None), hs):
         s, solves = done.summary or {}, solves_by_dt(done.stdout)
         common = dict(h=h, unknowns=s.get("unknowns_total", ""), status=s.get("status", ""),
                       steps=s.get("steps", ""), rejected_steps=s.get("rejected_steps", ""),
@@ -99,12 +112,12 @@ def grid(linear="gmres-fprime", hs=HS):
             if sel:
                 rows.append(dict(common, dt_decade=b, **its_stats(sel)))
                 print(rows[-1], flush=True)
-    study.write_csv(HERE / GRID_CSV[linear], rows)
+    study.write_csv(HERE / csv_name(GRID_CSV[linear], c), rows)
 
 
-def default():
+def default(c=None):
     rows = []
-    done = study.run_all(default_runs(), ok=None)
+    done = study.run_all(default_runs(c), ok=None)
     hist = {d.run.name: study.read_history(d.run.out) for d in done}
     lu = hist["default-lu"]
     for d in done:
@@ -126,7 +139,7 @@ def default():
                    same_dt_path=[r["dt"] for r in h[:same]] == [r["dt"] for r in lu[:same]])
         rows.append(row)
         print(row, flush=True)
-    study.write_csv(HERE / "default_scene.csv", rows)
+    study.write_csv(HERE / csv_name("default_scene.csv", c), rows)
 
 
 def plot():
@@ -175,12 +188,13 @@ def main():
     ap.add_argument("--linear", choices=sorted(GRID_CSV), default="gmres-fprime",
                     help="the solver of the grid (gmres-amg: scaling-amg.csv; no plot)")
     ap.add_argument("--h", type=float, nargs="+", default=HS, help="the grid's mesh sizes")
+    ap.add_argument("--c", type=float, help="a fixed shift of the Schur model (-blockpc_c)")
     a = study.arguments(ap)
     if not a.plot:
         if a.only in (None, "grid"):
-            grid(a.linear, a.h)
+            grid(a.linear, a.h, a.c)
         if a.only in (None, "default") and a.linear == "gmres-fprime":
-            default()
+            default(a.c)
     if a.linear == "gmres-fprime":
         plot()
 

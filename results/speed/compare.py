@@ -54,6 +54,9 @@ CONFIGS = {
     "factor": (['solver.jacobian_reuse="factor"'], []),
     # the same with the inner solve to 1e-4 relative (inexact Newton)
     "factor-rtol4": (['solver.jacobian_reuse="factor"'], ["-ksp_rtol", "1e-4"]),
+    # the block solver (FGMRES, the f'-Schur model with its dt-dependent shift; MUMPS LDL^T on
+    # the fourth-order block only): exact Newton, so the same steps as shipped
+    "fprime": (['solver.linear="gmres-fprime"'], []),
 }
 
 COLUMNS = ["config", "round", "status", "wall_process_s", "wall_s", "load_before", "load_after",
