@@ -135,19 +135,14 @@ time.sleep(600)
 """
 
 
-def test_ctrl_c_waits_for_the_run_to_finish_writing(tmp_path):
-    """Ctrl-C on a study (SIGINT to its process group) reaches the run, which then stops at a step
-    boundary and writes its checkpoint and summary: the study waits for that, it does not kill the
-    run mid-write (a stand-in run that takes 1 s to write, so the wait is visible).  The signal
-    is sent once the study waits on the run (it has read the run's output), and the study itself
-    says whether the run had written when it ended: no sleep or wall time decides the outcome."""
+def study_on_a_stand_in(tmp_path, child, preamble=""):
+    """A study (its own session) running the stand-in run ``child``, once that run has started
+    and the study waits on it (it has read the run's output); the study says on stderr whether
+    the run had written when it ended.  The caller signals it and collects it."""
     mark = tmp_path / "written"
-    code = ("import os, signal, sys; from dolfinx_pearl import study\n"
-            # as in a terminal's foreground: a shell starts a background job (the suite run with
-            # '&') with SIGINT ignored, and Python keeps it ignored
-            "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+    code = ("import os, signal, sys; from dolfinx_pearl import study\n" + preamble +
             "class Slow(study.Run):\n"
-            f"    def command(self): return [sys.executable, '-c', {CHILD!r}, {str(mark)!r}]\n"
+            f"    def command(self): return [sys.executable, '-c', {child!r}, {str(mark)!r}]\n"
             "try:\n"
             f"    study.run_all([Slow('slow', 'onset', out={str(tmp_path / 'run')!r})], reuse=())\n"
             "finally:\n"
@@ -162,6 +157,19 @@ def test_ctrl_c_waits_for_the_run_to_finish_writing(tmp_path):
         with contextlib.suppress(ProcessLookupError):   # the study may have ended already
             os.killpg(proc.pid, signal.SIGKILL)
         pytest.fail(f"the stand-in run never started: {proc.communicate()[1][-2000:]}")
+    return proc, mark
+
+
+def test_ctrl_c_waits_for_the_run_to_finish_writing(tmp_path):
+    """Ctrl-C on a study (SIGINT to its process group) reaches the run, which then stops at a step
+    boundary and writes its checkpoint and summary: the study waits for that, it does not kill the
+    run mid-write (a stand-in run that takes 1 s to write, so the wait is visible).  The signal
+    is sent once the study waits on the run (it has read the run's output), and the study itself
+    says whether the run had written when it ended: no sleep or wall time decides the outcome."""
+    # as in a terminal's foreground: a shell starts a background job (the suite run with '&')
+    # with SIGINT ignored, and Python keeps it ignored
+    foreground = "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+    proc, mark = study_on_a_stand_in(tmp_path, CHILD, foreground)
     os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
     _, err = proc.communicate(timeout=300)
     assert proc.returncode != 0 and "KeyboardInterrupt" in err, err[-2000:]
@@ -189,23 +197,8 @@ def test_sigterm_to_the_study_reaches_the_run_and_waits(tmp_path):
     """``kill PID`` of a study (SIGTERM to the study alone, not its group) is passed to the run,
     which then stops and writes as on Ctrl-C, and the study ends after it with one line, exit 1:
     it does not die at once and leave the run (and under mpirun its ranks) going on unwatched."""
-    mark = tmp_path / "written"
-    child = CHILD.replace("signal.SIGINT", "signal.SIGTERM")
-    code = ("import os, sys; from dolfinx_pearl import study\n"
-            "class Slow(study.Run):\n"
-            f"    def command(self): return [sys.executable, '-c', {child!r}, {str(mark)!r}]\n"
-            "try:\n"
-            f"    study.run_all([Slow('slow', 'onset', out={str(tmp_path / 'run')!r})], reuse=())\n"
-            "finally:\n"
-            f"    print('written when the study ended:', os.path.exists({str(mark)!r}), file=sys.stderr)")
-    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    started = pathlib.Path(str(mark) + ".started")
-    deadline = time.monotonic() + 300
-    while not started.exists() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.05)
+    proc, mark = study_on_a_stand_in(tmp_path, CHILD.replace("signal.SIGINT", "signal.SIGTERM"))
     try:
-        assert started.exists(), f"the stand-in run never started: {proc.communicate()[1][-2000:]}"
         proc.send_signal(signal.SIGTERM)  # the study's pid only
         _, err = proc.communicate(timeout=300)
     finally:
@@ -214,3 +207,4 @@ def test_sigterm_to_the_study_reaches_the_run_and_waits(tmp_path):
     assert proc.returncode == 1, err[-2000:]
     assert "written when the study ended: True" in err and "Traceback" not in err, err[-2000:]
     assert "slow: SIGTERM passed to the run" in err.splitlines()[-1], err[-2000:]
+    assert mark.read_text() == "written"
