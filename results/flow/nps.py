@@ -42,28 +42,30 @@ AMPLITUDE = 0.05  # u0 = 1 % of R
 MODES = range(1, 7)
 
 
-def scene(h, dt, t_end, flow="stokes"):
+def scene(h, dt, t_end, flow="stokes", eps=EPS):
+    """The resolved scene; eps changes only the diffuse width and the mesh's fine band (R,
+    Sigma and the walls, hence the sharp theory, stay)."""
     from dolfinx_pearl import scenes
     return scenes.resolve({
         "scene": {"name": "nps"},
         "geometry": dict(shape="tube", cap=False, radius=R, length=LENGTH, domain_length=LENGTH,
-                         domain_radius=WALL * R, fine_radius=R + 4 * EPS),
+                         domain_radius=WALL * R, fine_radius=R + 4 * eps),
         "mesh": dict(h=h, h_far=2.5),
-        "model": dict(eps=EPS, c0=0.0, tension=S_TENSION / R ** 2, flow=flow, viscosity=1.0, mobility=1.0),
+        "model": dict(eps=eps, c0=0.0, tension=S_TENSION / R ** 2, flow=flow, viscosity=1.0, mobility=1.0),
         "boundary": dict(base="closed", walls="free-slip"),
         "initial": dict(relax=5.0),
         "time": dict(t_end=t_end, dt=dt, dt_max=dt, scheme="be", adaptive="fixed"),
         "output": dict(progress=False, pearls=False)})
 
 
-def mode_shape(seeded, amplitude):
+def mode_shape(seeded, amplitude, eps=EPS):
     def phi0(x):
         wave = sum(np.cos(n * math.pi * x[0] / LENGTH) for n in seeded)
-        return np.tanh((x[1] - R - amplitude * wave) / (math.sqrt(2.0) * EPS))
+        return np.tanh((x[1] - R - amplitude * wave) / (math.sqrt(2.0) * eps))
     return phi0
 
 
-def run(seeded, h, dt, t_end, flow="stokes", mobility=MOBILITY, log=print, on_row=lambda row: None):
+def run(seeded, h, dt, t_end, flow="stokes", mobility=MOBILITY, log=print, on_row=lambda row: None, eps=EPS):
     """[(t, {m: u_m}, free energy, {m: chi moment})] of the tube seeded with the modes ``seeded`` (none: the
     unperturbed control)."""
     import ufl
@@ -72,9 +74,9 @@ def run(seeded, h, dt, t_end, flow="stokes", mobility=MOBILITY, log=print, on_ro
 
     from dolfinx_pearl.markers import TubeContourModes
     from dolfinx_pearl.simulation import Simulation
-    sim = Simulation.from_scene(scene(h, dt, t_end, flow), MPI.COMM_SELF)
+    sim = Simulation.from_scene(scene(h, dt, t_end, flow, eps), MPI.COMM_SELF)
     model = sim.model
-    model.set_initial(mode_shape(seeded, AMPLITUDE))
+    model.set_initial(mode_shape(seeded, AMPLITUDE, eps))
     sim.compute_initial_state()
     sim.relax(log=log)
     model.mobility.value = mobility
@@ -95,29 +97,55 @@ def run(seeded, h, dt, t_end, flow="stokes", mobility=MOBILITY, log=print, on_ro
         rows.append(sample(stepper.t))
         on_row(rows[-1])
     stepper.run(record)
-    log(f"modes {seeded} h={h:g} dt={dt:g} {flow} M={mobility:g}: {len(rows) - 1} steps, "
+    log(f"modes {seeded} eps={eps:g} h={h:g} dt={dt:g} {flow} M={mobility:g}: {len(rows) - 1} steps, "
         f"{sum(model.unknowns_per_field().values())} unknowns")
     return rows
 
 
+HEADER = (["modes", "eps", "h", "dt", "flow", "mobility", "t"] + [f"u{m}" for m in MODES] + ["free_energy", "wall_s"]
+          + [f"moment{m}" for m in MODES])
+
+
+def tag(value):
+    """0.25 -> "025", 1 -> "1": a size in a file name."""
+    return f"{value:g}".replace(".", "")
+
+
+def history_path(args, label):
+    """--history, or nps_history_e<eps>_h<h>_<set>[_<flow>].csv (the first runs' files, without
+    eps in the name or the rows, are eps = 1)."""
+    if args.history:
+        return HERE / args.history
+    flow = "" if args.flow == "stokes" else f"_{args.flow}"
+    return HERE / f"nps_history_e{tag(args.eps)}_h{tag(args.h)}_{label.replace(',', '_')}{flow}.csv"
+
+
 def cmd_run(args):
-    history = HERE / args.history
-    new = not history.exists()
-    with open(history, "a", newline="") as f:
-        w = csv.writer(f)
-        if new:
-            w.writerow(["modes", "h", "dt", "flow", "mobility", "t"] + [f"u{m}" for m in MODES] + ["free_energy", "wall_s"] + [f"moment{m}" for m in MODES])
-        for label in args.sets:
+    for label in args.sets:
+        history = history_path(args, label)
+        if history.exists():
+            with open(history) as f:
+                if next(csv.reader(f), None) != HEADER:
+                    print(f"nps.py: {history.name} has another column layout (an eps = 1 file of the first "
+                          "runs): give --history a new file", file=sys.stderr)
+                    sys.exit(2)
+    for label in args.sets:
+        history = history_path(args, label)
+        new = not history.exists()
+        with open(history, "a", newline="") as f:
+            w = csv.writer(f)
+            if new:
+                w.writerow(HEADER)
             seeded = [int(n) for n in label.split(",") if int(n)]
             start = time.time()
 
             def write(row):  # each step as it comes: a run cut short still has its steps
                 t, u, e, moment = row
-                w.writerow([label, args.h, args.dt, args.flow, args.mobility, f"{t:.6g}"]
+                w.writerow([label, args.eps, args.h, args.dt, args.flow, args.mobility, f"{t:.6g}"]
                            + [f"{u[m]:.10g}" for m in MODES] + [f"{e:.12g}", round(time.time() - start)]
                            + [f"{moment[m]:.10g}" for m in MODES])
                 f.flush()
-            run(seeded, args.h, args.dt, args.t_end, args.flow, args.mobility, on_row=write)
+            run(seeded, args.h, args.dt, args.t_end, args.flow, args.mobility, on_row=write, eps=args.eps)
 
 
 def cmd_theory(args):
@@ -160,12 +188,16 @@ def be_rate(slope, dt):
 
 
 def load_history():
-    runs = {}
+    """{(set, eps, h, dt, flow, M): rows}; the first runs' files have no eps column (eps = 1)."""
+    runs, source = {}, {}
     for path in sorted(HERE.glob("nps_history*.csv")):
         with open(path) as f:
             rows = list(csv.DictReader(f))
         for row in rows:
-            key = (row["modes"], float(row["h"]), float(row["dt"]), row["flow"], float(row["mobility"]))
+            key = (row["modes"], float(row.get("eps") or EPS), float(row["h"]), float(row["dt"]), row["flow"],
+                   float(row["mobility"]))
+            if source.setdefault(key, path) != path:
+                sys.exit(f"nps.py: the run {key} is in {source[key].name} and {path.name}: keep one")
             runs.setdefault(key, []).append(row)
     return runs
 
@@ -173,30 +205,74 @@ def load_history():
 def cmd_fit(args):
     runs = load_history()
     out = []
-    for (label, h, dt, flow, mob), rows in sorted(runs.items()):
+    for (label, eps, h, dt, flow, mob), rows in sorted(runs.items()):
         if label != "0":
-            out += fit_run(label, rows, runs.get(("0", h, dt, flow, mob)), h, dt, flow, mob)
+            out += fit_run(label, rows, runs.get(("0", eps, h, dt, flow, mob)), eps, h, dt, flow, mob)
     for row in out:
         print(row)
     with open(HERE / "nps.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(out[0]))
         w.writeheader()
         w.writerows(out)
+    sizes = size_table(out, runs)
+    for row in sizes:
+        print(row)
+    with open(HERE / "nps_sizes.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(sizes[0]))
+        w.writeheader()
+        w.writerows(sizes)
     plot(out)
 
 
-def fit_run(label, rows, control, h, dt, flow, mob):
+def peak(points):
+    """(x, omega) at the top of the parabola through three (x, omega) points."""
+    a, b, c = np.polyfit([p[0] for p in points], [p[1] for p in points], 2)
+    x = -b / (2 * a)
+    return x, c - b * b / (4 * a)
+
+
+def size_table(out, runs, t_control=400.0):
+    """One row per (eps, h) of the Stokes runs at M = MOBILITY: rate / NPS at each x, the fastest
+    mode by the parabolas through x = 0.4, 0.6, 0.8 and 0.2, 0.4, 0.6, and the control's largest
+    |u_n(t) - u_n(0)| at t_control (its spurious motion)."""
+    table = []
+    for eps, h in sorted({(r["eps"], r["h"]) for r in out if r["flow"] == "stokes" and r["mobility"] == MOBILITY},
+                         reverse=True):
+        pts = {r["x"]: r for r in out if (r["eps"], r["h"], r["flow"], r["mobility"]) == (eps, h, "stokes", MOBILITY)}
+        row = dict(eps=eps, h=h, eps_over_R=eps / R)
+        row.update({f"ratio_x{x}": pts[x]["ratio"] if x in pts else "" for x in ("0.20", "0.40", "0.60", "0.80", "1.00", "1.20")})
+        for name, xs in (("peak_468", ("0.40", "0.60", "0.80")), ("peak_246", ("0.20", "0.40", "0.60"))):
+            if all(x in pts for x in xs):
+                xm, om = peak([(float(x), float(pts[x]["rate"])) for x in xs])
+                row.update({f"{name}_x": f"{xm:.3f}", f"{name}_rate": f"{om:.4f}"})
+            else:
+                row.update({f"{name}_x": "", f"{name}_rate": ""})
+        control = runs.get(("0", eps, h, 100.0, "stokes", MOBILITY), [])
+        at = [r for r in control if abs(float(r["t"]) - t_control) < 1e-6]
+        if at:
+            drift = {m: abs(float(at[0][f"u{m}"]) - float(control[0][f"u{m}"])) for m in MODES}
+            worst = max(drift, key=drift.get)
+            row.update(control_mode=worst, control_drift=f"{drift[worst]:.3g}")
+        else:
+            row.update(control_mode="", control_drift="")
+        table.append(row)
+    return table
+
+
+def fit_run(label, rows, control, eps, h, dt, flow, mob):
     """Rate, stiffness and mobility ratios of each seeded mode of one run, less the control's
     u_n and free energy.  The seeded modes' energies add (orthogonal cosines): the stiffnesses
     are one least-squares fit of the free energy against every seeded u_n^2 (and a constant)."""
     from dolfinx_pearl import tube_modes as T
     seeded = [int(m) for m in label.split(",")]
+    if control is not None:  # a run still going: the steps both have
+        rows, control = rows[:len(control)], control[:len(rows)]
     t = np.array([float(r["t"]) for r in rows])
     u = {n: np.array([float(r[f"u{n}"]) for r in rows]) for n in seeded}
     e = np.array([float(r["free_energy"]) for r in rows])
     if control is not None:
-        u = {n: u[n] - np.array([float(r[f"u{n}"]) for r in control])[:len(t)] for n in seeded}
-        e = e - np.array([float(r["free_energy"]) for r in control])[:len(t)]
+        u = {n: u[n] - np.array([float(r[f"u{n}"]) for r in control]) for n in seeded}
+        e = e - np.array([float(r["free_energy"]) for r in control])
     keep = fit_window(t, np.max([np.abs(u[n]) for n in seeded], axis=0))
     sharp_energy = {n: math.pi * LENGTH * T.energy_factor(n * X_STEP, S_TENSION) / (2 * R ** 3) for n in seeded}
     columns = np.array([u[n][keep] ** 2 for n in seeded] + [np.ones(int(keep.sum()))]).T
@@ -209,7 +285,7 @@ def fit_run(label, rows, control, h, dt, flow, mob):
         x = n * X_STEP
         stiffness = slope_e / sharp_energy[n]
         sharp = float(T.growth_rate(x, S_TENSION, WALL))
-        out.append(dict(n=n, seeded=label.replace(",", " "), x=f"{x:.2f}", h=h, dt=dt, flow=flow, mobility=mob,
+        out.append(dict(n=n, seeded=label.replace(",", " "), x=f"{x:.2f}", eps=eps, h=h, dt=dt, flow=flow, mobility=mob,
                         control=control is not None, steps_fitted=int(keep.sum()), u0=f"{u[n][0]:.4g}",
                         u_end=f"{u[n][keep][-1]:.4g}", rate=f"{rate:.5f}", rate_late=f"{late:.5f}", sharp_walled=f"{sharp:.5f}",
                         sharp_unbounded=f"{float(T.growth_rate(x, S_TENSION)):.5f}", ratio=f"{rate / sharp:.4f}",
@@ -227,11 +303,12 @@ def plot(out):
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     ax.plot(xs, T.growth_rate(xs, S_TENSION), "k-", label="NPS, unbounded fluid")
     ax.plot(xs, T.growth_rate(xs, S_TENSION, WALL), "k--", label=f"NPS, free-slip wall at {WALL:g} R")
-    styles = iter(["o", "s", "^", "v", "D"])
-    for h, mob in sorted({(r["h"], r["mobility"]) for r in out if r["flow"] == "stokes"}):
-        pts = [r for r in out if (r["h"], r["mobility"]) == (h, mob) and r["flow"] == "stokes"]
-        ax.plot([float(r["x"]) for r in pts], [float(r["rate"]) for r in pts], next(styles), mfc="none",
-                label=f"phase field, h = {h:g}, M = {mob:g} (eps/R = {EPS / R:g})")
+    styles = iter(["o", "s", "^", "v", "D", "x", "+"])
+    for eps, h, mob in sorted({(r["eps"], r["h"], r["mobility"]) for r in out if r["flow"] == "stokes"}, reverse=True):
+        pts = sorted((r for r in out if (r["eps"], r["h"], r["mobility"]) == (eps, h, mob) and r["flow"] == "stokes"),
+                     key=lambda r: float(r["x"]))
+        ax.plot([float(r["x"]) for r in pts], [float(r["rate"]) for r in pts], next(styles) + ":", mfc="none", lw=0.7,
+                label=f"phase field, eps/R = {eps / R:g}, h = {h:g}" + (f", M = {mob:g}" if mob != MOBILITY else ""))
     ax.axhline(0, color="0.7", lw=0.8)
     ax.set_xlabel("k R")
     ax.set_ylabel(r"growth rate $\omega\ \eta R^3/\kappa$")
@@ -249,12 +326,14 @@ def main():
     r = sub.add_parser("run")
     r.add_argument("--sets", nargs="+", default=["0", "1,4", "2,3", "5,6"],
                    help="runs, each seeding the modes of a comma-separated set (0: the control)")
+    r.add_argument("--eps", type=float, default=EPS, help="the diffuse width (R, Sigma, the walls stay)")
     r.add_argument("--h", type=float, default=0.5)
     r.add_argument("--dt", type=float, default=100.0)
     r.add_argument("--t-end", type=float, default=700.0)
     r.add_argument("--flow", default="stokes")
     r.add_argument("--mobility", type=float, default=MOBILITY)
-    r.add_argument("--history", default="nps_history.csv", help="under results/flow/ (fit reads nps_history*.csv)")
+    r.add_argument("--history", help="under results/flow/ (default nps_history_e<eps>_h<h>_<set>.csv; "
+                   "fit reads nps_history*.csv)")
     args = ap.parse_args()
     {"theory": cmd_theory, "run": cmd_run, "fit": cmd_fit}[args.cmd](args)
 
