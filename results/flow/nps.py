@@ -2,14 +2,15 @@
 (PRL 74, 3384, 1995) (issue 16 section 2): growth rates omega(k) and the fastest-growing k.
 
     ./run.sh exec python results/flow/nps.py theory          # the sharp theory and its checks
-    ./run.sh exec python results/flow/nps.py run --h 1 --sets 0 1,4 2,3 5,6 [--flow none] [--dt 100]
-    ./run.sh exec python results/flow/nps.py fit             # nps.csv, nps.png from the histories
+    ./run.sh exec python results/flow/nps.py run [--eps 1] --h 1 --sets 0 1,4 2,3 5,6 [--flow none] [--dt 100]
+    ./run.sh exec python results/flow/nps.py fit             # nps.csv, nps_sizes.csv, nps.png from the histories
 
-Set-up: a tube R = 5, eps = 1 (eps/R = 0.2), C0 = 0, no cap, between two mirror planes z = 0
-and z = L (free-slip walls; closed, no flux), L = pi R / 0.2, so the modes cos(n pi z / L) have
+Set-up: a tube R = 5, eps = 1 (eps/R = 0.2; --eps changes only the diffuse width and the fine
+band), C0 = 0, no cap, between two mirror planes z = 0 and z = L (free-slip walls; closed, no
+flux), L = pi R / 0.2, so the modes cos(n pi z / L) have
 x = kR = 0.2 n; a free-slip wall at r = 5R (in the theory too: tube_modes.mobility_matched);
 one fluid eta = 1; model.tension = s kappa / R^2 with s = 6 (4 x the threshold 3/2),
-area_constraint none; h = 1 (= eps) at the membrane (r <= R + 4), 2.5 far.  The profile relaxes
+area_constraint none; h (--h) at the membrane (r <= R + 4 eps), 2.5 far.  The profile relaxes
 for 5 eps^2 at M = 1 (flow and tension on), then M = MOBILITY (1e-2) and the clock starts;
 backward Euler, dt = 100, t = 700.  A run seeds the modes of a set at u0 = 0.05 (1 % of R) each;
 the sets (1 4, 2 3, 5 6) hold no n_i +- n_j = n_k or 2 n_i = n_k, so the modes' quadratic
