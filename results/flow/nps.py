@@ -209,20 +209,19 @@ def cmd_fit(args):
     for (label, eps, h, dt, flow, mob), rows in sorted(runs.items()):
         if label != "0":
             out += fit_run(label, rows, runs.get(("0", eps, h, dt, flow, mob)), eps, h, dt, flow, mob)
-    for row in out:
-        print(row)
-    with open(HERE / "nps.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(out[0]))
-        w.writeheader()
-        w.writerows(out)
-    sizes = size_table(out, runs)
-    for row in sizes:
-        print(row)
-    with open(HERE / "nps_sizes.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(sizes[0]))
-        w.writeheader()
-        w.writerows(sizes)
+    write_table("nps.csv", out)
+    write_table("nps_sizes.csv", size_table(out, runs))
     plot(out)
+
+
+def write_table(name, rows):
+    """Print the rows and write them to results/flow/<name>."""
+    for row in rows:
+        print(row)
+    with open(HERE / name, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
 
 
 def peak(points):
