@@ -145,13 +145,18 @@ def execute(run, capture=True, ok=(0,), stop_after_s=None):
     t0 = time.perf_counter()
     pipe = subprocess.PIPE if capture else None
     from .sweep import signal_run  # mpirun passes a SIGTERM on late: to the ranks directly
-    terminated = []
+    terminated = threading.Event()
     with subprocess.Popen(cmd, env={**RUN_ENV, **os.environ}, text=True, stdout=pipe, stderr=pipe) as p:
-        timer, sigterm = None, _pass_sigterm(lambda: (terminated.append(1),
-                                                      signal_run(p, signal.SIGTERM, run.ranks > 1)))
+        def stop_run():
+            signal_run(p, signal.SIGTERM, run.ranks > 1)
+
+        def stop_study():
+            terminated.set()
+            stop_run()
+        timer, sigterm = None, _pass_sigterm(stop_study)
         try:  # from the moment the run exists: a Ctrl-C here too waits for it
             if stop_after_s is not None:
-                timer = threading.Timer(stop_after_s, signal_run, (p, signal.SIGTERM, run.ranks > 1))
+                timer = threading.Timer(stop_after_s, stop_run)
                 timer.start()
             stdout, stderr = p.communicate()
         except KeyboardInterrupt:
@@ -163,7 +168,7 @@ def execute(run, capture=True, ok=(0,), stop_after_s=None):
             if timer is not None:
                 timer.cancel()
             sigterm()
-    if terminated:  # the study was told to stop; the run has stopped and written by now
+    if terminated.is_set():  # the study was told to stop; the run has stopped and written by now
         raise SystemExit(f"{run.name}: SIGTERM passed to the run, which stopped "
                          f"(exit {p.returncode}, its folder: {run.out})")
     wall = time.perf_counter() - t0

@@ -69,17 +69,21 @@ def shift(c):
 
 def grid_runs(linear="gmres-fprime", hs=HS, c=None):
     tag = "" if linear == "gmres-fprime" else f"{linear}-"  # gmres-fprime's folders as before
-    return [study.Run(f"{tag}h{h:g}{shift(c)[0]}", str(SMALL_TUBE),
+    suffix, options = shift(c)
+    return [study.Run(f"{tag}h{h:g}{suffix}", str(SMALL_TUBE),
                       {"mesh.h": h, "time.t_end": T_END, "solver.linear": linear, **QUIET},
-                      RUNS / f"{tag}h{h:g}{shift(c)[0]}", options=("-ksp_converged_reason", *shift(c)[1])) for h in hs]
+                      RUNS / f"{tag}h{h:g}{suffix}", options=("-ksp_converged_reason", *options)) for h in hs]
 
 
 def default_runs(c=None):
-    return [study.Run(f"default-{linear}", "tip-pearling",
-                      {"solver.linear": linear, "time.t_end": DEFAULT_T, **QUIET},
-                      RUNS / f"default-{linear}{shift(c)[0] if linear != 'lu' else ''}",
-                      options=("-ksp_converged_reason", *(shift(c)[1] if linear != "lu" else ())))
-            for linear in ("lu", "gmres-fprime")]
+    runs = []
+    for linear in ("lu", "gmres-fprime"):
+        suffix, options = shift(None if linear == "lu" else c)  # LU has no shift
+        runs.append(study.Run(f"default-{linear}", "tip-pearling",
+                              {"solver.linear": linear, "time.t_end": DEFAULT_T, **QUIET},
+                              RUNS / f"default-{linear}{suffix}",
+                              options=("-ksp_converged_reason", *options)))
+    return runs
 
 
 def its_stats(solves):

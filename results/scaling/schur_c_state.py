@@ -56,8 +56,7 @@ def main(run_dir, dts, cs, kind="fprime", newton=1):
     print(f"{run_dir}: t = {saved['stepper']['t']:.6g}, N = {problem.A.getSize()[0]}, {kind}", flush=True)
     for dt in dts:
         model.set_time_step(dt)
-        start.copy(problem.x)
-        problem.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        start.copy(problem.x)  # problem.F updates x's ghosts itself
         for k in range(newton):
             problem.F(None, problem.x, problem.b)
             problem.J(None, problem.x, problem.A, problem.A)
@@ -68,7 +67,6 @@ def main(run_dir, dts, cs, kind="fprime", newton=1):
                 print(f"dt={dt:g} newton={k} |F|={norm:.2e} c={c}: its={its} reason={reason} "
                       f"relres={rel:.1e} inner={g_its} wall={wall:.1f}s", flush=True)
             problem.x.axpy(-1.0, dx)  # F is the residual: x <- x - J^-1 F
-            problem.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
 
 
 if __name__ == "__main__":
