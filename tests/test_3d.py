@@ -114,7 +114,10 @@ def test_sphere_energy_against_the_sharp_interface_oracle(tmp_path):
             "--set", f"geometry.radius={R}", "--set", "geometry.domain_length=36",
             "--set", "geometry.domain_radius=18", "--set", f"model.eps={eps}",
             "--set", f"model.c0={c0}", "--set", f"mesh.h={eps / 2}", "--set", "time.t_end=0"]
-    cli("run", "tip-pearling", "--out", tmp_path / "3d", "--set", 'geometry.coordinates="3d"', *args)
+    # the 3D run on the block solver: the same energy as LU's to 1e-14, 2.6x faster (a 3D
+    # factorisation is ~4 s here: 5e9 flops, fronts of 1 263)
+    cli("run", "tip-pearling", "--out", tmp_path / "3d", "--set", 'geometry.coordinates="3d"', *args,
+        "--set", 'solver.linear="gmres-fprime"')
     cli("run", "tip-pearling", "--out", tmp_path / "axi", *args)
     e3, e2 = summary(tmp_path / "3d")["energy_helfrich"], summary(tmp_path / "axi")["energy_helfrich"]
     oracle = 8 * math.pi * (1 - c0 * R / 2) ** 2
@@ -186,7 +189,7 @@ def test_revolved_tube_relaxes_to_the_axisymmetric_energy(tmp_path):
             "--set", "model.eps=1", "--set", "time.t_end=0"]
     cli("run", "tip-pearling", "--out", tmp_path / "axi", *args)
     cli("run", "tip-pearling", "--out", tmp_path / "revolved", *args, "--set",
-        'geometry.coordinates="3d"', "--set", "mesh.revolved=true")
+        'geometry.coordinates="3d"', "--set", "mesh.revolved=true", "--set", 'solver.linear="gmres-fprime"')
     s2, s3 = summary(tmp_path / "axi"), summary(tmp_path / "revolved")
     print(s3["energy_helfrich"] / s2["energy_helfrich"] - 1)
     assert s3["energy_helfrich"] == pytest.approx(s2["energy_helfrich"], rel=6e-3)
@@ -301,6 +304,7 @@ def _m2_decay(coordinates, steps=20, dt=3.0, a=0.05, r0=5.0, h=0.5):
     scene = scenes.resolve({"scene": {"name": f"m2-{coordinates}"}, "geometry": g,
                             "model": dict(eps=1.0, c0=0.272), "boundary": dict(base="closed"),
                             "mesh": dict(h=h, h_far=2.0), "output": dict(progress=False),
+                            "solver": dict(linear="gmres-fprime" if coordinates == "3d" else "lu"),
                             "time": dict(t_end=steps * dt, dt=dt, dt_max=dt, adaptive="fixed")})
     odd = 0.0
     for sign in (1.0, -1.0):
