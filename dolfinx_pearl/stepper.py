@@ -31,9 +31,8 @@ DEFAULT_PETSC = {
     "pc_factor_mat_solver_type": "mumps",
     # MUMPS' workspace estimate is too small for these indefinite saddle systems (INFOG(1)=-9)
     "mat_mumps_icntl_14": 200,
-    # METIS fill-reducing ordering: factorisations ~1.5x faster than MUMPS' automatic choice
-    # on the default scene (results/step-cost/linear_solvers.csv)
-    "mat_mumps_icntl_7": 5,
+    # No ordering option: Debian's MUMPS (12 and 13) has neither METIS nor SCOTCH, so
+    # icntl_7 = 5 fell back to the automatic choice, PORD (results/step-cost/README.md)
 }
 
 

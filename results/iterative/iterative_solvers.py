@@ -6,7 +6,7 @@ a finished run of the scene at h = 1 to t = 3e6, two pearls, interpolated onto t
 and mu from the dt = 0 solve, as for an initial state).  For each dt the Newton matrix J and
 residual F are assembled there and solved by
 
-* ``lu``             MUMPS LU (METIS ordering, the default solver); set-up = factorisation
+* ``lu``             MUMPS LU (PORD ordering: Debian's MUMPS has no METIS; the default solver); set-up = factorisation
 * ``block``          GMRES (right preconditioned, restart = max_it) + block_pc.BlockSchurPC:
                      exact elimination of Phi, mu; Schur complement of phi ~ S_P, three
                      BoomerAMG V-cycles (solver.linear = gmres-block)
