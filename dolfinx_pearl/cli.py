@@ -102,6 +102,9 @@ def _refuse(message, rank, mpi_up=True):
     exits non-zero makes the launcher kill the job, and Open MPI 5 did so before rank 0 had
     printed; mpirun's status is still rank 0's 2.  Once MPI is up, MPI_Finalize at exit keeps
     every rank until rank 0 has printed."""
+    if mpi_up:  # PETSc >= 3.19 would list the user's options, unused by a run that never began
+        from petsc4py import PETSc
+        PETSc.Options()["options_left"] = "0"
     if rank == 0:
         print(f"dolfinx_pearl: error: {message}", file=sys.stderr, flush=True)
         return 2

@@ -354,17 +354,20 @@ def _folder_cases(tmp):
         "out-is-a-file": ["run", S, "--out", blocker],
         "out-under-a-file": ["run", S, "--out", blocker / "sub"],
         "out-not-empty": ["run", S, "--out", full],
+        # PETSc is up by then: the option it never used must not be listed after the line
+        "out-not-empty-with-a-petsc-option": ["run", S, "--out", full, "-ksp_rtol", "1e-6"],
         "restart-without-checkpoint": ["run", "--restart", no_ckpt],
     }
 
 
 @pytest.mark.parametrize("case", ["out-is-a-file", "out-under-a-file", "out-not-empty",
-                                  "restart-without-checkpoint"])
+                                  "out-not-empty-with-a-petsc-option", "restart-without-checkpoint"])
 def test_output_folder_refused_and_left_as_it_was(tmp_path, case):
     argv = _folder_cases(tmp_path)[case]
     before = tree(tmp_path)
     p = cli(*argv, check=False)
     assert_refused(p.returncode, p.stderr, before, tree(tmp_path))
+    assert p.stdout == ""  # nor anything on stdout (PETSc >= 3.19 lists unused options there)
 
 
 def test_folder_in_use_is_refused_and_keeps_its_lock(tmp_path):
