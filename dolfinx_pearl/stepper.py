@@ -41,10 +41,18 @@ FACTOR_REUSE_PETSC = {"ksp_type": "gmres", "ksp_rtol": 1e-8, "ksp_atol": 1e-14,
                       "ksp_max_it": 60, "ksp_gmres_restart": 60}
 
 
+# gmres-*: the Krylov solve stops once ||J x - F|| < KRYLOV_ATOL_SHARE solver.atol, a residual
+# Newton's own test (||F|| < atol) cannot tell from zero.  Without it a late Newton iteration
+# (||F|| ~ 1e-6) asked for 1e-14: the default scene to 3e5, serial, mean 39.2 -> 35.1 per solve,
+# the same steps and Newton counts, the energies as LU's to 4e-14 (results/scaling/README.md)
+KRYLOV_ATOL_SHARE = 0.1
+
+
 def default_petsc(solver_params):
     """The shipped PETSc options of the scene's linear solver."""
     if solver_params.linear != "lu":
-        return block_pc.PETSC_DEFAULTS[solver_params.linear]
+        return {**block_pc.PETSC_DEFAULTS[solver_params.linear],
+                "ksp_atol": KRYLOV_ATOL_SHARE * solver_params.atol}
     if solver_params.jacobian_reuse == "factor":
         return {**DEFAULT_PETSC, **FACTOR_REUSE_PETSC}
     return DEFAULT_PETSC
