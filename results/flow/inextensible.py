@@ -20,6 +20,7 @@ start of the clock to t_end:
 
 Run sets (each appends rows to inextensible.csv unless --out is given):
   onoff   inextensible on, and released after the relaxation (M = 1e-2, h = 0.5, dt = 1, t = 10)
+  on      the first only (the narrower tension weights: results/flow/README.md)
   mobility  M = 1e-1, 1e-3 (on; 1e-2 is the default's)
   etad    eta_d = 1e4, 1e8 (on; 1e6 is the default's): the regularisation's effect
   extension  the extension's weight zeta = 1e-3, 1e-1 (on; 1e-2 is the default's)
@@ -142,6 +143,7 @@ def levelset_rates(model):
 
 SETS = {
     "onoff": [dict(inextensible="on"), dict(inextensible="released")],
+    "on": [dict(inextensible="on")],  # with DOLFINX_PEARL_TENSION_WEIGHT_POWER: the weight study
     "extension": [dict(extension=k) for k in (1e-3, 1e-1)],
     "mobility": [dict(mobility=m) for m in (1e-1, 1e-3)],
     "etad": [dict(eta_d=e) for e in (1e4, 1e8)],
