@@ -78,6 +78,11 @@ TENSION_QUADRATURE_DEGREE = 5
 TENSION_WEIGHT_POWER = "DOLFINX_PEARL_TENSION_WEIGHT_POWER"
 
 
+def weight_constant(p):
+    """c_p = 1 / int_{-1}^{1} (1 - s^2)^p ds = (2p+1)! / (2^(2p+1) (p!)^2): 3/4, 15/16, 35/32."""
+    return math.factorial(2 * p + 1) / (2 ** (2 * p + 1) * math.factorial(p) ** 2)
+
+
 class MembraneModel:
     """Unknowns, energy, residual and Jacobian of one scene, built once per run.
 
@@ -304,13 +309,12 @@ class MembraneModel:
         return int(os.environ.get(TENSION_WEIGHT_POWER, "1"))
 
     def _narrow_weight(self, phi):
-        """g_p(phi)|grad phi|, g_p = c_p (1 - phi^2)^p, c_p = 1 / int_{-1}^{1} (1 - s^2)^p ds
-        (3/4, 15/16, 35/32 for p = 1, 2, 3): an advected g(phi) keeps b's identity
-        d/dt(g|grad phi|) + div(u g|grad phi|) = g|grad phi| div_s u, and every normalised g
-        has b's sharp limit; larger p holds div_s u = 0 on a narrower band of level sets."""
+        """g_p(phi)|grad phi|, g_p = c_p (1 - phi^2)^p (c_p = weight_constant(p)): an advected
+        g(phi) keeps b's identity d/dt(g|grad phi|) + div(u g|grad phi|) = g|grad phi| div_s u,
+        and every normalised g has b's sharp limit; larger p holds div_s u = 0 on a narrower
+        band of level sets."""
         p = self._weight_power()
-        c_p = math.factorial(2 * p + 1) / (2 ** (2 * p + 1) * math.factorial(p) ** 2)
-        return c_p * (1 - phi ** 2) ** p * ufl.sqrt(ufl.inner(ufl.grad(phi), ufl.grad(phi)) + self._grad_floor())
+        return weight_constant(p) * (1 - phi ** 2) ** p * ufl.sqrt(ufl.inner(ufl.grad(phi), ufl.grad(phi)) + self._grad_floor())
 
     def _compile(self, residual, Phi, phi, area):
         """The forms: residual, its Jacobian, the functionals reported every step."""

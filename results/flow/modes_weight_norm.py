@@ -27,7 +27,7 @@ def main():
 
     import modes
     from dolfinx_pearl.markers import ContourModes
-    from dolfinx_pearl.model import TENSION_QUADRATURE_DEGREE, TENSION_WEIGHT_POWER
+    from dolfinx_pearl.model import TENSION_QUADRATURE_DEGREE, TENSION_WEIGHT_POWER, weight_constant
     from dolfinx_pearl.simulation import Simulation
     area = 4 * math.pi * args.R ** 2
     print("| h | p | c_p | int w g_p abs(grad phi) / 4 pi R^2 (degree 3 + 2p) | (degree 7 + 2p) "
@@ -54,7 +54,7 @@ def main():
             values = [model.assemble(fem.form(g * model._w * ufl.dx(metadata={"quadrature_degree": d})))
                       for d in (degree, degree + 4)]
             no_floor = model.assemble(fem.form(g * bare * model._w * ufl.dx(metadata={"quadrature_degree": degree})))
-            c_p = math.factorial(2 * p + 1) / (2 ** (2 * p + 1) * math.factorial(p) ** 2)
+            c_p = weight_constant(p)
             # the level sets of tanh(d / sqrt 2) at d = sqrt 2 atanh(s), weighted by g_p(s)
             d2 = quad(lambda s: c_p * (1 - s * s) ** p * 2 * math.atanh(s) ** 2, -1, 1)[0]
             print(f"| {h:g} | {p} | {c_p:.6g} | {values[0] / area:.6f} | {values[1] / area:.6f} "

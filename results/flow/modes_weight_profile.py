@@ -12,12 +12,13 @@ fluid; only the regularisation c, which does not scale with g, tells the weights
 """
 import argparse
 import csv
-import math
 import os
 import pathlib
 
 import numpy as np
 from mpi4py import MPI
+
+from dolfinx_pearl.model import TENSION_WEIGHT_POWER, weight_constant
 
 HERE = pathlib.Path(__file__).resolve().parent
 
@@ -26,7 +27,6 @@ def profile(p, R, h, steps):
     """(phi, s sigma) on the pole's ray, r = R - 4 .. R + 4, after ``steps`` steps."""
     import modes
     from dolfinx_pearl import compat
-    from dolfinx_pearl.model import TENSION_WEIGHT_POWER
     from dolfinx_pearl.shapes import helfrich_scale
     from dolfinx_pearl.simulation import Simulation
     os.environ[TENSION_WEIGHT_POWER] = str(p)
@@ -47,7 +47,7 @@ def profile(p, R, h, steps):
 
 
 def g(p, phi):
-    return math.factorial(2 * p + 1) / (2 ** (2 * p + 1) * math.factorial(p) ** 2) * (1 - phi ** 2) ** p
+    return weight_constant(p) * (1 - phi ** 2) ** p
 
 
 def main():
