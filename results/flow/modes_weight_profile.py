@@ -3,7 +3,7 @@ README.md, "a narrower tension weight"): l = 4 of modes.py (R = 10, h = 1, a = 0
 schedule) after 3 steps, sigma and the stress density g_p(phi) sigma on the ray theta = 0 (the
 pole, a_4's largest) through the membrane, for p = 1 and 3.
 
-    .venv/bin/python results/flow/modes_weight_profile.py [--h 1] [--steps 3]
+    .venv/bin/python results/flow/modes_weight_profile.py [--h 1] [--steps 3] [--out CSV]
                                                        # -> modes_weight_profile.csv
 
 If the tension space resolves the band, every g > 0 holds the same constraint (div_s u = 0 on
@@ -54,11 +54,12 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--h", type=float, default=1.0)
     ap.add_argument("--steps", type=int, default=3)
+    ap.add_argument("--out", default=str(HERE / "modes_weight_profile.csv"))
     args = ap.parse_args()
     R = 10.0
     runs = {p: profile(p, R, args.h, args.steps) for p in (1, 3)}
     z = runs[1][0]
-    with open(HERE / "modes_weight_profile.csv", "w", newline="") as f:
+    with open(args.out, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["z", "phi_p1", "tension_p1", "stress_p1", "phi_p3", "tension_p3", "stress_p3"])
         for k in range(len(z)):
