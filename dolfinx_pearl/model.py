@@ -306,7 +306,10 @@ class MembraneModel:
     @staticmethod
     def _weight_power():
         """The study-only switch's p (TENSION_WEIGHT_POWER; 1: the model's b)."""
-        return int(os.environ.get(TENSION_WEIGHT_POWER, "1"))
+        value = os.environ.get(TENSION_WEIGHT_POWER, "1")
+        if not value.isdigit() or int(value) < 1:
+            raise ValueError(f"{TENSION_WEIGHT_POWER} = {value!r}: a whole number >= 1")
+        return int(value)
 
     def _narrow_weight(self, phi):
         """g_p(phi)|grad phi|, g_p = c_p (1 - phi^2)^p (c_p = weight_constant(p)): an advected
@@ -314,7 +317,8 @@ class MembraneModel:
         and every normalised g has b's sharp limit; larger p holds div_s u = 0 on a narrower
         band of level sets."""
         p = self._weight_power()
-        return weight_constant(p) * (1 - phi ** 2) ** p * ufl.sqrt(ufl.inner(ufl.grad(phi), ufl.grad(phi)) + self._grad_floor())
+        grad_norm = ufl.sqrt(ufl.inner(ufl.grad(phi), ufl.grad(phi)) + self._grad_floor())
+        return weight_constant(p) * (1 - phi ** 2) ** p * grad_norm
 
     def _compile(self, residual, Phi, phi, area):
         """The forms: residual, its Jacobian, the functionals reported every step."""
