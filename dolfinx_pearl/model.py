@@ -51,8 +51,6 @@ Area multiplier (``model.area_constraint``):
   tangential velocity, so no lipid flows along the membrane (docs/model.md says what that means).
 """
 import contextlib
-import math
-import os
 
 import ufl
 from dolfinx import fem
@@ -73,14 +71,6 @@ TENSION_FIELDS = ["tension"]  # model.inextensible: the membrane tension sigma(x
 TENSION_EXTENSION = 0.01
 # the tension rows' exact quadrature degree for P1 phi (_tension_dx)
 TENSION_QUADRATURE_DEGREE = 5
-# study only (results/flow/README.md, "a narrower tension weight"): the tension rows' weight
-# g_p(phi)|grad phi|, g_p = c_p (1 - phi^2)^p; unset or 1: b, the model's
-TENSION_WEIGHT_POWER = "DOLFINX_PEARL_TENSION_WEIGHT_POWER"
-
-
-def weight_constant(p):
-    """c_p = 1 / int_{-1}^{1} (1 - s^2)^p ds = (2p+1)! / (2^(2p+1) (p!)^2): 3/4, 15/16, 35/32."""
-    return math.factorial(2 * p + 1) / (2 ** (2 * p + 1) * math.factorial(p) ** 2)
 
 
 class MembraneModel:
@@ -276,8 +266,7 @@ class MembraneModel:
         phi, sigma, q_sigma = fields[0], fields[i], tests[i]
         grad_phi = ufl.grad(phi)
         normal = grad_phi / ufl.sqrt(ufl.inner(grad_phi, grad_phi) + self._grad_floor())
-        b = self.level_set_area_density(phi) if self._weight_power() == 1 else self._narrow_weight(phi)
-        self.tension_weight = b  # the constraint's weight (the mean tension's, results/flow/modes.py)
+        b = self.level_set_area_density(phi)
         self.tension_regularisation = self._constant(helfrich_scale(m.eps) / (m.dilational_viscosity * m.eps))
         strain = flow.surface_divergence(self.coords, x, u, normal)
         self.level_set_rate = b * strain  # its integral: what the constraint holds at zero
@@ -300,25 +289,7 @@ class MembraneModel:
         their Jacobian exactly.  UFL's estimate (through the sqrt and 1/r) is 22 and 32, and one
         dx integral takes the largest degree of its terms: 289 points per cell for all of the
         Jacobian's.  Higher degrees keep the estimate (no cell-constant gradient there)."""
-        exact = TENSION_QUADRATURE_DEGREE + 2 * (self._weight_power() - 1)  # g_p: degree 2p in phi
-        return ufl.dx(metadata={"quadrature_degree": exact}) if degree == 1 else ufl.dx
-
-    @staticmethod
-    def _weight_power():
-        """The study-only switch's p (TENSION_WEIGHT_POWER; 1: the model's b)."""
-        value = os.environ.get(TENSION_WEIGHT_POWER, "1")
-        if not value.isdigit() or int(value) < 1:
-            raise ValueError(f"{TENSION_WEIGHT_POWER} = {value!r}: a whole number >= 1")
-        return int(value)
-
-    def _narrow_weight(self, phi):
-        """g_p(phi)|grad phi|, g_p = c_p (1 - phi^2)^p (c_p = weight_constant(p)): an advected
-        g(phi) keeps b's identity d/dt(g|grad phi|) + div(u g|grad phi|) = g|grad phi| div_s u,
-        and every normalised g has b's sharp limit; larger p holds div_s u = 0 on a narrower
-        band of level sets."""
-        p = self._weight_power()
-        grad_norm = ufl.sqrt(ufl.inner(ufl.grad(phi), ufl.grad(phi)) + self._grad_floor())
-        return weight_constant(p) * (1 - phi ** 2) ** p * grad_norm
+        return ufl.dx(metadata={"quadrature_degree": TENSION_QUADRATURE_DEGREE}) if degree == 1 else ufl.dx
 
     def _compile(self, residual, Phi, phi, area):
         """The forms: residual, its Jacobian, the functionals reported every step."""

@@ -143,7 +143,7 @@ def levelset_rates(model):
 
 SETS = {
     "onoff": [dict(inextensible="on"), dict(inextensible="released")],
-    "on": [dict(inextensible="on")],  # with DOLFINX_PEARL_TENSION_WEIGHT_POWER: the weight study
+    "on": [dict(inextensible="on")],  # the weight study (tension_weight.patch, README)
     "extension": [dict(extension=k) for k in (1e-3, 1e-1)],
     "mobility": [dict(mobility=m) for m in (1e-1, 1e-3)],
     "etad": [dict(eta_d=e) for e in (1e4, 1e8)],

@@ -16,8 +16,8 @@ l = 2 rate) and the clock starts.
 
 Measured each step: the amplitude a_l(t) = (2l+1)/2 int_{-1}^{1} (r(x)/R - 1) P_l(x) dx of the
 phi = 0 contour r(theta) (found on 48 Gauss-Legendre rays in x = cos theta: markers.ContourModes), and the mean
-membrane tension sigma_bar = s int w b sigma / int w b x R^2 / kappa (b the tension rows' weight, the
-level-set area density, s = helfrich_scale: the tension in kappa / length^2).  ``--sphere``: the unperturbed
+membrane tension sigma_bar = s int w b sigma / int w b x R^2 / kappa (b the level-set area
+density, s = helfrich_scale: the tension in kappa / length^2).  ``--sphere``: the unperturbed
 sphere on the same mesh as a control (its a_l(t) is the discretisation's drift).  The
 dissipation budget each step: viscous, the tension's regularisation c(sigma, sigma) and the
 diffusive (their sum is the energy's decrease per time); ``--eta-d``, ``--zeta``, ``--mobility``:
@@ -108,8 +108,7 @@ def run(ell, R, h, dt, t_end, box, amplitude, mobility=1e-2, eta_d=1e6, zeta=Non
     stepper = sim.start_stepping(None)
     stepper.run(lambda info: rows.append(sample(stepper.t)))
     n_dofs = sum(model.unknowns_per_field().values())
-    log(f"l={ell} R={R:g} h={h:g} dt={dt:g}: {len(rows) - 1} steps, {n_dofs} unknowns, "
-        f"tension weight p = {model._weight_power()}")
+    log(f"l={ell} R={R:g} h={h:g} dt={dt:g}: {len(rows) - 1} steps, {n_dofs} unknowns")
     return rows
 
 
@@ -127,7 +126,7 @@ def diagnostics(model):
     phi, mu = fields[0], fields[2]
     u = fields[model.field_names.index("velocity")]
     sigma = fields[model.field_names.index("tension")]
-    b = model.tension_weight  # b, or the study's g_p |grad phi| (DOLFINX_PEARL_TENSION_WEIGHT_POWER)
+    b = model.level_set_area_density(phi)
     x = ufl.SpatialCoordinate(model.mesh)
     s, eps = helfrich_scale(model.eps), model.eps
     grad_sigma2 = eps ** 2 * ufl.inner(ufl.grad(sigma), ufl.grad(sigma))

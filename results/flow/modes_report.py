@@ -45,7 +45,7 @@ def read(path):
 # the study (l = 2, 3, 4 at h = 0.5), the checks of one option at a time, the radial-normal check,
 # the narrower tension weights
 FILES = {"modes_history.csv": "study", "modes_checks_history.csv": "checks", "modes_radial_history.csv": "radial",
-         # the tension rows' weight g_p |grad phi| (DOLFINX_PEARL_TENSION_WEIGHT_POWER = p)
+         # the tension rows' weight g_p |grad phi| (tension_weight.patch, README)
          **{f"modes_weight_p{p}_history.csv": f"weight p = {p}" for p in (1, 2, 3)}}
 OPTIONS = (("eta_d", 1e6), ("zeta", 1e-2), ("mobility", 1e-2))  # the model's, where a file has no column
 

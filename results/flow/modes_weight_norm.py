@@ -1,6 +1,7 @@
 """The tension weights' normalisation on the relaxed sphere (results/flow/README.md, "a narrower
 tension weight"): int w g_p(phi)|grad phi| dx against 4 pi R^2 for g_p = c_p (1 - phi^2)^p,
-p = 1 (the model's b), 2, 3, at the tension rows' degree 3 + 2p and 4 above it.
+p = 1 (the model's b), 2, 3, at the tension rows' degree 3 + 2p and 4 above it.  Needs
+results/flow/tension_weight.patch applied (README).
 
     .venv/bin/python results/flow/modes_weight_norm.py [--h 1 0.5] [--R 10]
 

@@ -1,7 +1,8 @@
 """The tension across the membrane with the tension rows' weight g_p |grad phi| (results/flow/
 README.md, "a narrower tension weight"): l = 4 of modes.py (R = 10, h = 1, a = 0.02, its
 schedule) after 3 steps, sigma and the stress density g_p(phi) sigma on the ray theta = 0 (the
-pole, a_4's largest) through the membrane, for p = 1 and 3.
+pole, a_4's largest) through the membrane, for p = 1 and 3.  Needs
+results/flow/tension_weight.patch applied (README).
 
     .venv/bin/python results/flow/modes_weight_profile.py [--h 1] [--steps 3] [--out CSV]
                                                        # -> modes_weight_profile.csv
