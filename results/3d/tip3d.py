@@ -60,16 +60,23 @@ def step_rows(rows3, rows_axi):
     return out
 
 
+def tail_cost_and_rest(steps, t3, rows_axi):
+    """(wall per step, wall per Newton iteration) of the 3D run's last TAIL steps, and the
+    axisymmetric run's steps after t3 with their Newton iterations."""
+    tail = steps[-TAIL:]
+    per_step = float(np.mean([r["wall_s"] for r in tail]))
+    per_newton = sum(r["wall_s"] for r in tail) / sum(r["newton_its"] for r in tail)
+    rest = [r for r in rows_axi[1:] if r["t"] > t3 * (1 + 1e-12)]
+    return per_step, per_newton, rest, int(sum(r["newton_its"] for r in rest))
+
+
 def projection(steps, s3, rows_axi):
     """Wall time to T_TARGET: what the 3D run took, plus the axisymmetric run's remaining
     steps (Newton iterations) at the 3D run's cost of its last TAIL steps.  Both are lower
     bounds where the cost per step grows with dt (the Krylov counts do)."""
     tail = steps[-TAIL:]
-    per_step = float(np.mean([r["wall_s"] for r in tail]))
-    per_newton = sum(r["wall_s"] for r in tail) / sum(r["newton_its"] for r in tail)
     t3 = s3["t"]
-    rest = [r for r in rows_axi[1:] if r["t"] > t3 * (1 + 1e-12)]
-    rest_its = int(sum(r["newton_its"] for r in rest))
+    per_step, per_newton, rest, rest_its = tail_cost_and_rest(steps, t3, rows_axi)
     wall = s3["wall_s"]
     by_steps, by_its = wall + len(rest) * per_step, wall + rest_its * per_newton
     return dict(t_reached=t3, wall_s=round(wall, 1), steps=s3["steps"],

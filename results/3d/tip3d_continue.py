@@ -31,9 +31,7 @@ def main():
     steps = tip3d.step_rows(rows3[start:], rows_axi)
     tip3d.study.write_csv(HERE / "tip3d_continue.csv", steps)
     last, tail = rows3[-1], steps[-tip3d.TAIL:]
-    per_newton = sum(r["wall_s"] for r in tail) / sum(r["newton_its"] for r in tail)
-    rest = [r for r in rows_axi[1:] if r["t"] > last["t"] * (1 + 1e-12)]
-    rest_its = int(sum(r["newton_its"] for r in rest))
+    _, per_newton, rest, rest_its = tip3d.tail_cost_and_rest(steps, last["t"], rows_axi)
     seg_wall = sum(r["wall_s"] for r in steps)
     seg_its = sum(r["newton_its"] for r in steps)
     out = dict(from_step=a.from_step, t_from=rows3[start]["t"], t_reached=last["t"], steps=len(steps),
